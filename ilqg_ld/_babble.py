@@ -58,7 +58,7 @@ class BabbleData:
 
 def babble(plant, n_samples: int, *, dt: float, seed: int, q_low, q_high,
            hold_s=(0.05, 0.2), episode_s: float = 2.0, u_exponent: float = 1.0,
-           start_low=None, start_high=None, max_resets: int | None = None) -> BabbleData:
+           p_silent: float = 0.0, start_low=None, start_high=None, max_resets: int | None = None) -> BabbleData:
     """Drive the unperturbed plant with random piecewise-constant commands.
 
     Parameters
@@ -81,6 +81,12 @@ def babble(plant, n_samples: int, *, dt: float, seed: int, q_low, q_high,
     u_exponent : float, default=1.0
         Commands are u = u_min + (u_max - u_min) * r**u_exponent with r ~ U[0, 1];
         values > 1 favour the low activations that effort-optimal reaches use.
+    p_silent : float, default=0.0
+        Probability in [0, 1) that a muscle is silent (u = u_min) in a newly
+        drawn command, independently per muscle; otherwise it is drawn as
+        above. Effort-optimal reaches use sparse commands (most muscles at
+        u_min) that uniform babbling almost never produces. With 0.0 no extra
+        random numbers are drawn, so the data equal those of earlier versions.
     start_low, start_high : array_like, shape (2,), optional
         Box [rad] of the random start postures, inside the joint box; default
         the joint box. A box around the task's start posture concentrates the
@@ -116,6 +122,7 @@ def babble(plant, n_samples: int, *, dt: float, seed: int, q_low, q_high,
         raise ValueError(f"hold_s must be (min, max) with 0 < min <= max [s], got {tuple(hold)}")
     episode_s = check_real(episode_s, "episode_s", low=dt)
     u_exponent = check_real(u_exponent, "u_exponent", low=0.0, low_open=True)
+    p_silent = check_real(p_silent, "p_silent", low=0.0, high=1.0, high_open=True)
     if max_resets is None:
         max_resets = 20 * n_samples
     max_resets = check_int(max_resets, "max_resets", low=0)
@@ -141,6 +148,8 @@ def babble(plant, n_samples: int, *, dt: float, seed: int, q_low, q_high,
         for _ in range(ep_steps):
             if hold_left <= 0:
                 u = u_min + (u_max - u_min) * rng.random(n_u) ** u_exponent
+                if p_silent > 0.0:  # only then: p_silent=0 keeps the random stream unchanged
+                    u = np.where(rng.random(n_u) < p_silent, u_min, u)
                 hold_left = max(1, int(round(rng.uniform(hold[0], hold[1]) / dt)))
             x_next = np.asarray(plant.step(x, u, dt), dtype=np.float64)
             if not np.all(np.isfinite(x_next)):

@@ -52,7 +52,64 @@ def test_u_exponent_skews_commands_low(arm):
     assert d3.U.mean() < 0.6 * d1.U.mean()
 
 
+def _holds(d):
+    """Commands at the start of every hold: episode starts and command changes."""
+    new = np.r_[True, (d.episode[1:] != d.episode[:-1]) | np.any(d.U[1:] != d.U[:-1], axis=1)]
+    return d.U[new]
+
+
+def test_p_silent_fraction_is_binomial(arm):
+    # each muscle of each drawn command is silent with probability p_silent; a hold is
+    # counted once however long it lasts (a drawn, non-silent u is never exactly u_min)
+    p = 0.3
+    d = babble(arm, 6000, dt=0.01, seed=2, q_low=LO, q_high=HI, p_silent=p)
+    holds = _holds(d)
+    n = holds.size
+    assert holds.shape[0] > 300
+    frac = np.mean(holds == 0.0)
+    assert abs(frac - p) < 4.0 * np.sqrt(p * (1 - p) / n)
+    # independent per muscle: every muscle silent about equally often
+    per_muscle = np.mean(holds == 0.0, axis=0)
+    assert np.all(np.abs(per_muscle - p) < 4.5 * np.sqrt(p * (1 - p) / holds.shape[0]))
+    # without p_silent, no command component sits at u_min
+    assert not np.any(_holds(babble(arm, 2000, dt=0.01, seed=2, q_low=LO, q_high=HI)) == 0.0)
+
+
+def test_p_silent_is_seeded(arm):
+    a = babble(arm, 800, dt=0.01, seed=9, q_low=LO, q_high=HI, p_silent=0.5)
+    b = babble(arm, 800, dt=0.01, seed=9, q_low=LO, q_high=HI, p_silent=0.5)
+    np.testing.assert_array_equal(a.X, b.X)
+    np.testing.assert_array_equal(a.U, b.U)
+
+
+@pytest.mark.parametrize("p_silent", [0.0, 0.6])
+def test_random_stream_replays(arm, p_silent):
+    # the first episode's draws, replayed from the seed: start posture, command (plus the
+    # silence mask only when p_silent > 0), hold time. p_silent=0 draws nothing extra, so
+    # its data are those of the code before p_silent existed.
+    d = babble(arm, 300, dt=0.01, seed=4, q_low=LO, q_high=HI, u_exponent=2.0,
+               p_silent=p_silent)
+    rng = np.random.default_rng(4)
+    q = rng.uniform(LO, HI)
+    u = rng.random(arm.n_u) ** 2.0
+    if p_silent > 0:
+        u = np.where(rng.random(arm.n_u) < p_silent, 0.0, u)
+    hold = max(1, int(round(rng.uniform(0.05, 0.2) / 0.01)))
+    np.testing.assert_array_equal(d.X[0, :2], q)
+    np.testing.assert_array_equal(d.U[0], u)
+    first = d.episode == 0
+    assert first.sum() > hold  # the episode outlives the first hold
+    np.testing.assert_array_equal(d.U[:hold], np.broadcast_to(u, (hold, arm.n_u)))
+    assert np.any(d.U[hold] != u)
+    if p_silent == 0.0:
+        e = babble(arm, 300, dt=0.01, seed=4, q_low=LO, q_high=HI, u_exponent=2.0)
+        np.testing.assert_array_equal(d.U, e.U)
+
+
 @pytest.mark.parametrize("kwargs, match", [
+    ({"p_silent": 1.0}, "p_silent must be < 1"),
+    ({"p_silent": -0.1}, "p_silent must be >= 0"),
+    ({"p_silent": float("nan")}, "p_silent must be finite"),
     ({"n_samples": 0}, "n_samples"),
     ({"q_low": HI, "q_high": LO}, "q_high"),
     ({"hold_s": (0.2, 0.1)}, "hold_s"),
@@ -64,6 +121,11 @@ def test_babble_rejects_bad_input(arm, kwargs, match):
     n = args.pop("n_samples")
     with pytest.raises(ValueError, match=match):
         babble(arm, n, **args)
+
+
+def test_p_silent_type_checked(arm):
+    with pytest.raises(TypeError, match="p_silent must be a real number"):
+        babble(arm, 10, dt=0.01, seed=0, q_low=LO, q_high=HI, p_silent="0.5")
 
 
 def test_babble_gives_up_on_a_box_too_small(arm):
