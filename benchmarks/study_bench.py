@@ -43,7 +43,6 @@ def main(argv=None):
 
     import scenarios
     from ilqg_ld._derivatives import fd_dynamics_jacobians
-    from scenarios._adaptation import BABBLE_SETTINGS
     from scenarios._study import Study
 
     study = Study.default("adaptation", "kawato")
@@ -60,7 +59,7 @@ def main(argv=None):
     from scenarios import _setup as S
 
     plant = arm_models.KawatoArm()
-    model, _ = S.build_model(study, plant, dict(BABBLE_SETTINGS))
+    model, _ = S.build_model(study, plant)
     X = res.trajectories["X"][-1]
     U = res.trajectories["U"][-1]
     T, n_x, n_u = U.shape[0], plant.n_x, plant.n_u

@@ -13,6 +13,8 @@ _EXPORTS = {
     "FieldSpec": "._study",
     "CostWeights": "._study",
     "LearnerSettings": "._study",
+    "BabbleSettings": "._study",
+    "LoopSettings": "._study",
     "PLANT_DEFAULTS": "._study",
     "study_to_toml": "._study_toml",
     "dump_study": "._study_toml",

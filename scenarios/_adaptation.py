@@ -12,6 +12,10 @@ analytic-model references that are planned once and executed on the same plant:
   field, the reference of ``oracle_gap_m`` in the field phase;
 - the **field-ignoring planner**: the null-field plan executed in the field
   (it cannot adapt); its record shows what no adaptation gives.
+
+Learning passes, warm starts, trust region and replan limits come from
+``study.loop`` (:class:`scenarios.LoopSettings`), babbling from
+``study.learner`` (:class:`scenarios.BabbleSettings` in ``learner.babble``).
 """
 from __future__ import annotations
 
@@ -27,20 +31,6 @@ from . import _setup as S
 
 log = logging.getLogger("scenarios")
 
-#: Babbling settings not (yet) in ``LearnerSettings``; recorded in ``config["babble"]``.
-BABBLE_SETTINGS = {"margin_deg": 25.0, "episode_s": 1.0, "u_exponent": 1.0}
-#: Loop settings not (yet) in ``Study``; recorded in ``config["loop"]``: the trial's samples
-#: are learned ``passes`` times; warm-started replans (trials >= 2) are limited to
-#: ``warm_max_iter`` iterations (trial 1 and the analytic references use ``study.solver``);
-#: replans add the trust-region term ``trust_weight`` * dt * |u - u_prev|^2 (ProximalCost);
-#: ``first_warm_start``: trial 1 starts from ``u_init`` (cold) or from the analytic
-#: null-field plan's controls ("null_plan") and is then treated like a warm replan;
-#: ``warm_alphas`` replaces the 11 line-search step sizes of warm replans (same results on
-#: seeds 0-2, 2.5x cheaper line search; None keeps study.solver's).
-LOOP_SETTINGS = {"passes": 8, "warm_max_iter": 20, "trust_weight": 300.0,
-                 "first_warm_start": "null_plan", "warm_alphas": (1.0, 0.3, 0.1, 0.01)}
-
-
 @dataclass(frozen=True)
 class AdaptationResult:
     """Outcome of :func:`run_adaptation`.
@@ -49,8 +39,9 @@ class AdaptationResult:
     ----------
     config : dict
         ``study.to_dict()`` plus package version, plant parameters, LWPR
-        settings, integrator, training target, update mode, babbling report and
-        the field actually applied.
+        settings, integrator, training target, update mode, babbling report
+        (``config["babble"]``, including the ``learner.babble`` settings), the
+        loop settings (``config["loop"]``) and the field actually applied.
     records : list of dict
         One per trial (1-based ``trial``), keys: ``trial``, ``phase``,
         ``mpd_m``, ``deviation_m``, ``oracle_gap_m``, ``endpoint_error_m``,
@@ -157,7 +148,7 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
         oracle_hand, oracle_cost, ref_orc = null_hand, null_cost, ref_null
         fi_hand, ref_fi = null_hand, ref_null
 
-    model, babble_info = S.build_model(study, plant, dict(BABBLE_SETTINGS))
+    model, babble_info = S.build_model(study, plant)
     # value and Jacobian accuracy of the babbled model along the optimal reach: the
     # planner's fixed point depends on the Jacobian, which LWPR learns far less well
     babble_info["model_quality_null_plan"] = M.model_quality(model, plant, X_null, U_null)
@@ -170,21 +161,21 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
     hands = np.empty((n, T + 1, 2))
     plan_hands = np.empty((n, T + 1, 2))
     records = []
-    loop = dict(LOOP_SETTINGS)
-    cold = loop["first_warm_start"] == "u_init"
+    loop = study.loop
+    cold = loop.first_warm_start == "u_init"
     U_warm = U_init if cold else np.asarray(null_res.U)
-    if not cold and loop["trust_weight"]:
+    if not cold and loop.trust_weight:
         problem = learned_problem(model, task.cost, T, U_ref=U_warm,
-                                  trust_weight=float(loop["trust_weight"]))
+                                  trust_weight=loop.trust_weight)
     warm_options = S.warm_solver_options(options, loop)
     for j, phase in enumerate(phases):
         f = field if phase == "field" else None
-        if j > 0 and loop["trust_weight"]:
+        if j > 0 and loop.trust_weight:
             problem = learned_problem(model, task.cost, T, U_ref=U_warm,
-                                      trust_weight=float(loop["trust_weight"]))
+                                      trust_weight=loop.trust_weight)
         out = run_trial(model, plant, problem, x0, U_warm, field=f,
                         options=options if (j == 0 and cold) else warm_options,
-                        update_mode=study.learner.update_mode, passes=int(loop["passes"]))
+                        update_mode=study.learner.update_mode, passes=loop.passes)
         in_field = phase == "field" and field is not None
         meas, hand = S.measure(task, out.X, out.U, null_hand=null_hand,
                                oracle_hand=oracle_hand if in_field else null_hand,
@@ -217,7 +208,7 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
         **study.to_dict(), "package_version": __version__, "plant_config": S.plant_config(plant),
         "model": model.config(), "update_mode": study.learner.update_mode,
         "training_target": model.target, "integrator": "euler", "babble": babble_info,
-        "loop": loop,
+        "loop": loop.to_dict(),
         "field_applied": repr(field) if field is not None else "none",
         "rf_input_names": list(model.input_names), "rf_output_names": ["qddot1", "qddot2"],
         "q_target_rad": task.q_target.tolist(), "n_trials": n,

@@ -85,7 +85,6 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
     from ilqg_ld import __version__
     from ilqg_ld._trial import execute, learned_problem, plan, run_trial
 
-    from ._adaptation import BABBLE_SETTINGS, LOOP_SETTINGS
     from ._study import Study
 
     if not isinstance(study, Study):
@@ -93,7 +92,7 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
     t_start = time.perf_counter()
     plant = S.make_plant(study)
     options = S.solver_options(study)
-    model, babble_info = S.build_model(study, plant, dict(BABBLE_SETTINGS))
+    model, babble_info = S.build_model(study, plant)
     n_t = len(study.targets_deg)
     total = 2 * n_t
     records, analytic_refs = [], []
@@ -115,18 +114,18 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
         if progress is not None:
             progress(len(records), total, rec_a)
         problem = learned_problem(model, task.cost, T)
-        loop = dict(LOOP_SETTINGS)
-        cold = loop["first_warm_start"] == "u_init"
+        loop = study.loop
+        cold = loop.first_warm_start == "u_init"
         U_warm, out = (U_init if cold else np.asarray(res.U)), None
         warm_options = S.warm_solver_options(options, loop)
         for j in range(max(1, study.n_baseline)):
-            if (j > 0 or not cold) and loop["trust_weight"]:
+            if (j > 0 or not cold) and loop.trust_weight:
                 problem = learned_problem(model, task.cost, T, U_ref=U_warm,
-                                          trust_weight=float(loop["trust_weight"]))
+                                          trust_weight=loop.trust_weight)
             out = run_trial(model, plant, problem, x0, U_warm,
                             options=options if (j == 0 and cold) else warm_options,
                             update_mode=study.learner.update_mode,
-                            learn=study.n_baseline > 0, passes=int(LOOP_SETTINGS["passes"]))
+                            learn=study.n_baseline > 0, passes=study.loop.passes)
             U_warm = np.asarray(out.result.U)
         meas, hand_l = S.measure(task, out.X, out.U, null_hand=hand_a, oracle_hand=hand_a,
                                  oracle_cost=cost_a)
@@ -155,7 +154,7 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
     config = {**study.to_dict(), "package_version": __version__,
               "plant_config": S.plant_config(plant), "model": model.config(),
               "update_mode": study.learner.update_mode, "training_target": model.target,
-              "integrator": "euler", "babble": babble_info, "loop": dict(LOOP_SETTINGS),
+              "integrator": "euler", "babble": babble_info, "loop": study.loop.to_dict(),
               "rf_input_names": list(model.input_names), "rf_output_names": ["qddot1", "qddot2"],
               "wall_time_s": time.perf_counter() - t_start}
     return ReachingResult(config=config, records=records, reference={"analytic": analytic_refs},

@@ -84,15 +84,13 @@ def solver_options(study):
     return ilqg_ld.SolverOptions(**{"warn": False, **dict(study.solver)})
 
 
-def warm_solver_options(options, loop: dict):
-    """Solver options of warm-started replans: ``loop["warm_max_iter"]`` iterations and,
-    if given, ``loop["warm_alphas"]`` line-search step sizes."""
-    changes = {}
-    if loop.get("warm_max_iter") is not None:
-        changes["max_iter"] = int(loop["warm_max_iter"])
-    if loop.get("warm_alphas"):
-        changes["alphas"] = tuple(float(a) for a in loop["warm_alphas"])
-    return dataclasses.replace(options, **changes) if changes else options
+def warm_solver_options(options, loop):
+    """Solver options of warm-started replans: ``loop.warm_max_iter`` iterations and, unless
+    ``loop.warm_alphas`` is None, those line-search step sizes (``loop``: LoopSettings)."""
+    changes = {"max_iter": int(loop.warm_max_iter)}
+    if loop.warm_alphas is not None:
+        changes["alphas"] = tuple(float(a) for a in loop.warm_alphas)
+    return dataclasses.replace(options, **changes)
 
 
 def analytic_problem(task: Task, field=None):
@@ -119,19 +117,25 @@ def analytic_problem(task: Task, field=None):
                    quadratize=task.cost.quadratize, dt=dt, name="analytic")
 
 
-def babble_box(study, plant, margin_deg: float):
-    """Joint box [rad] spanning start and targets with a margin, inside the plant limits."""
+def babble_box(study, plant):
+    """Joint box [rad] spanning start and targets with ``learner.babble.margin_deg``,
+    clipped to the plant's joint limits unless ``learner.babble.clip_to_limits`` is False."""
+    bs = study.learner.babble
     pts = np.radians(np.vstack([study.start_deg, *study.targets_deg]))
-    lo = pts.min(axis=0) - np.radians(margin_deg)
-    hi = pts.max(axis=0) + np.radians(margin_deg)
+    lo = pts.min(axis=0) - np.radians(bs.margin_deg)
+    hi = pts.max(axis=0) + np.radians(bs.margin_deg)
+    if not bs.clip_to_limits:
+        return lo, hi
     params = plant.params
     qmin = np.asarray(getattr(params, "q_min", (-np.inf, -np.inf)), dtype=np.float64)
     qmax = np.asarray(getattr(params, "q_max", (np.inf, np.inf)), dtype=np.float64)
     return np.maximum(lo, qmin), np.minimum(hi, qmax)
 
 
-def build_model(study, plant, babble_settings: dict):
+def build_model(study, plant):
     """Babble on the unperturbed plant and learn the initial LearnedDynamics.
+
+    Babbling follows ``study.learner`` (``n_babble``, ``babble_hold_s``, ``babble``).
 
     Returns
     -------
@@ -146,9 +150,10 @@ def build_model(study, plant, babble_settings: dict):
     ls = study.learner
     model = LearnedDynamics(plant, study.dt, lwpr_options=dict(ls.lwpr), target=ls.target,
                             sensor_noise=ls.sensor_noise, seed=study.seed)
-    lo, hi = babble_box(study, plant, babble_settings["margin_deg"])
+    bs = ls.babble
+    lo, hi = babble_box(study, plant)
     kw = dict(dt=study.dt, q_low=lo, q_high=hi, hold_s=ls.babble_hold_s,
-              episode_s=babble_settings["episode_s"], u_exponent=babble_settings["u_exponent"])
+              episode_s=bs.episode_s, u_exponent=bs.u_exponent, p_silent=bs.p_silent)
     t0 = time.perf_counter()
     data = babble(plant, ls.n_babble, seed=study.seed, **kw)
     t_babble = time.perf_counter() - t0
@@ -163,7 +168,7 @@ def build_model(study, plant, babble_settings: dict):
     Y = (held.X_next[:, 2:4] - held.X[:, 2:4]) / study.dt
     P = model.acceleration(held.X, held.U)
     nmse = (np.mean((P - Y) ** 2, axis=0) / np.maximum(np.var(Y, axis=0), 1e-12)).tolist()
-    info = {**data.config(), **babble_settings, "q_low_rad": lo.tolist(), "q_high_rad": hi.tolist(),
+    info = {**data.config(), **bs.to_dict(), "q_low_rad": lo.tolist(), "q_high_rad": hi.tolist(),
             "hold_s": list(ls.babble_hold_s), "num_rfs": model.num_rfs,
             "heldout_nmse": [float(v) for v in nmse], "babble_time_s": t_babble,
             "learn_time_s": t_learn}

@@ -45,6 +45,8 @@ __all__ = [
     "FieldSpec",
     "CostWeights",
     "LearnerSettings",
+    "BabbleSettings",
+    "LoopSettings",
     "Study",
     "PLANT_DEFAULTS",
     "load_study",
@@ -58,6 +60,7 @@ LEARNERS = ("lwpr",)
 UPDATE_MODES = ("after_trial", "online")
 TRAINING_TARGETS = ("finite_difference", "exact")
 PHASES = ("baseline", "field", "washout")
+FIRST_WARM_STARTS = ("null_plan", "u_init")
 
 
 # --------------------------------------------------------------------------- helpers
@@ -305,6 +308,74 @@ class CostWeights:
             raise _reprefix(exc, "weights.", prefix) from None
 
 
+# --------------------------------------------------------------------------- BabbleSettings
+@dataclass(frozen=True)
+class BabbleSettings:
+    """How motor babbling samples the unperturbed plant (``experiments.md`` §3).
+
+    TOML table ``[learner.babble]``; the sample count and hold times are
+    ``learner.n_babble`` and ``learner.babble_hold_s``.
+
+    Parameters
+    ----------
+    margin_deg : float, default=25.0
+        The babbling joint box is the box spanned by the start posture and the
+        targets, widened by this margin on every side [deg]. Must be >= 0.
+    episode_s : float, default=1.0
+        Episode length [s] before a new random start posture (episodes also
+        end when the arm leaves the box). Must be >= the study's ``dt``.
+    u_exponent : float, default=1.0
+        Commands are ``u_min + (u_max - u_min) * r**u_exponent``, r ~ U[0, 1];
+        values > 1 favour low activations. Must be > 0.
+    p_silent : float, default=0.0
+        Probability in [0, 1) that a muscle is silent (u = u_min) in a newly
+        drawn command, independently per muscle (sparse commands, as
+        effort-optimal reaches use).
+    clip_to_limits : bool, default=True
+        Clip the babbling box to the plant's joint limits ``q_min``/``q_max``;
+        False lets babbling cover task postures beyond the metadata limits.
+    """
+
+    margin_deg: float = 25.0
+    episode_s: float = 1.0
+    u_exponent: float = 1.0
+    p_silent: float = 0.0
+    clip_to_limits: bool = True
+
+    def __post_init__(self):
+        p = "learner.babble."
+        _set(self, "margin_deg", check_real(self.margin_deg, p + "margin_deg", low=0.0))
+        _set(self, "episode_s", check_real(self.episode_s, p + "episode_s", low=0.0,
+                                           low_open=True))
+        _set(self, "u_exponent", check_real(self.u_exponent, p + "u_exponent", low=0.0,
+                                            low_open=True))
+        _set(self, "p_silent", check_real(self.p_silent, p + "p_silent", low=0.0, high=1.0,
+                                          high_open=True))
+        _check_bool(self.clip_to_limits, p + "clip_to_limits")
+
+    def to_dict(self) -> dict:
+        """``{"margin_deg", "episode_s", "u_exponent", "p_silent", "clip_to_limits"}``."""
+        return {"margin_deg": self.margin_deg, "episode_s": self.episode_s,
+                "u_exponent": self.u_exponent, "p_silent": self.p_silent,
+                "clip_to_limits": self.clip_to_limits}
+
+    @classmethod
+    def from_dict(cls, d, prefix: str = "learner.babble.") -> "BabbleSettings":
+        """Strict construction from a mapping; errors name ``<prefix><key>``."""
+        if isinstance(d, cls):
+            return d
+        _check_keys(d, cls, prefix)
+        try:
+            return cls(**d)
+        except (TypeError, ValueError) as exc:
+            raise _reprefix(exc, "learner.babble.", prefix) from None
+
+
+def _check_bool(value, name: str) -> None:
+    if not isinstance(value, bool):
+        raise TypeError(f"{name} must be a bool (true or false), got {type(value).__name__}")
+
+
 # --------------------------------------------------------------------------- LearnerSettings
 @dataclass(frozen=True)
 class LearnerSettings:
@@ -333,6 +404,9 @@ class LearnerSettings:
         Overrides of the LWPR keyword arguments chosen by
         ``ilqg_ld.LearnedDynamics`` (e.g. ``init_D``, ``w_gen``); the values
         actually used are reported in the results' ``config``.
+    babble : BabbleSettings
+        Babbling box, episode length and command distribution
+        (TOML table ``[learner.babble]``).
     """
 
     kind: str = "lwpr"
@@ -342,6 +416,7 @@ class LearnerSettings:
     target: str = "finite_difference"
     sensor_noise: float = 0.0
     lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    babble: BabbleSettings = _field(default_factory=BabbleSettings)
 
     def __post_init__(self):
         check_choice(self.kind, "learner.kind", LEARNERS)
@@ -356,9 +431,13 @@ class LearnerSettings:
         check_choice(self.target, "learner.target", TRAINING_TARGETS)
         _set(self, "sensor_noise", check_real(self.sensor_noise, "learner.sensor_noise", low=0.0))
         _set(self, "lwpr", _freeze_mapping(self.lwpr, "learner.lwpr"))
+        if not isinstance(self.babble, BabbleSettings):
+            raise TypeError(f"learner.babble must be a BabbleSettings, got "
+                            f"{type(self.babble).__name__} (use LearnerSettings.from_dict for "
+                            f"plain mappings)")
 
     def to_dict(self) -> dict:
-        """JSON-able form (lists for tuples, a plain dict for ``lwpr``)."""
+        """JSON-able form (lists for tuples, plain dicts for ``lwpr`` and ``babble``)."""
         return {
             "kind": self.kind,
             "n_babble": self.n_babble,
@@ -367,16 +446,102 @@ class LearnerSettings:
             "target": self.target,
             "sensor_noise": self.sensor_noise,
             "lwpr": _thaw(self.lwpr),
+            "babble": self.babble.to_dict(),
         }
 
     @classmethod
     def from_dict(cls, d, prefix: str = "learner.") -> "LearnerSettings":
+        """Strict construction from a mapping; errors name ``<prefix><key>``.
+
+        Parameters
+        ----------
+        d : mapping
+            Keys as in :meth:`to_dict`; ``babble`` may be a mapping (built with
+            :meth:`BabbleSettings.from_dict`) or a BabbleSettings.
+        prefix : str, default="learner."
+            Dotted path of this table in error messages.
+        """
+        _check_keys(d, cls, prefix)
+        kwargs = dict(d)
+        if "babble" in kwargs:
+            kwargs["babble"] = BabbleSettings.from_dict(kwargs["babble"], prefix=f"{prefix}babble.")
+        try:
+            return cls(**kwargs)
+        except (TypeError, ValueError) as exc:
+            raise _reprefix(exc, "learner.", prefix) from None
+
+
+# --------------------------------------------------------------------------- LoopSettings
+@dataclass(frozen=True)
+class LoopSettings:
+    """Settings of the iLQG-LD trial loop (TOML table ``[loop]``).
+
+    Package choices, not from the papers; used by ``run_adaptation`` and by
+    the practice trials of ``run_reaching``, and recorded in the results'
+    ``config["loop"]``.
+
+    Parameters
+    ----------
+    passes : int, default=8
+        Times a trial's executed samples are fed to the learner (>= 1); LWPR's
+        fields hold thousands of babbling samples and would otherwise follow
+        the plant only over dozens of trials.
+    warm_max_iter : int, default=20
+        Iteration limit of warm-started replans (>= 1); the cold first plan
+        and the analytic references use ``study.solver``.
+    trust_weight : float, default=300.0
+        Weight of the trust-region term ``trust_weight * dt * |u - u_prev|^2``
+        added to warm-started replans (``ilqg_ld._trial.ProximalCost``) [1/s];
+        0 disables it. Must be >= 0.
+    first_warm_start : {"null_plan", "u_init"}, default="null_plan"
+        Trial 1 starts from the analytic null-field plan's controls and is
+        treated like a warm replan (``"null_plan"``), or cold from
+        ``u_init`` with ``study.solver`` (``"u_init"``).
+    warm_alphas : tuple of float or None, default=(1.0, 0.3, 0.1, 0.01)
+        Line-search step sizes of warm-started replans, each in (0, 1]; None
+        keeps ``study.solver``'s. In TOML (which has no null) write
+        ``warm_alphas = "solver"`` for None; ``to_dict`` writes it that way too.
+    """
+
+    passes: int = 8
+    warm_max_iter: int = 20
+    trust_weight: float = 300.0
+    first_warm_start: str = "null_plan"
+    warm_alphas: tuple[float, ...] | None = (1.0, 0.3, 0.1, 0.01)
+
+    def __post_init__(self):
+        _set(self, "passes", check_int(self.passes, "loop.passes", low=1))
+        _set(self, "warm_max_iter", check_int(self.warm_max_iter, "loop.warm_max_iter", low=1))
+        _set(self, "trust_weight", check_real(self.trust_weight, "loop.trust_weight", low=0.0))
+        check_choice(self.first_warm_start, "loop.first_warm_start", FIRST_WARM_STARTS)
+        _set(self, "warm_alphas", _alphas(self.warm_alphas, "loop.warm_alphas"))
+
+    def to_dict(self) -> dict:
+        """JSON/TOML-able form; ``warm_alphas`` None is written as ``"solver"``."""
+        return {"passes": self.passes, "warm_max_iter": self.warm_max_iter,
+                "trust_weight": self.trust_weight, "first_warm_start": self.first_warm_start,
+                "warm_alphas": "solver" if self.warm_alphas is None else list(self.warm_alphas)}
+
+    @classmethod
+    def from_dict(cls, d, prefix: str = "loop.") -> "LoopSettings":
         """Strict construction from a mapping; errors name ``<prefix><key>``."""
         _check_keys(d, cls, prefix)
         try:
             return cls(**d)
         except (TypeError, ValueError) as exc:
-            raise _reprefix(exc, "learner.", prefix) from None
+            raise _reprefix(exc, "loop.", prefix) from None
+
+
+def _alphas(value, name: str) -> tuple[float, ...] | None:
+    expected = 'a non-empty list of step sizes in (0, 1], or "solver" (keep study.solver\'s)'
+    if value is None or (isinstance(value, str) and value == "solver"):
+        return None
+    if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__len__"):
+        raise TypeError(f"{name} must be {expected}, got {value!r}")
+    if len(value) == 0:
+        raise ValueError(f"{name} must be {expected}, got an empty list")
+    return tuple(check_real(a, f"{name}[{i}]", low=0.0, high=1.0, low_open=True)
+                 for i, a in enumerate(value))
 
 
 # --------------------------------------------------------------------------- Study
@@ -397,7 +562,8 @@ KIND_DEFAULTS: dict[str, dict[str, Any]] = {
     "reaching": {"field": {"kind": "none", "magnitude": 0.0}},
 }
 
-_NESTED = {"weights": CostWeights, "field": FieldSpec, "learner": LearnerSettings}
+_NESTED = {"weights": CostWeights, "field": FieldSpec, "learner": LearnerSettings,
+           "loop": LoopSettings}
 
 
 @dataclass(frozen=True)
@@ -435,6 +601,8 @@ class Study:
         Trials per phase (>= 0 each; an adaptation study needs >= 1 in total).
     learner : LearnerSettings
         Learner, babbling and update settings.
+    loop : LoopSettings
+        Learning passes, warm-start and trust-region settings of the trial loop.
     solver : mapping, default={}
         Overrides of ``ilqg_ld.SolverOptions`` fields.
     seed : int, default=0
@@ -456,6 +624,7 @@ class Study:
     n_field: int = 20
     n_washout: int = 10
     learner: LearnerSettings = _field(default_factory=LearnerSettings)
+    loop: LoopSettings = _field(default_factory=LoopSettings)
     solver: Mapping[str, Any] = _field(default_factory=_empty_mapping)
     seed: int = 0
 
@@ -493,6 +662,9 @@ class Study:
                     f"{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}"
                     f" (use Study.from_dict for plain mappings)"
                 )
+        if self.learner.babble.episode_s < self.dt:
+            raise ValueError(f"learner.babble.episode_s must be >= dt = {self.dt} [s], got "
+                             f"{self.learner.babble.episode_s}")
         _set(self, "u_init", check_real(self.u_init, "u_init", low=0.0, high=1.0))
         for name in ("n_baseline", "n_field", "n_washout"):
             _set(self, name, check_int(getattr(self, name), name, low=0))
@@ -628,6 +800,7 @@ class Study:
             "n_field": self.n_field,
             "n_washout": self.n_washout,
             "learner": self.learner.to_dict(),
+            "loop": self.loop.to_dict(),
             "solver": _thaw(self.solver),
             "seed": self.seed,
         }
@@ -720,7 +893,8 @@ def load_study(path) -> Study:
 
     Keys follow :meth:`Study.to_dict`; nested tables ``[weights]``,
     ``[field]`` (or ``field = "constant:2"``), ``[learner]``,
-    ``[learner.lwpr]``, ``[plant_options]``, ``[solver]``. Keys left out take
+    ``[learner.lwpr]``, ``[learner.babble]``, ``[loop]``, ``[plant_options]``,
+    ``[solver]``. Keys left out take
     the defaults of ``Study.default(kind, plant)``.
 
     Parameters

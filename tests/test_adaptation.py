@@ -188,3 +188,23 @@ def test_learner_options_run_and_learn_every_sample(learner):
     for key, value in learner.items():
         assert res.config["learner"][key] == value
     assert all(np.isfinite(r["model_error"]) for r in res.records)
+
+
+def test_loop_and_babble_settings_reach_the_run():
+    # study.loop and study.learner.babble are what the runner uses, and config reports them
+    base = Study.default("adaptation", "kawato")
+    study = base.replace(n_baseline=1, n_field=1, n_washout=0,
+                         learner={"n_babble": 1500,
+                                  "babble": {"clip_to_limits": False, "p_silent": 0.5}},
+                         loop={"passes": 3, "warm_alphas": "solver"})
+    res = scenarios.run_adaptation(study)
+    loop = res.config["loop"]
+    assert loop == study.loop.to_dict()
+    assert loop["passes"] == 3 and loop["warm_alphas"] == "solver"
+    assert [r["n_updates"] for r in res.records] == [1500 + 3 * study.n_steps * (j + 1)
+                                                      for j in range(2)]
+    babble = res.config["babble"]
+    assert babble["p_silent"] == 0.5 and babble["clip_to_limits"] is False
+    assert babble["margin_deg"] == 25.0 and babble["n_samples"] == 1500
+    # unclipped: the box reaches past the Kawato arm's +90 deg elbow limit (70 + 25 deg)
+    np.testing.assert_allclose(np.degrees(babble["q_high_rad"]), [105.0, 95.0])

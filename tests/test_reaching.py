@@ -47,3 +47,13 @@ def test_analytic_planner_reaches_and_learned_planner_gets_close(reach):
 def test_rejects_non_study():
     with pytest.raises(TypeError, match="scenarios.Study"):
         scenarios.run_reaching("kawato")
+
+
+def test_practice_trials_use_the_study_loop_settings():
+    base = Study.default("reaching", "kawato")
+    study = base.replace(n_baseline=1, learner={"n_babble": 1500}, loop={"passes": 2})
+    res = scenarios.run_reaching(study)
+    assert res.config["loop"] == study.loop.to_dict() and res.config["loop"]["passes"] == 2
+    learned = [r for r in res.records if r["planner"] == "learned"]
+    assert learned[0]["n_updates"] == 1500 + 2 * study.n_steps
+    assert res.config["babble"]["clip_to_limits"] is True

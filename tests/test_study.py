@@ -3,12 +3,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import scenarios
-from scenarios import CostWeights, FieldSpec, LearnerSettings, Study
+from scenarios import BabbleSettings, CostWeights, FieldSpec, LearnerSettings, LoopSettings, Study
 
 STUDIES = Path(scenarios.__file__).parent / "studies"
 
@@ -27,6 +29,11 @@ def test_defaults_match_the_protocol():
     assert s.phases == ("baseline",) * 5 + ("field",) * 20 + ("washout",) * 10
     assert s.learner.update_mode == "after_trial"
     assert s.learner.target == "finite_difference"
+    # package choices of the trial loop and of babbling (README section ld)
+    assert s.learner.babble == BabbleSettings(margin_deg=25.0, episode_s=1.0, u_exponent=1.0,
+                                              p_silent=0.0, clip_to_limits=True)
+    assert s.loop == LoopSettings(passes=8, warm_max_iter=20, trust_weight=300.0,
+                                  first_warm_start="null_plan", warm_alphas=(1.0, 0.3, 0.1, 0.01))
 
 
 def test_default_constructor_and_plant_defaults():
@@ -81,6 +88,70 @@ def test_toml_round_trip(tmp_path):
     assert not list(tmp_path.glob(".*tmp"))  # atomic write left no temp file
 
 
+def test_babble_and_loop_tables_round_trip(tmp_path):
+    bs = BabbleSettings(margin_deg=10, episode_s=0.5, u_exponent=2, p_silent=0.6,
+                        clip_to_limits=False)
+    for loop in (LoopSettings(passes=3, warm_max_iter=5, trust_weight=0, first_warm_start="u_init",
+                              warm_alphas=[1, 0.5]),
+                 LoopSettings(warm_alphas=None)):
+        s = Study(learner=LearnerSettings(n_babble=300, babble=bs), loop=loop)
+        d = json.loads(json.dumps(s.to_dict()))
+        assert d["learner"]["babble"] == {"margin_deg": 10.0, "episode_s": 0.5, "u_exponent": 2.0,
+                                          "p_silent": 0.6, "clip_to_limits": False}
+        assert Study.from_dict(d) == s
+        path = tmp_path / "s.toml"
+        scenarios.dump_study(s, path)
+        assert scenarios.load_study(path) == s
+    assert s.loop.warm_alphas is None and d["loop"]["warm_alphas"] == "solver"
+    assert "[learner.babble]" in path.read_text() and "[loop]" in path.read_text()
+    assert LoopSettings(warm_alphas="solver") == LoopSettings(warm_alphas=None)
+    assert LoopSettings(warm_alphas=[1, 0.5]).warm_alphas == (1.0, 0.5)
+
+
+def test_replace_merges_babble_and_loop():
+    s = Study.default()
+    r = s.replace(loop={"passes": 3}, learner={"babble": {"p_silent": 0.25}})
+    assert r.loop == dataclasses.replace(s.loop, passes=3)
+    assert r.learner.babble == dataclasses.replace(s.learner.babble, p_silent=0.25)
+    assert r.learner.n_babble == s.learner.n_babble and r.weights == s.weights
+    assert s.replace(loop=LoopSettings(passes=2)).loop.passes == 2
+    assert s.replace(learner={"babble": BabbleSettings(margin_deg=5)}).learner.babble.margin_deg == 5
+    with pytest.raises(ValueError, match="loop.passes must be >= 1"):
+        s.replace(loop={"passes": 0})
+    with pytest.raises(ValueError, match="unknown key 'learner.babble.p_silnt'"):
+        s.replace(learner={"babble": {"p_silnt": 0.1}})
+
+
+def test_plant_defaults_may_set_babble_and_loop(monkeypatch):
+    monkeypatch.setitem(scenarios.PLANT_DEFAULTS, "todorov-li",
+                        {"loop": {"passes": 3}, "learner": {"babble": {"margin_deg": 10.0}}})
+    s = Study.default("adaptation", "todorov-li")
+    assert s.loop.passes == 3 and s.learner.babble.margin_deg == 10.0
+    assert s.loop.trust_weight == 300.0 and s.learner.n_babble == 20000
+    f = Study.from_dict({"plant": "todorov-li", "loop": {"trust_weight": 0.0},
+                         "learner": {"babble": {"p_silent": 0.5}}})
+    assert (f.loop.passes, f.loop.trust_weight) == (3, 0.0)
+    assert (f.learner.babble.margin_deg, f.learner.babble.p_silent) == (10.0, 0.5)
+    assert Study.default("adaptation", "kawato").loop.passes == 8
+
+
+def test_babble_box_honours_clip_to_limits():
+    import arm_models
+    from scenarios._setup import babble_box
+
+    plant = arm_models.KawatoArm()
+    assert np.degrees(plant.params.q_max[1]) == pytest.approx(90.0)
+    s = Study.default()  # start (45, 70), target (80, 40) deg, margin 25 deg
+    lo, hi = babble_box(s, plant)
+    np.testing.assert_allclose(np.degrees(lo), [20.0, 15.0])
+    np.testing.assert_allclose(np.degrees(hi), [90.0, 90.0])  # clipped to the elbow limit
+    lo, hi = babble_box(s.replace(learner={"babble": {"clip_to_limits": False}}), plant)
+    np.testing.assert_allclose(np.degrees(lo), [20.0, 15.0])
+    np.testing.assert_allclose(np.degrees(hi), [105.0, 95.0])  # beyond the +-90 deg limits
+    lo, hi = babble_box(s.replace(learner={"babble": {"margin_deg": 0.0}}), plant)
+    np.testing.assert_allclose(np.degrees([lo, hi]), [[45.0, 40.0], [80.0, 70.0]])
+
+
 @pytest.mark.parametrize("name", ["default_adaptation", "curl_adaptation", "centre_out_reaching"])
 def test_shipped_study_files_load(name):
     s = scenarios.load_study(STUDIES / f"{name}.toml")
@@ -89,6 +160,29 @@ def test_shipped_study_files_load(name):
 
 def test_default_file_is_the_default_study():
     assert scenarios.load_study(STUDIES / "default_adaptation.toml") == Study.default()
+
+
+def _leaf_keys(d, prefix=""):
+    out = set()
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            out |= _leaf_keys(v, f"{prefix}{k}.")
+        else:
+            out.add(f"{prefix}{k}")
+    return out
+
+
+def test_default_file_writes_every_key_with_a_comment():
+    # the default file documents the format: every key of the study is written out (not
+    # left to the defaults), and every key line says what it does
+    path = STUDIES / "default_adaptation.toml"
+    written = tomllib.loads(path.read_text(encoding="utf-8"))
+    assert _leaf_keys(written) == _leaf_keys(Study.default().to_dict())
+    assert {"learner.babble.p_silent", "learner.babble.clip_to_limits", "loop.passes",
+            "loop.warm_alphas"} <= _leaf_keys(written)
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if "=" in line.split("#")[0] and not line.startswith("["):
+            assert "#" in line, f"no comment on: {line}"
 
 
 def test_partial_dict_takes_defaults_and_merges_nested():
@@ -188,6 +282,39 @@ BAD = [
     ({"learner": {"sensor_noise": -0.1}}, ValueError, "learner.sensor_noise must be >= 0"),
     ({"learner": {"lwpr": [1]}}, TypeError, "learner.lwpr must be a table"),
     ({"learner": {"lwpr": {"init_D": [1, None]}}}, TypeError, r"learner.lwpr.init_D\[1\] must be"),
+    ({"learner": {"babble": 3}}, TypeError, "learner.babble must be a table"),
+    ({"learner": {"babble": {"p_silnt": 0.1}}}, ValueError,
+     r"unknown key 'learner.babble.p_silnt' \(did you mean 'learner.babble.p_silent'\?\)"),
+    ({"learner": {"babble": {"margin_deg": -1}}}, ValueError, "learner.babble.margin_deg must be >= 0"),
+    ({"learner": {"babble": {"margin_deg": "25"}}}, TypeError,
+     "learner.babble.margin_deg must be a real number"),
+    ({"learner": {"babble": {"episode_s": 0}}}, ValueError, "learner.babble.episode_s must be > 0"),
+    ({"learner": {"babble": {"episode_s": 0.005}}}, ValueError,
+     "learner.babble.episode_s must be >= dt"),
+    ({"learner": {"babble": {"u_exponent": 0}}}, ValueError, "learner.babble.u_exponent must be > 0"),
+    ({"learner": {"babble": {"u_exponent": float("inf")}}}, ValueError,
+     "learner.babble.u_exponent must be finite"),
+    ({"learner": {"babble": {"p_silent": 1.0}}}, ValueError, "learner.babble.p_silent must be < 1"),
+    ({"learner": {"babble": {"p_silent": -0.1}}}, ValueError, "learner.babble.p_silent must be >= 0"),
+    ({"learner": {"babble": {"clip_to_limits": 1}}}, TypeError,
+     "learner.babble.clip_to_limits must be a bool"),
+    ({"learner": {"babble": {"clip_to_limits": "false"}}}, TypeError,
+     "learner.babble.clip_to_limits must be a bool"),
+    ({"loop": 8}, TypeError, "loop must be a table"),
+    ({"loop": {"pases": 3}}, ValueError, r"unknown key 'loop.pases' \(did you mean 'loop.passes'\?\)"),
+    ({"loop": {"passes": 0}}, ValueError, "loop.passes must be >= 1"),
+    ({"loop": {"passes": 2.0}}, TypeError, "loop.passes must be an integer"),
+    ({"loop": {"warm_max_iter": 0}}, ValueError, "loop.warm_max_iter must be >= 1"),
+    ({"loop": {"warm_max_iter": "20"}}, TypeError, "loop.warm_max_iter must be an integer"),
+    ({"loop": {"trust_weight": -1.0}}, ValueError, "loop.trust_weight must be >= 0"),
+    ({"loop": {"trust_weight": True}}, TypeError, "loop.trust_weight must be a real number"),
+    ({"loop": {"first_warm_start": "cold"}}, ValueError, "loop.first_warm_start must be one of"),
+    ({"loop": {"warm_alphas": []}}, ValueError, "loop.warm_alphas must be a non-empty list"),
+    ({"loop": {"warm_alphas": "default"}}, TypeError, "loop.warm_alphas must be a non-empty list"),
+    ({"loop": {"warm_alphas": 0.5}}, TypeError, "loop.warm_alphas must be a non-empty list"),
+    ({"loop": {"warm_alphas": [1.0, 0.0]}}, ValueError, r"loop.warm_alphas\[1\] must be > 0"),
+    ({"loop": {"warm_alphas": [1.5]}}, ValueError, r"loop.warm_alphas\[0\] must be <= 1"),
+    ({"loop": {"warm_alphas": [1.0, "x"]}}, TypeError, r"loop.warm_alphas\[1\] must be a real"),
     ({"solver": 1}, TypeError, "solver must be a table"),
     ({"seed": -1}, ValueError, "seed must be >= 0"),
     ({"seed": 1.0}, TypeError, "seed must be an integer"),
@@ -212,6 +339,20 @@ def test_unknown_solver_option_named():
 def test_nested_must_be_dataclasses_in_constructor():
     with pytest.raises(TypeError, match="weights must be a CostWeights"):
         Study(weights={"w_p": 1.0})
+    with pytest.raises(TypeError, match="loop must be a LoopSettings"):
+        Study(loop={"passes": 3})
+    with pytest.raises(TypeError, match="learner.babble must be a BabbleSettings"):
+        LearnerSettings(babble={"p_silent": 0.1})
+
+
+def test_babble_and_loop_errors_name_the_file_and_key(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("[learner.babble]\np_silent = 1.0\n")
+    with pytest.raises(ValueError, match=r"bad\.toml: learner\.babble\.p_silent must be < 1"):
+        scenarios.load_study(p)
+    p.write_text('[loop]\nwarm_alphas = "solver"\npasses = 2\n')
+    s = scenarios.load_study(p)
+    assert s.loop.warm_alphas is None and s.loop.passes == 2
 
 
 def test_load_study_errors_name_file_and_key(tmp_path):
@@ -242,6 +383,7 @@ def test_readme_study_table_matches_the_defaults():
     table = section.split("### Study files")[1].split("### Outputs")[0]
     defaults = Study.default().to_dict()
     checked = 0
+    documented = set()
     for m in re.finditer(r"^\| (?:`\[([\w.]+)\]` )?((?:`\w+`(?:, )?)+) \| ((?:`[^`]*`(?:, )?)+) \|",
                          table, re.M):
         node = defaults
@@ -253,7 +395,14 @@ def test_readme_study_table_matches_the_defaults():
         for key, text in zip(keys, values):
             assert tomllib.loads(f"v = {text}")["v"] == node[key], f"README default of {key}: {text}"
             checked += 1
-    assert checked >= 20
+            documented.add(f"{m.group(1) + '.' if m.group(1) else ''}{key}")
+    assert checked >= 30
+    # the tables of package choices are documented key by key
+    for table in ("learner.babble", "loop"):
+        node = defaults
+        for part in table.split("."):
+            node = node[part]
+        assert {f"{table}.{k}" for k in node} <= documented, table
 
 
 def test_reaching_study_rejects_a_field_it_would_ignore():
