@@ -1,0 +1,510 @@
+"""The nested tables of a :class:`scenarios.Study`: field, cost weights, learner
+(with its babbling table) and trial loop, plus the strict-mapping helpers they share.
+
+Each table is a frozen dataclass validated on construction; ``from_dict`` is
+strict (unknown keys are rejected with a hint) and every error names the
+dotted study key, e.g. ``learner.babble.p_silent must be < 1.0, got 1.0``.
+The public names are re-exported by ``scenarios._study`` and ``scenarios``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass
+from dataclasses import field as _field
+from types import MappingProxyType
+from typing import Any
+
+from ilqg_ld._validation import check_choice, check_int, check_real
+
+__all__ = ["FieldSpec", "CostWeights", "BabbleSettings", "LearnerSettings", "LoopSettings"]
+
+FIELD_KINDS = ("none", "constant", "curl", "custom")
+LEARNERS = ("lwpr",)
+UPDATE_MODES = ("after_trial", "online")
+TRAINING_TARGETS = ("finite_difference", "exact")
+FIRST_WARM_STARTS = ("null_plan", "u_init")
+
+
+# --------------------------------------------------------------------------- helpers
+def _empty_mapping() -> Mapping[str, Any]:
+    return MappingProxyType({})
+
+
+def _freeze_value(value, name: str):
+    """Return an immutable, TOML/JSON-representable copy of an option value."""
+    if isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        v = float(value)
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite, got {v}")
+        return v
+    if isinstance(value, Mapping):
+        return _freeze_mapping(value, name)
+    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+        seq = value.tolist() if hasattr(value, "tolist") else value
+        if not isinstance(seq, (list, tuple)):  # 0-d numpy array
+            return _freeze_value(seq, name)
+        return tuple(_freeze_value(v, f"{name}[{i}]") for i, v in enumerate(seq))
+    raise TypeError(
+        f"{name} must be a bool, number, string, list or table, got {type(value).__name__}"
+    )
+
+
+def _freeze_mapping(value, name: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise TypeError(f"{name} must be a table (mapping), got {type(value).__name__}")
+    out = {}
+    for k, v in value.items():
+        if not isinstance(k, str):
+            raise TypeError(f"{name} keys must be strings, got {k!r}")
+        out[k] = _freeze_value(v, f"{name}.{k}")
+    return MappingProxyType(out)
+
+
+def _thaw(value):
+    """Immutable option value -> plain JSON-able Python (dict/list)."""
+    if isinstance(value, Mapping):
+        return {k: _thaw(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return [_thaw(v) for v in value]
+    return value
+
+
+def _pair(value, name: str) -> tuple[float, float]:
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise TypeError(f"{name} must be a pair of numbers, got {type(value).__name__}")
+    if len(value) != 2:
+        raise ValueError(f"{name} must be a pair of numbers, got {len(value)} entries")
+    return (check_real(value[0], f"{name}[0]"), check_real(value[1], f"{name}[1]"))
+
+
+def _check_keys(d, cls, prefix: str) -> None:
+    if not isinstance(d, Mapping):
+        where = prefix.rstrip(".") or "study"
+        raise TypeError(f"{where} must be a table (mapping), got {type(d).__name__}")
+    allowed = [f.name for f in dataclasses.fields(cls)]
+    for key in d:
+        if key not in allowed:
+            hint = difflib.get_close_matches(str(key), allowed, n=1)
+            extra = f" (did you mean '{prefix}{hint[0]}'?)" if hint else ""
+            raise ValueError(
+                f"unknown key '{prefix}{key}'{extra}; allowed keys: {', '.join(allowed)}"
+            )
+
+
+def _set(obj, name, value) -> None:
+    object.__setattr__(obj, name, value)
+
+
+# --------------------------------------------------------------------------- FieldSpec
+@dataclass(frozen=True)
+class FieldSpec:
+    """The force field applied to the hand during the field phase.
+
+    Parameters
+    ----------
+    kind : {"none", "constant", "curl", "custom"}, default="constant"
+        ``"constant"``: a constant hand force ``magnitude * e_perp`` [N], with
+        ``e_perp`` the unit start->target vector rotated by +90 deg (so positive
+        pushes to the left of the reach direction). ``"curl"``: the viscous
+        Shadmehr & Mussa-Ivaldi (1994) field ``F = magnitude * B v`` with
+        ``B = arm_models.SHADMEHR_B`` [N s/m]. ``"custom"``: any
+        ``arm_models.Field`` given as ``custom`` (Python only; cannot be
+        written to or read from a study file).
+    magnitude : float, default=2.0
+        Constant field: force [N] (signed). Curl field: dimensionless
+        multiplier of the Shadmehr matrix. Set to 0.0 for ``"none"``.
+    custom : arm_models.Field, optional
+        The field object for ``kind="custom"``; must be None otherwise.
+    """
+
+    kind: str = "constant"
+    magnitude: float = 2.0
+    custom: Any = None
+
+    def __post_init__(self):
+        check_choice(self.kind, "field.kind", FIELD_KINDS)
+        _set(self, "magnitude", check_real(self.magnitude, "field.magnitude"))
+        if self.kind == "none":
+            _set(self, "magnitude", 0.0)
+        if self.kind == "custom":
+            if self.custom is None or not callable(self.custom):
+                raise TypeError(
+                    "field.custom must be a callable field(p, v, t) -> F for kind='custom'"
+                )
+        elif self.custom is not None:
+            raise ValueError(f"field.custom is only allowed with kind='custom', got kind={self.kind!r}")
+
+    @classmethod
+    def parse(cls, text: str) -> "FieldSpec":
+        """Parse the CLI form ``none``, ``constant:<N>`` or ``curl:<scale>``.
+
+        Parameters
+        ----------
+        text : str
+            Case-insensitive; the number after the colon is the magnitude
+            (newtons for ``constant``, a multiplier for ``curl``).
+
+        Returns
+        -------
+        FieldSpec
+
+        Raises
+        ------
+        TypeError
+            If ``text`` is not a string.
+        ValueError
+            If it has none of the three forms or the number is not finite.
+
+        Examples
+        --------
+        >>> FieldSpec.parse("constant:-1.5")
+        FieldSpec(kind='constant', magnitude=-1.5, custom=None)
+        >>> FieldSpec.parse("none").kind
+        'none'
+        """
+        expected = "expected 'none', 'constant:<newtons>' or 'curl:<scale>'"
+        if not isinstance(text, str):
+            raise TypeError(f"field must be a string ({expected}), got {type(text).__name__}")
+        s = text.strip().lower()
+        if s == "none":
+            return cls(kind="none", magnitude=0.0)
+        kind, sep, number = s.partition(":")
+        if kind not in ("constant", "curl") or not sep:
+            raise ValueError(f"field: {expected}, got {text!r}")
+        try:
+            magnitude = float(number)
+        except ValueError:
+            raise ValueError(f"field: {expected}, got {text!r} ({number!r} is not a number)") from None
+        if not math.isfinite(magnitude):
+            raise ValueError(f"field: magnitude must be finite, got {text!r}")
+        return cls(kind=kind, magnitude=magnitude)
+
+    def __str__(self) -> str:
+        if self.kind == "none":
+            return "none"
+        if self.kind == "custom":
+            return f"custom:{self.custom!r}"
+        return f"{self.kind}:{self.magnitude:g}"
+
+    def to_dict(self) -> dict:
+        """JSON-able form; a custom field is recorded by its ``repr``."""
+        d = {"kind": self.kind, "magnitude": self.magnitude}
+        if self.kind == "custom":
+            d["custom"] = repr(self.custom)
+        return d
+
+    @classmethod
+    def from_dict(cls, d, prefix: str = "field.") -> "FieldSpec":
+        """Build from a mapping ``{"kind", "magnitude"}`` or the CLI string form."""
+        if isinstance(d, str):
+            try:
+                return cls.parse(d)
+            except (TypeError, ValueError) as exc:
+                raise _reprefix(exc, "field", prefix.rstrip(".")) from None
+        if not isinstance(d, Mapping):
+            raise TypeError(f"{prefix.rstrip('.')} must be a table {{kind, magnitude}} or a string "
+                            f"like 'constant:2', got {type(d).__name__}")
+        _check_keys(d, cls, prefix)
+        if d.get("kind") == "custom" or "custom" in d:
+            raise ValueError(f"{prefix}kind 'custom' can only be set from Python, not from a study file")
+        kwargs = dict(d)
+        if kwargs.get("kind") == "none":
+            kwargs.setdefault("magnitude", 0.0)
+        try:
+            return cls(**kwargs)
+        except (TypeError, ValueError) as exc:
+            raise _reprefix(exc, "field.", prefix) from None
+
+
+def _reprefix(exc: Exception, own: str, prefix: str) -> Exception:
+    """Messages of nested classes start with their own key path (e.g. ``field.``);
+    swap it for the caller's dotted prefix."""
+    msg = str(exc)
+    if msg.startswith(own):
+        msg = msg[len(own):]
+    return type(exc)(f"{prefix}{msg}")
+
+
+# --------------------------------------------------------------------------- CostWeights
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights of the reaching cost (``ilqg.md`` §2).
+
+    ``J = w_p |q_N - q*|^2 + w_v |qdot_N|^2 + w_e sum_k |u_k|^2 dt``.
+
+    Parameters
+    ----------
+    w_p : float, default=1e4
+        Final joint-angle error weight [1/rad^2]. Must be >= 0.
+    w_v : float, default=1e2
+        Final joint-velocity weight [s^2/rad^2]. Must be >= 0.
+    w_e : float, default=0.1
+        Effort weight on ``sum |u|^2 dt`` [1/s]. Must be >= 0.
+    """
+
+    w_p: float = 1e4
+    w_v: float = 1e2
+    w_e: float = 0.1
+
+    def __post_init__(self):
+        for name in ("w_p", "w_v", "w_e"):
+            _set(self, name, check_real(getattr(self, name), f"weights.{name}", low=0.0))
+        if self.w_p == 0.0 and self.w_v == 0.0:
+            raise ValueError("weights.w_p and weights.w_v are both 0: the task has no goal")
+
+    def to_dict(self) -> dict:
+        """``{"w_p", "w_v", "w_e"}`` as floats."""
+        return {"w_p": self.w_p, "w_v": self.w_v, "w_e": self.w_e}
+
+    @classmethod
+    def from_dict(cls, d, prefix: str = "weights.") -> "CostWeights":
+        """Strict construction from a mapping; errors name ``<prefix><key>``."""
+        _check_keys(d, cls, prefix)
+        try:
+            return cls(**d)
+        except (TypeError, ValueError) as exc:
+            raise _reprefix(exc, "weights.", prefix) from None
+
+
+# --------------------------------------------------------------------------- BabbleSettings
+@dataclass(frozen=True)
+class BabbleSettings:
+    """How motor babbling samples the unperturbed plant (``experiments.md`` §3).
+
+    TOML table ``[learner.babble]``; the sample count and hold times are
+    ``learner.n_babble`` and ``learner.babble_hold_s``.
+
+    Parameters
+    ----------
+    margin_deg : float, default=25.0
+        The babbling joint box is the box spanned by the start posture and the
+        targets, widened by this margin on every side [deg]. Must be >= 0.
+    episode_s : float, default=1.0
+        Episode length [s] before a new random start posture (episodes also
+        end when the arm leaves the box). Must be >= the study's ``dt``.
+    u_exponent : float, default=1.0
+        Commands are ``u_min + (u_max - u_min) * r**u_exponent``, r ~ U[0, 1];
+        values > 1 favour low activations. Must be > 0.
+    p_silent : float, default=0.0
+        Probability in [0, 1) that a muscle is silent (u = u_min) in a newly
+        drawn command, independently per muscle (sparse commands, as
+        effort-optimal reaches use).
+    clip_to_limits : bool, default=True
+        Clip the babbling box to the plant's joint limits ``q_min``/``q_max``;
+        False lets babbling cover task postures beyond the metadata limits.
+    """
+
+    margin_deg: float = 25.0
+    episode_s: float = 1.0
+    u_exponent: float = 1.0
+    p_silent: float = 0.0
+    clip_to_limits: bool = True
+
+    def __post_init__(self):
+        p = "learner.babble."
+        _set(self, "margin_deg", check_real(self.margin_deg, p + "margin_deg", low=0.0))
+        _set(self, "episode_s", check_real(self.episode_s, p + "episode_s", low=0.0,
+                                           low_open=True))
+        _set(self, "u_exponent", check_real(self.u_exponent, p + "u_exponent", low=0.0,
+                                            low_open=True))
+        _set(self, "p_silent", check_real(self.p_silent, p + "p_silent", low=0.0, high=1.0,
+                                          high_open=True))
+        _check_bool(self.clip_to_limits, p + "clip_to_limits")
+
+    def to_dict(self) -> dict:
+        """``{"margin_deg", "episode_s", "u_exponent", "p_silent", "clip_to_limits"}``."""
+        return {"margin_deg": self.margin_deg, "episode_s": self.episode_s,
+                "u_exponent": self.u_exponent, "p_silent": self.p_silent,
+                "clip_to_limits": self.clip_to_limits}
+
+    @classmethod
+    def from_dict(cls, d, prefix: str = "learner.babble.") -> "BabbleSettings":
+        """Strict construction from a mapping; errors name ``<prefix><key>``."""
+        if isinstance(d, cls):
+            return d
+        _check_keys(d, cls, prefix)
+        try:
+            return cls(**d)
+        except (TypeError, ValueError) as exc:
+            raise _reprefix(exc, "learner.babble.", prefix) from None
+
+
+def _check_bool(value, name: str) -> None:
+    if not isinstance(value, bool):
+        raise TypeError(f"{name} must be a bool (true or false), got {type(value).__name__}")
+
+
+# --------------------------------------------------------------------------- LearnerSettings
+@dataclass(frozen=True)
+class LearnerSettings:
+    """How the internal model is learned (``experiments.md`` §2, §3, §5).
+
+    Parameters
+    ----------
+    kind : {"lwpr"}, default="lwpr"
+        The online learner.
+    n_babble : int, default=20000
+        Motor-babbling samples (one per time step ``dt``) used to build the
+        initial model on the unperturbed plant. Must be >= 1.
+    babble_hold_s : (float, float), default=(0.05, 0.2)
+        Range [s] of the hold time of the piecewise-constant random babbling
+        commands; ``0 < low <= high``.
+    update_mode : {"after_trial", "online"}, default="after_trial"
+        Feed a trial's executed samples to the learner after the trial, or
+        during execution (the plan is fixed within a trial either way).
+    target : {"finite_difference", "exact"}, default="finite_difference"
+        Training target for the joint acceleration: ``(qdot_{k+1} - qdot_k) / dt``
+        of the executed trajectory, or the simulator's exact qddot.
+    sensor_noise : float, default=0.0
+        Standard deviation of additive Gaussian noise on the training target
+        [rad/s^2]. Must be >= 0.
+    lwpr : mapping, default={}
+        Overrides of the LWPR keyword arguments chosen by
+        ``ilqg_ld.LearnedDynamics`` (e.g. ``init_D``, ``w_gen``); the values
+        actually used are reported in the results' ``config``.
+    babble : BabbleSettings
+        Babbling box, episode length and command distribution
+        (TOML table ``[learner.babble]``).
+    """
+
+    kind: str = "lwpr"
+    n_babble: int = 20000
+    babble_hold_s: tuple[float, float] = (0.05, 0.2)
+    update_mode: str = "after_trial"
+    target: str = "finite_difference"
+    sensor_noise: float = 0.0
+    lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    babble: BabbleSettings = _field(default_factory=BabbleSettings)
+
+    def __post_init__(self):
+        check_choice(self.kind, "learner.kind", LEARNERS)
+        _set(self, "n_babble", check_int(self.n_babble, "learner.n_babble", low=1))
+        lo, hi = _pair(self.babble_hold_s, "learner.babble_hold_s")
+        if not 0.0 < lo <= hi:
+            raise ValueError(
+                f"learner.babble_hold_s must satisfy 0 < low <= high [s], got ({lo}, {hi})"
+            )
+        _set(self, "babble_hold_s", (lo, hi))
+        check_choice(self.update_mode, "learner.update_mode", UPDATE_MODES)
+        check_choice(self.target, "learner.target", TRAINING_TARGETS)
+        _set(self, "sensor_noise", check_real(self.sensor_noise, "learner.sensor_noise", low=0.0))
+        _set(self, "lwpr", _freeze_mapping(self.lwpr, "learner.lwpr"))
+        if not isinstance(self.babble, BabbleSettings):
+            raise TypeError(f"learner.babble must be a BabbleSettings, got "
+                            f"{type(self.babble).__name__} (use LearnerSettings.from_dict for "
+                            f"plain mappings)")
+
+    def to_dict(self) -> dict:
+        """JSON-able form (lists for tuples, plain dicts for ``lwpr`` and ``babble``)."""
+        return {
+            "kind": self.kind,
+            "n_babble": self.n_babble,
+            "babble_hold_s": list(self.babble_hold_s),
+            "update_mode": self.update_mode,
+            "target": self.target,
+            "sensor_noise": self.sensor_noise,
+            "lwpr": _thaw(self.lwpr),
+            "babble": self.babble.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d, prefix: str = "learner.") -> "LearnerSettings":
+        """Strict construction from a mapping; errors name ``<prefix><key>``.
+
+        Parameters
+        ----------
+        d : mapping
+            Keys as in :meth:`to_dict`; ``babble`` may be a mapping (built with
+            :meth:`BabbleSettings.from_dict`) or a BabbleSettings.
+        prefix : str, default="learner."
+            Dotted path of this table in error messages.
+        """
+        _check_keys(d, cls, prefix)
+        kwargs = dict(d)
+        if "babble" in kwargs:
+            kwargs["babble"] = BabbleSettings.from_dict(kwargs["babble"], prefix=f"{prefix}babble.")
+        try:
+            return cls(**kwargs)
+        except (TypeError, ValueError) as exc:
+            raise _reprefix(exc, "learner.", prefix) from None
+
+
+# --------------------------------------------------------------------------- LoopSettings
+@dataclass(frozen=True)
+class LoopSettings:
+    """Settings of the iLQG-LD trial loop (TOML table ``[loop]``).
+
+    Package choices, not from the papers; used by ``run_adaptation`` and by
+    the practice trials of ``run_reaching``, and recorded in the results'
+    ``config["loop"]``.
+
+    Parameters
+    ----------
+    passes : int, default=8
+        Times a trial's executed samples are fed to the learner (>= 1); LWPR's
+        fields hold thousands of babbling samples and would otherwise follow
+        the plant only over dozens of trials.
+    warm_max_iter : int, default=20
+        Iteration limit of warm-started replans (>= 1); the cold first plan
+        and the analytic references use ``study.solver``.
+    trust_weight : float, default=300.0
+        Weight of the trust-region term ``trust_weight * dt * |u - u_prev|^2``
+        added to warm-started replans (``ilqg_ld._trial.ProximalCost``) [1/s];
+        0 disables it. Must be >= 0.
+    first_warm_start : {"null_plan", "u_init"}, default="null_plan"
+        Trial 1 starts from the analytic null-field plan's controls and is
+        treated like a warm replan (``"null_plan"``), or cold from
+        ``u_init`` with ``study.solver`` (``"u_init"``).
+    warm_alphas : tuple of float or None, default=(1.0, 0.3, 0.1, 0.01)
+        Line-search step sizes of warm-started replans, each in (0, 1]; None
+        keeps ``study.solver``'s. In TOML (which has no null) write
+        ``warm_alphas = "solver"`` for None; ``to_dict`` writes it that way too.
+    """
+
+    passes: int = 8
+    warm_max_iter: int = 20
+    trust_weight: float = 300.0
+    first_warm_start: str = "null_plan"
+    warm_alphas: tuple[float, ...] | None = (1.0, 0.3, 0.1, 0.01)
+
+    def __post_init__(self):
+        _set(self, "passes", check_int(self.passes, "loop.passes", low=1))
+        _set(self, "warm_max_iter", check_int(self.warm_max_iter, "loop.warm_max_iter", low=1))
+        _set(self, "trust_weight", check_real(self.trust_weight, "loop.trust_weight", low=0.0))
+        check_choice(self.first_warm_start, "loop.first_warm_start", FIRST_WARM_STARTS)
+        _set(self, "warm_alphas", _alphas(self.warm_alphas, "loop.warm_alphas"))
+
+    def to_dict(self) -> dict:
+        """JSON/TOML-able form; ``warm_alphas`` None is written as ``"solver"``."""
+        return {"passes": self.passes, "warm_max_iter": self.warm_max_iter,
+                "trust_weight": self.trust_weight, "first_warm_start": self.first_warm_start,
+                "warm_alphas": "solver" if self.warm_alphas is None else list(self.warm_alphas)}
+
+    @classmethod
+    def from_dict(cls, d, prefix: str = "loop.") -> "LoopSettings":
+        """Strict construction from a mapping; errors name ``<prefix><key>``."""
+        _check_keys(d, cls, prefix)
+        try:
+            return cls(**d)
+        except (TypeError, ValueError) as exc:
+            raise _reprefix(exc, "loop.", prefix) from None
+
+
+def _alphas(value, name: str) -> tuple[float, ...] | None:
+    expected = 'a non-empty list of step sizes in (0, 1], or "solver" (keep study.solver\'s)'
+    if value is None or (isinstance(value, str) and value == "solver"):
+        return None
+    if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__len__"):
+        raise TypeError(f"{name} must be {expected}, got {value!r}")
+    if len(value) == 0:
+        raise ValueError(f"{name} must be {expected}, got an empty list")
+    return tuple(check_real(a, f"{name}[{i}]", low=0.0, high=1.0, low_open=True)
+                 for i, a in enumerate(value))
