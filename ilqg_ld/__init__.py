@@ -34,6 +34,7 @@ _EXPORTS = {
     "receding_horizon_step": "._mpc",
     # learners
     "LWPR": "._lwpr",
+    "TwoRateLearner": "._two_rate",
     # learned-model adapter
     "Learner": "._learned",
     "LearnedDynamics": "._learned",

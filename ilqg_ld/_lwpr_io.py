@@ -59,9 +59,12 @@ def _decode(value):
     return value
 
 
-def save(model, path):
-    """Write ``model`` to ``path`` atomically (format above)."""
-    path = os.fspath(path)
+def members(model, what="LWPR"):
+    """Header dict and state arrays of ``model`` (the members of the format above).
+
+    Shared with containers that store several models in one file
+    (``ilqg_ld._two_rate``); ``what`` names the model in error messages.
+    """
     params = {k: _encode(v) for k, v in model.get_params().items()}
     header = {"format": FORMAT, "version": VERSION, "params": params}
     arrays = {}
@@ -77,12 +80,23 @@ def save(model, path):
         arrays["norm_in"] = np.frombuffer(nin_b, dtype=np.float64)
         arrays["norm_out"] = np.frombuffer(nout_b, dtype=np.float64)
     try:
-        text = json.dumps(header, allow_nan=False)
+        json.dumps(header, allow_nan=False)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"cannot save LWPR: a hyperparameter is not serialisable ({exc})") \
+        raise ValueError(f"cannot save {what}: a hyperparameter is not serialisable ({exc})") \
             from None
+    return header, arrays
+
+
+def write_npz_atomic(path, header, arrays, prefix=".lwpr-"):
+    """Write ``header`` (JSON-able dict, member ``header``) and ``arrays`` to ``path`` atomically.
+
+    The archive goes to a temporary file in the destination folder, is flushed
+    to disk, then replaces ``path`` (``os.replace``).
+    """
+    path = os.fspath(path)
+    text = json.dumps(header, allow_nan=False)
     folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".lwpr-", suffix=".tmp", dir=folder)
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, header=np.array(text), **arrays)
@@ -95,28 +109,49 @@ def save(model, path):
         raise
 
 
-def load(cls, path):
-    """Read a model written by ``save``; raise ValueError on bad files."""
+def save(model, path):
+    """Write ``model`` to ``path`` atomically (format above)."""
+    header, arrays = members(model)
+    write_npz_atomic(path, header, arrays)
+
+
+def read_npz(path, what="LWPR model"):
+    """The parsed JSON ``header`` and all other members of an npz file written by
+    :func:`write_npz_atomic`; ValueError (naming ``what``) on anything else."""
     path = os.fspath(path)
     if not os.path.exists(path):
-        raise FileNotFoundError(f"no LWPR model file at {path!r}")
+        raise FileNotFoundError(f"no {what} file at {path!r}")
     if not zipfile.is_zipfile(path):
-        raise ValueError(f"{path!r} is not an LWPR model file (not an npz archive)")
+        raise ValueError(f"{path!r} is not an {what} file (not an npz archive)")
     try:
         with np.load(path, allow_pickle=False) as data:
             if "header" not in data.files:
-                raise ValueError(f"{path!r} is not an LWPR model file (no header)")
+                raise ValueError(f"{path!r} is not an {what} file (no header)")
             header = json.loads(str(data["header"][()]))
-            arrays = {k: data[k] for k in _ARRAYS if k in data.files}
+            arrays = {k: data[k] for k in data.files if k != "header"}
     except ValueError as exc:
-        if "LWPR" in str(exc):
+        if what in str(exc):
             raise
-        raise ValueError(f"{path!r} is not a readable LWPR model file: {exc}") from None
+        raise ValueError(f"{path!r} is not a readable {what} file: {exc}") from None
     except (OSError, zipfile.BadZipFile, EOFError, KeyError) as exc:
-        raise ValueError(f"{path!r} is not a readable LWPR model file: {exc}") from None
-    if not isinstance(header, dict) or header.get("format") != FORMAT:
-        raise ValueError(f"{path!r} is not an LWPR model file (format "
-                         f"{header.get('format') if isinstance(header, dict) else None!r})")
+        raise ValueError(f"{path!r} is not a readable {what} file: {exc}") from None
+    if not isinstance(header, dict):
+        raise ValueError(f"{path!r} is not an {what} file (header is not a JSON object)")
+    return header, arrays
+
+
+def load(cls, path):
+    """Read a model written by ``save``; raise ValueError on bad files."""
+    path = os.fspath(path)
+    header, arrays = read_npz(path)
+    return from_members(cls, path, header, {k: v for k, v in arrays.items() if k in _ARRAYS})
+
+
+def from_members(cls, path, header, arrays):
+    """Rebuild a model from a header and state arrays (as returned by :func:`members`);
+    ``path`` is only used in error messages."""
+    if header.get("format") != FORMAT:
+        raise ValueError(f"{path!r} is not an LWPR model file (format {header.get('format')!r})")
     if header.get("version") != VERSION:
         raise ValueError(f"{path!r} has LWPR file version {header.get('version')!r}; this "
                          f"ilqg_ld reads version {VERSION}")
