@@ -130,13 +130,17 @@ def default_lwpr_options(plant) -> dict:
       comparable across inputs: 1 rad for joint angles, 4 rad/s for joint
       velocities (peak reaching speeds), 1 for commands/activations.
     - ``norm_out``: 30 rad/s^2, the order of reaching accelerations.
-    - ``init_D = 4`` on every (normalised) input with ``update_D`` off:
-      fixed, fairly wide receptive fields (about 300 per output after 2e4
-      babbling samples). Narrower or adapted metrics gave more fields but no
-      better accuracy on reaching paths: with 10 inputs the babbling data, not
-      the learner, limits the accuracy (an exact locally weighted regression
-      on the same data is no better), so the loop relies on learning along the
-      executed paths.
+    - ``init_D = [10, 10, 4, 4, 10, ...]`` (joint angles, joint velocities,
+      then every command/activation) on the normalised inputs, with
+      ``update_D`` off: fixed receptive fields, narrow along the angles and the
+      commands, on which the accelerations depend most nonlinearly (moment
+      arms, muscle force-length curves), wider along the velocities. About
+      1000 fields per output after 2e4 babbling samples. Together with sparse,
+      low babbling commands (``scenarios.BabbleSettings``: ``u_exponent = 2``,
+      ``p_silent = 0.5``) this took the babbled Kawato model's relative error
+      along the optimal reach from 0.91 / 0.87 / 1.61 to 0.09 / 0.24 / 0.50
+      (qddot / dqddot/dx / dqddot/du) compared with the old uniform
+      ``init_D = 4`` (about 300 fields per output).
     - ``diag_only`` on, Gaussian kernel; predictions and Jacobians use
       ``cutoff = 0`` (set in :class:`LearnedDynamics`), which keeps the model
       smooth and its Jacobian consistent with its rollouts.
@@ -158,7 +162,7 @@ def default_lwpr_options(plant) -> dict:
     """
     n_c = int(plant.n_u) if int(plant.n_act) == 0 else int(plant.n_act)
     norm_in = [1.0, 1.0, 4.0, 4.0] + [1.0] * n_c
-    init_D = [4.0] * (4 + n_c)
+    init_D = [10.0, 10.0, 4.0, 4.0] + [10.0] * n_c
     return {
         "norm_in": norm_in,
         "norm_out": [30.0, 30.0],
@@ -173,6 +177,68 @@ def default_lwpr_options(plant) -> dict:
         "tau_lambda": 0.9999,
         "penalty": 1e-6,
     }
+
+
+def default_fast_lwpr_options(plant) -> dict:
+    """LWPR settings of the fast (residual) model of a :class:`ilqg_ld.TwoRateLearner`.
+
+    The same as :func:`default_lwpr_options` except:
+
+    - ``init_D = [10, 10, 4, 4, 1, ...]``: as wide as the slow model along
+      the joint velocities and as narrow along the angles, but 10 times wider
+      along the commands/activations. The fast model learns the residual
+      y - slow(z), an external force (a field acting on the hand, smooth in the
+      posture and independent of the muscle commands) plus model error; wide
+      fields along the commands keep its contribution to dqddot/du small and
+      smooth (the plan depends most on the command Jacobian, which the slow
+      model learned from the babbling data).
+    - ``norm_out = 5`` rad/s^2 (instead of 30): the order of the residual, so
+      that the regression's relative precision suits it.
+
+    Forgetting stays at ``lambda = 0.995`` so that the residual follows a
+    changed plant (the field switched on or off) within a few trials.
+
+    Parameters
+    ----------
+    plant : arm_models.Plant
+        Only ``n_act`` and ``n_u`` are used.
+
+    Returns
+    -------
+    dict
+        Keyword arguments for :class:`ilqg_ld.LWPR` (a fresh dict).
+    """
+    n_c = int(plant.n_u) if int(plant.n_act) == 0 else int(plant.n_act)
+    opts = default_lwpr_options(plant)
+    opts["init_D"] = [10.0, 10.0, 4.0, 4.0] + [1.0] * n_c
+    opts["norm_out"] = [5.0, 5.0]
+    return opts
+
+
+def _compiled_models(learner):
+    """The LWPR models whose predictions sum to ``learner.predict`` (for the compiled
+    rollout), or None if the learner is not made of LWPR models."""
+    from ._two_rate import TwoRateLearner
+
+    if isinstance(learner, LWPR):
+        return [learner]
+    if (isinstance(learner, TwoRateLearner) and isinstance(learner.slow, LWPR)
+            and isinstance(learner.fast, LWPR)):
+        # an empty fast model contributes exactly 0: leave it out (as predict does)
+        if not np.any(learner.fast.num_rfs > 0):
+            return [learner.slow]
+        return [learner.slow, learner.fast]
+    return None
+
+
+def _lwpr_params(model) -> dict:
+    """JSON-able hyperparameters of an LWPR (without n_in/n_out)."""
+    out = {}
+    for key, value in model.get_params().items():
+        if key in ("n_in", "n_out"):
+            continue
+        out[key] = value.tolist() if isinstance(value, np.ndarray) else value
+    return out
 
 
 class LearnedDynamics:
@@ -400,8 +466,9 @@ class LearnedDynamics:
 
         u_t = clip(Ubar_t + alpha k_t + K_t (x_t - Xbar_t)), x_{t+1} = step(x_t, u_t),
         for all alphas at once. This is the ``rollout`` hook of :class:`ilqg_ld.Problem`.
-        For plants without activation state and an :class:`ilqg_ld.LWPR` learner the
-        whole rollout is one compiled call (``LWPR._rollout_euler_closed_loop``);
+        For plants without activation state and an :class:`ilqg_ld.LWPR` learner
+        (or a :class:`ilqg_ld.TwoRateLearner` of two) the whole rollout is one
+        compiled call (``ilqg_ld._lwpr_rollout.rollout_euler_models``);
         otherwise one learner call per time step serves the whole batch. Both give
         the same trajectories (to rounding of the feedback product, ~1e-15).
 
@@ -425,10 +492,14 @@ class LearnedDynamics:
         X : ndarray, shape (n_alpha, T+1, n_x)
         U : ndarray, shape (n_alpha, T, n_u)
         """
-        if not self.n_act and self._compiled_rollout and isinstance(self.learner, LWPR):
-            # the whole line search in one compiled call (same numbers as the loop below)
-            return self.learner._rollout_euler_closed_loop(x0, Xbar, Ubar, k, K, alphas,
-                                                           self.u_min, self.u_max, self.dt)
+        if not self.n_act and self._compiled_rollout:
+            compiled = _compiled_models(self.learner)
+            if compiled is not None:
+                # the whole line search in one compiled call (same numbers as the loop below)
+                from ._lwpr_rollout import rollout_euler_models
+
+                return rollout_euler_models(compiled, x0, Xbar, Ubar, k, K, alphas,
+                                     self.u_min, self.u_max, self.dt)
         X_ref, U_ref, k_ff = Xbar, Ubar, k
         alphas = np.asarray(alphas, dtype=np.float64).reshape(-1)
         X_ref = np.asarray(X_ref, dtype=np.float64)
@@ -637,9 +708,31 @@ class LearnedDynamics:
         return [int(v) for v in np.atleast_1d(n)]
 
     def config(self) -> dict:
-        """JSON-able description: inputs, target, noise, LWPR options."""
+        """JSON-able description: inputs, target, noise, learner kind and its options.
+
+        ``learner`` is ``"lwpr"`` for an :class:`ilqg_ld.LWPR`, ``"two-rate-lwpr"``
+        for a :class:`ilqg_ld.TwoRateLearner` of two LWPR models (then
+        ``lwpr_options`` are the slow model's and ``fast_lwpr_options`` the fast
+        model's hyperparameters), else the learner's class name.
+        """
+        from ._two_rate import TwoRateLearner
+
+        learner = self.learner
+        kind = type(learner).__name__
+        options = self.lwpr_options
+        extra = {}
+        if isinstance(learner, LWPR):
+            kind = "lwpr"
+            if options is None:
+                options = _lwpr_params(learner)
+        elif (isinstance(learner, TwoRateLearner) and isinstance(learner.slow, LWPR)
+              and isinstance(learner.fast, LWPR)):
+            kind = "two-rate-lwpr"
+            options = _lwpr_params(learner.slow)
+            extra = {"fast_lwpr_options": _lwpr_params(learner.fast),
+                     "learn_slow": bool(learner.learn_slow)}
         return {
-            "learner": type(self.learner).__name__,
+            "learner": kind,
             "inputs": list(self.input_names),
             "outputs": ["qddot1", "qddot2"],
             "activation_dynamics": "analytic" if self.n_act else None,
@@ -647,6 +740,7 @@ class LearnedDynamics:
             "dt": self.dt,
             "target": self.target,
             "sensor_noise": self.sensor_noise,
-            "lwpr_options": self.lwpr_options,
+            "lwpr_options": options,
+            **extra,
             "prediction_cutoff": 0.0,
         }

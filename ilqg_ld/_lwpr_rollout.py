@@ -1,4 +1,5 @@
-"""Compiled closed-loop explicit-Euler rollouts through an LWPR forward model.
+"""Compiled closed-loop explicit-Euler rollouts through an LWPR forward model
+(or the sum of two, as in :class:`ilqg_ld.TwoRateLearner`).
 
 The line search of iLQG on a learned model (``LearnedDynamics``) rolls the
 model out for several step sizes alpha at once.  Done from Python, every time
@@ -35,20 +36,10 @@ from ._lwpr_predict import _rf_tables, same_rf_layout
 
 
 @njit(cache=True, error_model="numpy")
-def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
-                              F, V, S, I, Q, cnt, par, norm_in, norm_out, X, U):
-    """Closed-loop Euler rollouts for every alpha; fills X (n_alpha, T+1, 2 n_q), U (n_alpha, T, n_u).
-
-    u_t = clip(Ubar_t + alpha kff_t + K_t (x_t - Xbar_t), u_min, u_max) (NaN
-    propagates as in ``np.clip``); qddot = LWPR(q, qdot, u) with cutoff 0.
-    """
-    T = Ubar.shape[0]
-    nu = Ubar.shape[1]
+def _step_tables(F, V, S, I, Q, cnt, par):
+    """Per-call tables of one model: the RF tables and their RF-minor copies."""
     nout = cnt.shape[0]
-    nx = 2 * nout
-    n = nx + nu
-    na = alphas.shape[0]
-    kern = int(par[P_KERNEL])
+    n = F.shape[-1]
     diag = par[P_DIAG_D] != 0.0
     C, Dg, MX, G, B0, Tr = _rf_tables(F, V, S, I, Q, cnt, diag)
     kmax = C.shape[1]
@@ -68,15 +59,96 @@ def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
     # centres and metrics, e.g. with update_D off): their activations are then
     # computed once per step and shared (the same operations on the same numbers)
     shared = diag and nout > 1 and same_rf_layout(C, Dg, cnt)
+    return MX, G, B0, Tr, CT, DT, MT, GT, shared
+
+
+@njit(cache=True, error_model="numpy")
+def _predict_step(z, F, Q, cnt, par, norm_in, norm_out, MX, G, B0, Tr, CT, DT, MT, GT, shared,
+                  xn, dx, Dd, qv, yv, wv, out):
+    """out[k] = prediction of output k at the raw input z (cutoff 0, as ``predict``)."""
+    n = z.shape[0]
+    nout = cnt.shape[0]
+    kern = int(par[P_KERNEL])
+    diag = par[P_DIAG_D] != 0.0
+    for j in range(n):
+        xn[j] = z[j] / norm_in[j]
+    for k in range(nout):
+        nrf = cnt[k, 0]
+        fresh = k == 0 or not shared
+        if diag:
+            if fresh:
+                for i in range(nrf):
+                    qv[i] = 0.0
+                for a in range(n):
+                    xa = xn[a]
+                    for i in range(nrf):
+                        d = xa - CT[k, a, i]
+                        qv[i] += d * (DT[k, a, i] * d)
+            for i in range(nrf):
+                yv[i] = B0[k, i]
+            for a in range(n):
+                xa = xn[a]
+                for i in range(nrf):
+                    yv[i] += (xa - MT[k, a, i]) * GT[k, a, i]
+        else:
+            for i in range(nrf):
+                qv[i] = _distance(xn, Q, F, k, i, diag, dx, Dd)
+                yr = B0[k, i]
+                for a in range(n):
+                    yr += (xn[a] - MX[k, i, a]) * G[k, i, a]
+                yv[i] = yr
+        sw = 0.0
+        sy = 0.0
+        for i in range(nrf):
+            if fresh:
+                w, _, _ = _kernel(qv[i], kern)
+                wv[i] = w
+            else:
+                w = wv[i]
+            if w > 0.0 and Tr[k, i]:
+                sy += w * yv[i]
+                sw += w
+        out[k] = (sy / sw if sw > 0.0 else 0.0) * norm_out[k]
+
+
+@njit(cache=True, error_model="numpy")
+def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
+                              F, V, S, I, Q, cnt, par, norm_in, norm_out,
+                              F2, V2, S2, I2, Q2, cnt2, par2, norm_in2, norm_out2, n_models,
+                              X, U):
+    """Closed-loop Euler rollouts for every alpha; fills X (n_alpha, T+1, 2 n_q), U (n_alpha, T, n_u).
+
+    u_t = clip(Ubar_t + alpha kff_t + K_t (x_t - Xbar_t), u_min, u_max) (NaN
+    propagates as in ``np.clip``); qddot = LWPR_1(q, qdot, u) with cutoff 0,
+    plus LWPR_2(q, qdot, u) when ``n_models == 2`` (the tables of the second
+    model are ignored when ``n_models == 1``).
+    """
+    T = Ubar.shape[0]
+    nu = Ubar.shape[1]
+    nout = cnt.shape[0]
+    nx = 2 * nout
+    n = nx + nu
+    na = alphas.shape[0]
+    MX, G, B0, Tr, CT, DT, MT, GT, shared = _step_tables(F, V, S, I, Q, cnt, par)
+    kmax = CT.shape[2]
+    two = n_models == 2
+    if two:
+        MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = _step_tables(F2, V2, S2, I2, Q2, cnt2,
+                                                                      par2)
+    else:
+        MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = MX, G, B0, Tr, CT, DT, MT, GT, shared
+    kmax = max(kmax, CT2.shape[2])
     qv = np.empty(kmax)
     yv = np.empty(kmax)
     wv = np.empty(kmax)
+    z = np.empty(n)
     xn = np.empty(n)
     dx = np.empty(n)
     Dd = np.empty(n)
     x = np.empty(nx)
     u = np.empty(nu)
     qdd = np.empty(nout)
+    qdd2 = np.empty(nout)
     for p in range(na):
         alpha = alphas[p]
         for j in range(nx):
@@ -95,46 +167,16 @@ def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
                 u[j] = v
                 U[p, t, j] = v
             for j in range(nx):
-                xn[j] = x[j] / norm_in[j]
+                z[j] = x[j]
             for j in range(nu):
-                xn[nx + j] = u[j] / norm_in[nx + j]
-            for k in range(nout):
-                nrf = cnt[k, 0]
-                fresh = k == 0 or not shared
-                if diag:
-                    if fresh:
-                        for i in range(nrf):
-                            qv[i] = 0.0
-                        for a in range(n):
-                            xa = xn[a]
-                            for i in range(nrf):
-                                d = xa - CT[k, a, i]
-                                qv[i] += d * (DT[k, a, i] * d)
-                    for i in range(nrf):
-                        yv[i] = B0[k, i]
-                    for a in range(n):
-                        xa = xn[a]
-                        for i in range(nrf):
-                            yv[i] += (xa - MT[k, a, i]) * GT[k, a, i]
-                else:
-                    for i in range(nrf):
-                        qv[i] = _distance(xn, Q, F, k, i, diag, dx, Dd)
-                        yr = B0[k, i]
-                        for a in range(n):
-                            yr += (xn[a] - MX[k, i, a]) * G[k, i, a]
-                        yv[i] = yr
-                sw = 0.0
-                sy = 0.0
-                for i in range(nrf):
-                    if fresh:
-                        w, _, _ = _kernel(qv[i], kern)
-                        wv[i] = w
-                    else:
-                        w = wv[i]
-                    if w > 0.0 and Tr[k, i]:
-                        sy += w * yv[i]
-                        sw += w
-                qdd[k] = (sy / sw if sw > 0.0 else 0.0) * norm_out[k]
+                z[nx + j] = u[j]
+            _predict_step(z, F, Q, cnt, par, norm_in, norm_out, MX, G, B0, Tr, CT, DT, MT, GT,
+                          shared, xn, dx, Dd, qv, yv, wv, qdd)
+            if two:
+                _predict_step(z, F2, Q2, cnt2, par2, norm_in2, norm_out2, MX2, G2, B02, Tr2,
+                              CT2, DT2, MT2, GT2, shared2, xn, dx, Dd, qv, yv, wv, qdd2)
+                for j in range(nout):
+                    qdd[j] = qdd[j] + qdd2[j]
             for j in range(nout):
                 qn = x[j] + dt * x[nout + j]
                 x[nout + j] = x[nout + j] + dt * qdd[j]
@@ -149,6 +191,23 @@ def _f64(arr):
     if arr.flags.c_contiguous and arr.flags.writeable:
         return arr
     return np.array(arr, dtype=np.float64, order="C", copy=True)
+
+
+def rollout_euler_models(models, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
+    """As :func:`rollout_euler` for the sum of one or two LWPR models' predictions.
+
+    ``models`` is a sequence of one or two :class:`ilqg_ld.LWPR` with equal
+    n_in and n_out (e.g. the slow and fast models of a
+    :class:`ilqg_ld.TwoRateLearner`); qddot(z) = sum of their ``predict(z)``,
+    each bit-identical to ``predict`` and added in the given order.
+    """
+    if len(models) not in (1, 2):
+        raise ValueError(f"models must hold one or two LWPR models, got {len(models)}")
+    packs = [m._require_state() for m in models]
+    if len(packs) == 2 and (packs[0][0]["n"], packs[0][0]["nout"]) != (packs[1][0]["n"],
+                                                                        packs[1][0]["nout"]):
+        raise ValueError("models must have the same n_in and n_out")
+    return _rollout(packs, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
 
 
 def rollout_euler(p, st, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
@@ -190,6 +249,12 @@ def rollout_euler(p, st, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
     U : ndarray, shape (n_alpha, T, n_u)
         The clipped controls applied.
     """
+    return _rollout([(p, st)], x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
+
+
+def _rollout(packs, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
+    p, st = packs[0]
+    p2, st2 = packs[-1]
     n, nout = p["n"], p["nout"]
     Ubar = _f64(Ubar)
     if Ubar.ndim != 2:
@@ -217,5 +282,7 @@ def rollout_euler(p, st, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
     U = np.empty((na, T, nu))
     rollout_euler_closed_loop(x0, Xbar, Ubar, k, K, alphas, u_min, u_max, float(dt),
                               st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"], p["par"],
-                              p["norm_in"], p["norm_out"], X, U)
+                              p["norm_in"], p["norm_out"],
+                              st2["F"], st2["V"], st2["S"], st2["I"], st2["Q"], st2["cnt"],
+                              p2["par"], p2["norm_in"], p2["norm_out"], len(packs), X, U)
     return X, U

@@ -207,3 +207,41 @@ def test_custom_learner_plugs_in():
                                + np.eye(4)[2:4])
     np.testing.assert_allclose(B[:, 2:4, :], DT * np.broadcast_to(Linear().W[:, 4:], (5, 2, 6)))
     assert model.coverage(X[:-1], U) is None
+
+
+def test_two_rate_learner_linearize_config_and_defaults(kawato_model):
+    arm, _, data = kawato_model
+    slow_opts = ilqg_ld._learned.default_lwpr_options(arm)
+    fast_opts = ilqg_ld._learned.default_fast_lwpr_options(arm)
+    assert slow_opts["init_D"] == [10.0, 10.0, 4.0, 4.0] + [10.0] * 6
+    assert fast_opts["init_D"] == [10.0, 10.0, 4.0, 4.0] + [1.0] * 6
+    assert fast_opts["norm_out"] == [5.0, 5.0]
+    assert {k: v for k, v in fast_opts.items() if k not in ("init_D", "norm_out")} == \
+        {k: v for k, v in slow_opts.items() if k not in ("init_D", "norm_out")}
+    tr = ilqg_ld.TwoRateLearner(ilqg_ld.LWPR(10, 2, **slow_opts),
+                                ilqg_ld.LWPR(10, 2, **fast_opts))
+    model = ilqg_ld.LearnedDynamics(arm, DT, tr)
+    model.learn(data.X, data.U, data.X_next)
+    tr.consolidate()
+    # the fast model learns a perturbation of the babbled plant
+    field = arm_models.ConstantField(2.0, [0.0, 1.0])
+    X_next = arm.step(data.X[:800], data.U[:800], DT, field, 0.0)
+    model.learn(data.X[:800], data.U[:800], X_next)
+    assert np.all(tr.fast.num_rfs > 0)
+    X, U = _interior_trajectory(arm, np.random.default_rng(12))
+    A, B = model.linearize(X, U)
+    A_fd, B_fd = _fd_jacobians(model.step, X[:-1], U)
+    np.testing.assert_allclose(A, A_fd, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(B, B_fd, rtol=1e-5, atol=1e-7)
+    # w_max / coverage come from the slow model, confidence from both
+    w = model.w_max(X[:-1], U)
+    np.testing.assert_array_equal(
+        w, tr.slow.predict_conf(model.inputs(X[:-1], U), return_w_max=True)[2])
+    assert model.confidence(X[:-1], U).shape == (20, 2)
+    cfg = model.config()
+    assert cfg["learner"] == "two-rate-lwpr" and cfg["learn_slow"] is False
+    assert cfg["lwpr_options"]["init_D"] == slow_opts["init_D"]
+    assert cfg["fast_lwpr_options"]["norm_out"] == [5.0, 5.0]
+    import json
+    json.dumps(cfg)
+    assert ilqg_ld.LearnedDynamics(arm, DT).config()["learner"] == "lwpr"

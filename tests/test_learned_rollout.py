@@ -167,3 +167,50 @@ def test_batched_jacobian_rows_path_equals_per_row_path(kawato_model):
         e[a] = h
         fd = (lw.predict(Z + e) - lw.predict(Z - e)) / (2 * h)
         np.testing.assert_allclose(J[:, :, a], fd, rtol=1e-6, atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def two_rate_model():
+    """A TwoRateLearner model: slow from babbling, fast from a field-perturbed reach set."""
+    arm = arm_models.KawatoArm()
+    lo, hi = np.radians([20.0, 20.0]), np.radians([100.0, 100.0])
+    data = babble(arm, 2000, dt=DT, seed=3, q_low=lo, q_high=hi)
+    learner = ilqg_ld.TwoRateLearner(
+        ilqg_ld.LWPR(10, 2, **ilqg_ld._learned.default_lwpr_options(arm)),
+        ilqg_ld.LWPR(10, 2, **ilqg_ld._learned.default_fast_lwpr_options(arm)))
+    model = ilqg_ld.LearnedDynamics(arm, DT, learner)
+    model.learn(data.X, data.U, data.X_next)
+    learner.consolidate()
+    field = arm_models.ConstantField(3.0, [1.0, -0.5])
+    more = babble(arm, 600, dt=DT, seed=4, q_low=lo, q_high=hi)
+    X_next = arm.step(more.X, more.U, DT, field, 0.0)
+    model.learn(more.X, more.U, X_next)
+    assert np.all(learner.fast.num_rfs > 0)
+    return arm, model
+
+
+@pytest.mark.parametrize("seed,gain", [(0, 0.05), (2, 2.0)])
+def test_two_model_compiled_rollout_is_euler_on_slow_plus_fast(two_rate_model, seed, gain):
+    """The compiled kernel sums both LWPR models per step: it equals Euler stepping on
+    slow.predict + fast.predict in Python, and the Python loop of rollout_closed_loop."""
+    arm, model = two_rate_model
+    tr = model.learner
+    X, U, k, K = _plan_like(np.random.default_rng(seed), gain)
+    alphas = np.array([1.0, 0.1, 0.0])
+    Xc, Uc = model.rollout_closed_loop(X[0], X, U, k, K, alphas)
+    for i, a in enumerate(alphas):
+        x = X[0].copy()
+        for t in range(T):
+            u = np.clip(U[t] + a * k[t] + K[t] @ (x - X[t]), arm.u_min, arm.u_max)
+            np.testing.assert_allclose(Uc[i, t], u, rtol=0, atol=1e-12)
+            z = np.concatenate([x, u])[None]
+            qdd = tr.slow.predict(z)[0] + tr.fast.predict(z)[0]
+            x = np.concatenate([x[:2] + DT * x[2:], x[2:] + DT * qdd])
+            np.testing.assert_allclose(Xc[i, t + 1], x, rtol=0, atol=1e-12)
+    Xp, Up = _python_loop(model, X[0], X, U, k, K, alphas)
+    np.testing.assert_allclose(Xc, Xp, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(Uc, Up, rtol=0, atol=1e-12)
+    # the fast model matters: the slow model alone rolls out elsewhere
+    Xs, _ = tr.slow._rollout_euler_closed_loop(X[0], X, U, k, K, alphas, arm.u_min,
+                                               arm.u_max, DT)
+    assert np.max(np.abs(Xs - Xc)) > 1e-4
