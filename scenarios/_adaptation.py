@@ -60,7 +60,8 @@ class AdaptationResult:
         (n_trials, T+1, 2), ``plan_hand`` (n_trials, T+1, 2), ``null_hand``,
         ``oracle_hand``, ``field_ignoring_hand`` (T+1, 2), ``start_hand``,
         ``target_hand`` (2,), ``t`` (T+1,) [s], ``rf_centers_<k>``
-        (n_rf_k, n_in) in raw input units.
+        (n_rf_k, n_in) in raw input units (the slow model's for a two-rate
+        learner, whose fast model's are ``fast_rf_centers_<k>``).
     """
 
     config: dict
@@ -200,10 +201,7 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
         "target_hand": task.p_target, "t": np.arange(T + 1) * dt,
         "null_X": X_null, "null_U": U_null,
     }
-    learner = model.learner
-    for k in range(2):
-        if hasattr(learner, "rf_centres"):
-            trajectories[f"rf_centers_{k}"] = np.asarray(learner.rf_centres(k))
+    trajectories.update(S.rf_centre_trajectories(model.learner, model.n_in))
     config = {
         **study.to_dict(), "package_version": __version__, "plant_config": S.plant_config(plant),
         "model": model.config(), "update_mode": study.learner.update_mode,

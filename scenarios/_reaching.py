@@ -40,7 +40,8 @@ class ReachingResult:
         ``analytic_hand``, ``learned_hand`` (n_targets, T+1, 2),
         ``analytic_X``, ``learned_X`` (n_targets, T+1, n_x), ``analytic_U``,
         ``learned_U`` (n_targets, T, n_u), ``start_hand`` (2,),
-        ``target_hand`` (n_targets, 2), ``t`` (T+1,) [s], ``rf_centers_<k>``.
+        ``target_hand`` (n_targets, 2), ``t`` (T+1,) [s], ``rf_centers_<k>``
+        (and ``fast_rf_centers_<k>`` for a two-rate learner).
     """
 
     config: dict
@@ -148,9 +149,7 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
     trajectories = {k: np.asarray(v) for k, v in tr.items()}
     trajectories["start_hand"] = np.asarray(plant.hand_position(np.radians(study.start_deg)))
     trajectories["t"] = np.arange(study.n_steps + 1) * study.dt
-    for k in range(2):
-        if hasattr(model.learner, "rf_centres"):
-            trajectories[f"rf_centers_{k}"] = np.asarray(model.learner.rf_centres(k))
+    trajectories.update(S.rf_centre_trajectories(model.learner, model.n_in))
     config = {**study.to_dict(), "package_version": __version__,
               "plant_config": S.plant_config(plant), "model": model.config(),
               "update_mode": study.learner.update_mode, "training_target": model.target,

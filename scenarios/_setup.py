@@ -132,10 +132,51 @@ def babble_box(study, plant):
     return np.maximum(lo, qmin), np.minimum(hi, qmax)
 
 
+def make_learner(learner, plant):
+    """The untrained learner of ``learner.kind`` (``learner``: LearnerSettings).
+
+    ``"lwpr"``: an ``ilqg_ld.LWPR`` with ``default_lwpr_options`` updated by
+    ``learner.lwpr``. ``"two-rate-lwpr"``: an ``ilqg_ld.TwoRateLearner`` of
+    that LWPR (slow) and one with ``default_fast_lwpr_options`` updated by
+    ``learner.fast_lwpr`` (fast).
+    """
+    from ilqg_ld import LWPR, TwoRateLearner
+    from ilqg_ld._learned import default_fast_lwpr_options, default_lwpr_options
+
+    from ._study_tables import _thaw
+
+    n_in = 4 + (plant.n_act if plant.n_act else plant.n_u)
+    slow = LWPR(n_in, 2, **{**default_lwpr_options(plant), **_thaw(learner.lwpr)})
+    if learner.kind == "lwpr":
+        return slow
+    fast = LWPR(n_in, 2, **{**default_fast_lwpr_options(plant), **_thaw(learner.fast_lwpr)})
+    return TwoRateLearner(slow, fast)
+
+
+def rf_centre_trajectories(learner, n_in: int) -> dict:
+    """``rf_centers_<k>`` (the learner's ``rf_centres(k)``; for a TwoRateLearner the
+    slow model's) and, for a TwoRateLearner, ``fast_rf_centers_<k>`` (the fast
+    model's, (0, n_in) while it has none), each (n_rf, n_in) in raw input units."""
+    out = {}
+    if not hasattr(learner, "rf_centres"):
+        return out
+    fast = getattr(learner, "fast", None)
+    for k in range(2):
+        out[f"rf_centers_{k}"] = np.asarray(learner.rf_centres(k))
+        if fast is not None and hasattr(fast, "rf_centres"):
+            has = int(np.asarray(fast.num_rfs)[k]) > 0
+            out[f"fast_rf_centers_{k}"] = (np.asarray(fast.rf_centres(k)) if has
+                                           else np.empty((0, n_in)))
+    return out
+
+
 def build_model(study, plant):
     """Babble on the unperturbed plant and learn the initial LearnedDynamics.
 
     Babbling follows ``study.learner`` (``n_babble``, ``babble_hold_s``, ``babble``).
+    For ``learner.kind = "two-rate-lwpr"`` the babbling data train the slow model,
+    which is then consolidated (``TwoRateLearner.consolidate``): the trials train
+    the fast model only.
 
     Returns
     -------
@@ -148,7 +189,7 @@ def build_model(study, plant):
     from ilqg_ld._babble import babble
 
     ls = study.learner
-    model = LearnedDynamics(plant, study.dt, lwpr_options=dict(ls.lwpr), target=ls.target,
+    model = LearnedDynamics(plant, study.dt, make_learner(ls, plant), target=ls.target,
                             sensor_noise=ls.sensor_noise, seed=study.seed)
     bs = ls.babble
     lo, hi = babble_box(study, plant)
@@ -163,6 +204,9 @@ def build_model(study, plant):
     t0 = time.perf_counter()
     model.learn(data.X, data.U, data.X_next, qdd)
     t_learn = time.perf_counter() - t0
+    two_rate = ls.kind == "two-rate-lwpr"
+    if two_rate:
+        model.learner.consolidate()  # from now on only the fast (residual) model learns
     # held-out check on fresh babbling (another seed stream), never learned from
     held = babble(plant, max(200, ls.n_babble // 20), seed=study.seed + 7919, **kw)
     Y = (held.X_next[:, 2:4] - held.X[:, 2:4]) / study.dt
@@ -170,6 +214,7 @@ def build_model(study, plant):
     nmse = (np.mean((P - Y) ** 2, axis=0) / np.maximum(np.var(Y, axis=0), 1e-12)).tolist()
     info = {**data.config(), **bs.to_dict(), "q_low_rad": lo.tolist(), "q_high_rad": hi.tolist(),
             "hold_s": list(ls.babble_hold_s), "num_rfs": model.num_rfs,
+            **({"num_rfs_slow": [int(v) for v in model.learner.slow.num_rfs]} if two_rate else {}),
             "heldout_nmse": [float(v) for v in nmse], "babble_time_s": t_babble,
             "learn_time_s": t_learn}
     return model, info

@@ -78,7 +78,11 @@ PHASES = ("baseline", "field", "washout")
 # partial study dicts (nested like the TOML file). Filled in by the iLQG-LD
 # core after tuning; an empty table means the class defaults are used.
 PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
-    "kawato": {"weights": {"w_p": 1000.0, "w_v": 1.0, "w_e": 1.0}},  # iLQG-LD core tuning: README "ld"
+    # iLQG-LD core tuning: README "ld". Babbling may exceed the Kawato joint limits
+    # (metadata marked TODO in arm_models; the analytic optimum itself flexes the
+    # elbow to 90.6 deg): the babbling box is start/targets +- margin_deg.
+    "kawato": {"weights": {"w_p": 1000.0, "w_v": 1.0, "w_e": 1.0},
+               "learner": {"babble": {"clip_to_limits": False}}},
     "todorov-li": {},
     "mujoco": {},
 }

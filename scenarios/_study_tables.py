@@ -23,7 +23,7 @@ from ilqg_ld._validation import check_choice, check_int, check_real
 __all__ = ["FieldSpec", "CostWeights", "BabbleSettings", "LearnerSettings", "LoopSettings"]
 
 FIELD_KINDS = ("none", "constant", "curl", "custom")
-LEARNERS = ("lwpr",)
+LEARNERS = ("lwpr", "two-rate-lwpr")
 UPDATE_MODES = ("after_trial", "online")
 TRAINING_TARGETS = ("finite_difference", "exact")
 FIRST_WARM_STARTS = ("null_plan", "u_init")
@@ -290,10 +290,11 @@ class BabbleSettings:
     episode_s : float, default=1.0
         Episode length [s] before a new random start posture (episodes also
         end when the arm leaves the box). Must be >= the study's ``dt``.
-    u_exponent : float, default=1.0
+    u_exponent : float, default=2.0
         Commands are ``u_min + (u_max - u_min) * r**u_exponent``, r ~ U[0, 1];
-        values > 1 favour low activations. Must be > 0.
-    p_silent : float, default=0.0
+        values > 1 favour low activations (as effort-optimal reaches use). Must
+        be > 0.
+    p_silent : float, default=0.5
         Probability in [0, 1) that a muscle is silent (u = u_min) in a newly
         drawn command, independently per muscle (sparse commands, as
         effort-optimal reaches use).
@@ -304,8 +305,8 @@ class BabbleSettings:
 
     margin_deg: float = 25.0
     episode_s: float = 1.0
-    u_exponent: float = 1.0
-    p_silent: float = 0.0
+    u_exponent: float = 2.0
+    p_silent: float = 0.5
     clip_to_limits: bool = True
 
     def __post_init__(self):
@@ -349,8 +350,13 @@ class LearnerSettings:
 
     Parameters
     ----------
-    kind : {"lwpr"}, default="lwpr"
-        The online learner.
+    kind : {"lwpr", "two-rate-lwpr"}, default="two-rate-lwpr"
+        The online learner. ``"lwpr"``: one LWPR model learns the babbling data
+        and every executed sample. ``"two-rate-lwpr"``: an
+        ``ilqg_ld.TwoRateLearner``, a slow LWPR learned from babbling and then
+        frozen plus a fast LWPR (with forgetting) of the residual of every
+        executed sample; it keeps the babbled model's Jacobian along the
+        repeated reaching path, which a single LWPR degrades trial by trial.
     n_babble : int, default=20000
         Motor-babbling samples (one per time step ``dt``) used to build the
         initial model on the unperturbed plant. Must be >= 1.
@@ -367,21 +373,26 @@ class LearnerSettings:
         Standard deviation of additive Gaussian noise on the training target
         [rad/s^2]. Must be >= 0.
     lwpr : mapping, default={}
-        Overrides of the LWPR keyword arguments chosen by
-        ``ilqg_ld.LearnedDynamics`` (e.g. ``init_D``, ``w_gen``); the values
-        actually used are reported in the results' ``config``.
+        Overrides of the LWPR keyword arguments of
+        ``ilqg_ld._learned.default_lwpr_options`` (e.g. ``init_D``, ``w_gen``);
+        for ``"two-rate-lwpr"`` those of the slow model. The values actually
+        used are reported in the results' ``config["model"]``.
+    fast_lwpr : mapping, default={}
+        Overrides of ``ilqg_ld._learned.default_fast_lwpr_options`` for the
+        fast model of ``"two-rate-lwpr"`` (must be empty for ``"lwpr"``).
     babble : BabbleSettings
         Babbling box, episode length and command distribution
         (TOML table ``[learner.babble]``).
     """
 
-    kind: str = "lwpr"
+    kind: str = "two-rate-lwpr"
     n_babble: int = 20000
     babble_hold_s: tuple[float, float] = (0.05, 0.2)
     update_mode: str = "after_trial"
     target: str = "finite_difference"
     sensor_noise: float = 0.0
     lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
     babble: BabbleSettings = _field(default_factory=BabbleSettings)
 
     def __post_init__(self):
@@ -397,13 +408,17 @@ class LearnerSettings:
         check_choice(self.target, "learner.target", TRAINING_TARGETS)
         _set(self, "sensor_noise", check_real(self.sensor_noise, "learner.sensor_noise", low=0.0))
         _set(self, "lwpr", _freeze_mapping(self.lwpr, "learner.lwpr"))
+        _set(self, "fast_lwpr", _freeze_mapping(self.fast_lwpr, "learner.fast_lwpr"))
+        if self.fast_lwpr and self.kind != "two-rate-lwpr":
+            raise ValueError(f"learner.fast_lwpr is only used with kind='two-rate-lwpr', got "
+                             f"kind={self.kind!r} and fast_lwpr keys {sorted(self.fast_lwpr)}")
         if not isinstance(self.babble, BabbleSettings):
             raise TypeError(f"learner.babble must be a BabbleSettings, got "
                             f"{type(self.babble).__name__} (use LearnerSettings.from_dict for "
                             f"plain mappings)")
 
     def to_dict(self) -> dict:
-        """JSON-able form (lists for tuples, plain dicts for ``lwpr`` and ``babble``)."""
+        """JSON-able form (lists for tuples, plain dicts for ``lwpr``, ``fast_lwpr``, ``babble``)."""
         return {
             "kind": self.kind,
             "n_babble": self.n_babble,
@@ -412,6 +427,7 @@ class LearnerSettings:
             "target": self.target,
             "sensor_noise": self.sensor_noise,
             "lwpr": _thaw(self.lwpr),
+            "fast_lwpr": _thaw(self.fast_lwpr),
             "babble": self.babble.to_dict(),
         }
 

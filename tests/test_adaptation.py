@@ -83,6 +83,23 @@ def test_internal_model_learns_the_plant_and_the_field(short_run):
     assert min(r["endpoint_error_m"] for r in res.records[-3:]) < 0.01
 
 
+def test_two_rate_learner_is_consolidated_after_babbling(short_run):
+    """Default learner: babbling trains the slow model only, the trials the fast one;
+    config records both option sets and the trajectories both RF sets."""
+    study, res, _ = short_run
+    model = res.config["model"]
+    assert model["learner"] == "two-rate-lwpr" and model["learn_slow"] is False
+    assert model["lwpr_options"]["init_D"] == [10.0, 10.0, 4.0, 4.0] + [10.0] * 6
+    assert model["fast_lwpr_options"]["init_D"] == [10.0, 10.0, 4.0, 4.0] + [1.0] * 6
+    assert model["fast_lwpr_options"]["norm_out"] == [5.0, 5.0]
+    slow = res.config["babble"]["num_rfs_slow"]
+    assert res.config["babble"]["num_rfs"] == slow  # the fast model is empty after babbling
+    tr = res.trajectories
+    assert [len(tr[f"rf_centers_{k}"]) for k in range(2)] == slow  # frozen during the trials
+    fast = [len(tr[f"fast_rf_centers_{k}"]) for k in range(2)]
+    assert min(fast) > 0 and res.records[-1]["num_rfs"] == [s + f for s, f in zip(slow, fast)]
+
+
 def test_same_seed_same_results_other_seed_differs():
     study = _study(n_baseline=1, n_field=1, n_washout=1, n_babble=1500)
     a = scenarios.run_adaptation(study)
@@ -175,7 +192,7 @@ def test_r4_aftereffect_decays(default_run):
 
 
 @pytest.mark.parametrize("learner", [{"update_mode": "online"}, {"target": "exact"},
-                                     {"sensor_noise": 0.5}])
+                                     {"sensor_noise": 0.5}, {"kind": "lwpr"}])
 def test_learner_options_run_and_learn_every_sample(learner):
     base = Study.default("adaptation", "kawato").to_dict()
     study = Study.from_dict({**base, "n_baseline": 1, "n_field": 1, "n_washout": 0,

@@ -56,4 +56,9 @@ def test_practice_trials_use_the_study_loop_settings():
     assert res.config["loop"] == study.loop.to_dict() and res.config["loop"]["passes"] == 2
     learned = [r for r in res.records if r["planner"] == "learned"]
     assert learned[0]["n_updates"] == 1500 + 2 * study.n_steps
-    assert res.config["babble"]["clip_to_limits"] is True
+    assert res.config["babble"]["clip_to_limits"] is False  # Kawato PLANT_DEFAULTS
+    # the default two-rate learner: slow RFs from babbling, fast RFs from the practice trial
+    assert res.config["model"]["learner"] == "two-rate-lwpr"
+    assert sum(res.config["babble"]["num_rfs_slow"]) > 0
+    assert res.trajectories["fast_rf_centers_0"].shape[1] == 10
+    assert len(res.trajectories["fast_rf_centers_0"]) > 0

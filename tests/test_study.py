@@ -30,8 +30,12 @@ def test_defaults_match_the_protocol():
     assert s.learner.update_mode == "after_trial"
     assert s.learner.target == "finite_difference"
     # package choices of the trial loop and of babbling (README section ld)
-    assert s.learner.babble == BabbleSettings(margin_deg=25.0, episode_s=1.0, u_exponent=1.0,
-                                              p_silent=0.0, clip_to_limits=True)
+    assert s.learner.kind == "two-rate-lwpr" and dict(s.learner.fast_lwpr) == {}
+    assert s.learner.babble == BabbleSettings(margin_deg=25.0, episode_s=1.0, u_exponent=2.0,
+                                              p_silent=0.5, clip_to_limits=True)
+    # Kawato babbling is not clipped to the metadata joint limits (PLANT_DEFAULTS)
+    assert Study.default("adaptation", "kawato").learner.babble.clip_to_limits is False
+    assert Study.default("adaptation", "todorov-li").learner.babble.clip_to_limits is True
     assert s.loop == LoopSettings(passes=8, warm_max_iter=20, trust_weight=300.0,
                                   first_warm_start="null_plan", warm_alphas=(1.0, 0.3, 0.1, 0.01))
 
@@ -142,7 +146,7 @@ def test_babble_box_honours_clip_to_limits():
     plant = arm_models.KawatoArm()
     assert np.degrees(plant.params.q_max[1]) == pytest.approx(90.0)
     s = Study.default()  # start (45, 70), target (80, 40) deg, margin 25 deg
-    lo, hi = babble_box(s, plant)
+    lo, hi = babble_box(s.replace(learner={"babble": {"clip_to_limits": True}}), plant)
     np.testing.assert_allclose(np.degrees(lo), [20.0, 15.0])
     np.testing.assert_allclose(np.degrees(hi), [90.0, 90.0])  # clipped to the elbow limit
     lo, hi = babble_box(s.replace(learner={"babble": {"clip_to_limits": False}}), plant)
@@ -411,3 +415,26 @@ def test_reaching_study_rejects_a_field_it_would_ignore():
         Study(kind="reaching", field=FieldSpec.parse("constant:2"))
     assert Study.default("reaching").field.kind == "none"
     assert Study(kind="reaching", field=FieldSpec.parse("none")).kind == "reaching"
+
+
+def test_learner_kind_and_fast_lwpr_round_trip(tmp_path):
+    s = Study.default().replace(learner={"fast_lwpr": {"init_D": [2.0] * 10, "w_gen": 0.3}})
+    assert s.learner.kind == "two-rate-lwpr"
+    d = s.to_dict()
+    assert d["learner"]["fast_lwpr"] == {"init_D": [2.0] * 10, "w_gen": 0.3}
+    assert Study.from_dict(d) == s
+    p = tmp_path / "s.toml"
+    from scenarios._study_toml import dump_study
+
+    dump_study(s, p)
+    assert scenarios.load_study(p) == s
+    one = Study.default().replace(learner={"kind": "lwpr"})
+    assert Study.from_dict(one.to_dict()).learner.kind == "lwpr"
+    with pytest.raises(ValueError, match="learner.fast_lwpr is only used with kind='two-rate-lwpr'"):
+        Study.default().replace(learner={"kind": "lwpr", "fast_lwpr": {"w_gen": 0.3}})
+    with pytest.raises(TypeError, match="learner.fast_lwpr must be a table"):
+        LearnerSettings(fast_lwpr=[1, 2])
+    with pytest.raises(ValueError, match=r"learner.fast_lwpr.w_gen must be finite"):
+        LearnerSettings(fast_lwpr={"w_gen": float("nan")})
+    with pytest.raises(ValueError, match="learner.kind must be one of"):
+        LearnerSettings(kind="gp")
