@@ -253,8 +253,11 @@ class LearnedDynamics:
     dt : float
         Control interval [s] of the discrete model (> 0).
     learner : Learner, optional
-        The regressor, with n_in = 4 + (n_u or n_act) and n_out = 2. Default: a
-        new :class:`ilqg_ld.LWPR` with :func:`default_lwpr_options` updated by
+        The regressor, with n_in = 4 + (n_u or n_act) and n_out = 2, e.g. a
+        :class:`ilqg_ld.TwoRateLearner` (slow LWPR with
+        :func:`default_lwpr_options`, fast LWPR with
+        :func:`default_fast_lwpr_options`). Default: a new
+        :class:`ilqg_ld.LWPR` with :func:`default_lwpr_options` updated by
         ``lwpr_options``.
     lwpr_options : mapping, optional
         Overrides of the default LWPR keyword arguments (only without
