@@ -58,7 +58,8 @@ class BabbleData:
 
 def babble(plant, n_samples: int, *, dt: float, seed: int, q_low, q_high,
            hold_s=(0.05, 0.2), episode_s: float = 2.0, u_exponent: float = 1.0,
-           p_silent: float = 0.0, start_low=None, start_high=None, max_resets: int | None = None) -> BabbleData:
+           p_silent: float = 0.0, start_low=None, start_high=None, max_resets: int | None = None,
+           n_parallel: int = 1) -> BabbleData:
     """Drive the unperturbed plant with random piecewise-constant commands.
 
     Parameters
@@ -94,11 +95,22 @@ def babble(plant, n_samples: int, *, dt: float, seed: int, q_low, q_high,
     max_resets : int, optional
         Give up (ValueError) after this many box exits; default 20 * n_samples,
         which only trips when the box is far too small for the arm.
+    n_parallel : int, default=1
+        Number of babbling arms run side by side (>= 1). With 1, episodes follow
+        one another. With more, every time step records one transition of each
+        running arm, so the samples stream into the learner in time order but
+        interleaved across episodes, as if several arms babbled at once. An
+        online learner with forgetting (LWPR, lambda < 1) otherwise sees each
+        region in bursts of one episode and fits every burst's narrow local
+        data; interleaving spreads each receptive field's data over the whole
+        session (measured: clearly better Jacobians along reaching paths).
+        A finished arm restarts at once from a new random posture.
 
     Returns
     -------
     BabbleData
-        The recorded transitions in time order.
+        The recorded transitions in time order (interleaved across the
+        ``n_parallel`` arms).
 
     Raises
     ------
@@ -126,6 +138,11 @@ def babble(plant, n_samples: int, *, dt: float, seed: int, q_low, q_high,
     if max_resets is None:
         max_resets = 20 * n_samples
     max_resets = check_int(max_resets, "max_resets", low=0)
+    n_parallel = check_int(n_parallel, "n_parallel", low=1)
+    if n_parallel > 1:
+        return _babble_parallel(plant, n_samples, dt, np.random.default_rng(seed), lo, hi, s_lo,
+                                s_hi, hold, episode_s, u_exponent, p_silent, max_resets,
+                                n_parallel)
 
     rng = np.random.default_rng(seed)
     n_x, n_u = int(plant.n_x), int(plant.n_u)
@@ -170,3 +187,61 @@ def babble(plant, n_samples: int, *, dt: float, seed: int, q_low, q_high,
             hold_left -= 1
         n_ep += 1
     return BabbleData(X=X, U=U, X_next=X_next, episode=episode, dt=dt, n_resets=resets)
+
+
+def _babble_parallel(plant, n_samples, dt, rng, lo, hi, s_lo, s_hi, hold, episode_s, u_exponent,
+                     p_silent, max_resets, n_par) -> BabbleData:
+    """``babble`` with ``n_par`` arms stepped together (arguments already checked)."""
+    n_x, n_u = int(plant.n_x), int(plant.n_u)
+    u_min = np.asarray(plant.u_min, dtype=np.float64)
+    u_max = np.asarray(plant.u_max, dtype=np.float64)
+    ep_steps = max(1, int(round(episode_s / dt)))
+    x = np.zeros((n_par, n_x))
+    x[:, :2] = rng.uniform(s_lo, s_hi, (n_par, 2))  # velocities and activations start at rest
+    u = np.broadcast_to(u_min, (n_par, n_u)).copy()
+    hold_left = np.zeros(n_par, dtype=np.int64)
+    age = np.zeros(n_par, dtype=np.int64)
+    ep_id = np.arange(n_par, dtype=np.int64)
+    next_ep = n_par
+    chunks = []
+    n = 0
+    resets = 0
+    while n < n_samples:
+        new = hold_left <= 0
+        k = int(new.sum())
+        if k:
+            draw = u_min + (u_max - u_min) * rng.random((k, n_u)) ** u_exponent
+            if p_silent > 0.0:
+                draw = np.where(rng.random((k, n_u)) < p_silent, u_min, draw)
+            u[new] = draw
+            steps = np.rint(rng.uniform(hold[0], hold[1], k) / dt).astype(np.int64)
+            hold_left[new] = np.maximum(1, steps)
+        x_next = np.asarray(plant.step(x, u, dt), dtype=np.float64)
+        if not np.all(np.isfinite(x_next)):
+            raise ValueError("plant.step returned non-finite state while babbling")
+        left = np.any(x_next[:, :2] < lo, axis=1) | np.any(x_next[:, :2] > hi, axis=1)
+        resets += int(left.sum())
+        if resets > max_resets:
+            raise ValueError(f"babbling left the joint box [{lo}, {hi}] rad more than "
+                             f"max_resets={max_resets} times; widen q_low/q_high")
+        keep = ~left
+        chunks.append((x[keep].copy(), u[keep].copy(), x_next[keep].copy(), ep_id[keep].copy()))
+        n += int(keep.sum())
+        age += 1
+        hold_left -= 1
+        x = x_next
+        done = left | (age >= ep_steps)
+        m = int(done.sum())
+        if m:  # a finished arm restarts from a new random posture at rest
+            x[done] = 0.0
+            x[done, :2] = rng.uniform(s_lo, s_hi, (m, 2))
+            age[done] = 0
+            hold_left[done] = 0
+            ep_id[done] = np.arange(next_ep, next_ep + m)
+            next_ep += m
+    X, U, X_next, episode = (np.concatenate(c)[:n_samples] for c in zip(*chunks))
+    # renumber episodes 0, 1, ... in order of first appearance in the kept samples
+    _, first, inverse = np.unique(episode, return_index=True, return_inverse=True)
+    order = np.argsort(np.argsort(first))
+    return BabbleData(X=X, U=U, X_next=X_next, episode=order[inverse].astype(np.int64), dt=dt,
+                      n_resets=resets)

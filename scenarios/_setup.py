@@ -194,7 +194,8 @@ def build_model(study, plant):
     bs = ls.babble
     lo, hi = babble_box(study, plant)
     kw = dict(dt=study.dt, q_low=lo, q_high=hi, hold_s=ls.babble_hold_s,
-              episode_s=bs.episode_s, u_exponent=bs.u_exponent, p_silent=bs.p_silent)
+              episode_s=bs.episode_s, u_exponent=bs.u_exponent, p_silent=bs.p_silent,
+              n_parallel=bs.n_parallel)
     t0 = time.perf_counter()
     data = babble(plant, ls.n_babble, seed=study.seed, **kw)
     t_babble = time.perf_counter() - t0

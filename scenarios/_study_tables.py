@@ -301,6 +301,11 @@ class BabbleSettings:
     clip_to_limits : bool, default=True
         Clip the babbling box to the plant's joint limits ``q_min``/``q_max``;
         False lets babbling cover task postures beyond the metadata limits.
+    n_parallel : int, default=50
+        Babbling arms run side by side, their samples streamed interleaved in
+        time order (``ilqg_ld._babble.babble``); 1 records one episode after
+        another. Interleaving keeps LWPR (with forgetting) from fitting each
+        episode's narrow burst of data. Must be >= 1.
     """
 
     margin_deg: float = 25.0
@@ -308,6 +313,7 @@ class BabbleSettings:
     u_exponent: float = 2.0
     p_silent: float = 0.5
     clip_to_limits: bool = True
+    n_parallel: int = 50
 
     def __post_init__(self):
         p = "learner.babble."
@@ -319,12 +325,13 @@ class BabbleSettings:
         _set(self, "p_silent", check_real(self.p_silent, p + "p_silent", low=0.0, high=1.0,
                                           high_open=True))
         _check_bool(self.clip_to_limits, p + "clip_to_limits")
+        _set(self, "n_parallel", check_int(self.n_parallel, p + "n_parallel", low=1))
 
     def to_dict(self) -> dict:
-        """``{"margin_deg", "episode_s", "u_exponent", "p_silent", "clip_to_limits"}``."""
+        """``{"margin_deg", "episode_s", "u_exponent", "p_silent", "clip_to_limits", "n_parallel"}``."""
         return {"margin_deg": self.margin_deg, "episode_s": self.episode_s,
                 "u_exponent": self.u_exponent, "p_silent": self.p_silent,
-                "clip_to_limits": self.clip_to_limits}
+                "clip_to_limits": self.clip_to_limits, "n_parallel": self.n_parallel}
 
     @classmethod
     def from_dict(cls, d, prefix: str = "learner.babble.") -> "BabbleSettings":

@@ -114,6 +114,7 @@ def test_random_stream_replays(arm, p_silent):
     ({"q_low": HI, "q_high": LO}, "q_high"),
     ({"hold_s": (0.2, 0.1)}, "hold_s"),
     ({"dt": -0.01}, "dt"),
+    ({"n_parallel": 0}, "n_parallel must be >= 1"),
 ])
 def test_babble_rejects_bad_input(arm, kwargs, match):
     args = dict(n_samples=10, dt=0.01, seed=0, q_low=LO, q_high=HI)
@@ -132,3 +133,44 @@ def test_babble_gives_up_on_a_box_too_small(arm):
     tiny_lo = np.radians([45.0, 70.0])
     with pytest.raises(ValueError, match="max_resets"):
         babble(arm, 500, dt=0.01, seed=0, q_low=tiny_lo, q_high=tiny_lo + 1e-4, max_resets=50)
+
+
+# ------------------------------------------------------------------ parallel arms
+def _chain_checks(d, arm, hold_steps):
+    """Per-episode checks of interleaved data: chaining, rest starts, holds, length."""
+    np.testing.assert_allclose(d.X_next, arm.step(d.X, d.U, 0.01), rtol=0, atol=1e-12)
+    for e in np.unique(d.episode):
+        idx = np.flatnonzero(d.episode == e)
+        X, U, Xn = d.X[idx], d.U[idx], d.X_next[idx]
+        np.testing.assert_array_equal(X[1:], Xn[:-1])  # one arm's consecutive steps chain
+        np.testing.assert_array_equal(X[0, 2:4], 0.0)  # every episode starts at rest
+        assert len(idx) <= 100  # episode_s = 1 s at dt = 0.01
+        runs = np.flatnonzero(np.r_[True, np.any(U[1:] != U[:-1], axis=1), True])
+        lengths = np.diff(runs)[:-1]  # every hold but the last (cut by the episode end)
+        assert np.all(lengths >= hold_steps[0]) and np.all(lengths <= hold_steps[1])
+
+
+def test_parallel_babbling_interleaves_valid_episodes(arm):
+    d = babble(arm, 3000, dt=0.01, seed=2, q_low=LO, q_high=HI, episode_s=1.0,
+               hold_s=(0.05, 0.1), p_silent=0.5, n_parallel=20)
+    assert d.n_samples == 3000
+    for arr in (d.X, d.X_next):
+        assert np.all(arr[:, :2] >= LO) and np.all(arr[:, :2] <= HI)
+    _chain_checks(d, arm, (5, 10))
+    # interleaved: consecutive samples mostly come from different arms
+    assert np.mean(d.episode[1:] != d.episode[:-1]) > 0.9
+    # episodes numbered 0.. in order of first appearance
+    first = np.unique(d.episode, return_index=True)[1]
+    assert np.all(np.diff(first) > 0) and d.episode.min() == 0
+    # same statistics of commands as one arm: silent share near p_silent
+    assert abs(np.mean(_holds(d) == 0.0) - 0.5) < 0.05
+
+
+def test_parallel_babbling_is_seeded(arm):
+    kw = dict(dt=0.01, q_low=LO, q_high=HI, n_parallel=10)
+    a = babble(arm, 500, seed=5, **kw)
+    b = babble(arm, 500, seed=5, **kw)
+    c = babble(arm, 500, seed=6, **kw)
+    np.testing.assert_array_equal(a.X, b.X)
+    np.testing.assert_array_equal(a.U, b.U)
+    assert not np.array_equal(a.X, c.X)

@@ -94,14 +94,15 @@ def test_toml_round_trip(tmp_path):
 
 def test_babble_and_loop_tables_round_trip(tmp_path):
     bs = BabbleSettings(margin_deg=10, episode_s=0.5, u_exponent=2, p_silent=0.6,
-                        clip_to_limits=False)
+                        clip_to_limits=False, n_parallel=7)
     for loop in (LoopSettings(passes=3, warm_max_iter=5, trust_weight=0, first_warm_start="u_init",
                               warm_alphas=[1, 0.5]),
                  LoopSettings(warm_alphas=None)):
         s = Study(learner=LearnerSettings(n_babble=300, babble=bs), loop=loop)
         d = json.loads(json.dumps(s.to_dict()))
         assert d["learner"]["babble"] == {"margin_deg": 10.0, "episode_s": 0.5, "u_exponent": 2.0,
-                                          "p_silent": 0.6, "clip_to_limits": False}
+                                          "p_silent": 0.6, "clip_to_limits": False,
+                                          "n_parallel": 7}
         assert Study.from_dict(d) == s
         path = tmp_path / "s.toml"
         scenarios.dump_study(s, path)
@@ -300,6 +301,8 @@ BAD = [
      "learner.babble.u_exponent must be finite"),
     ({"learner": {"babble": {"p_silent": 1.0}}}, ValueError, "learner.babble.p_silent must be < 1"),
     ({"learner": {"babble": {"p_silent": -0.1}}}, ValueError, "learner.babble.p_silent must be >= 0"),
+    ({"learner": {"babble": {"n_parallel": 0}}}, ValueError, "learner.babble.n_parallel"),
+    ({"learner": {"babble": {"n_parallel": 2.5}}}, TypeError, "learner.babble.n_parallel"),
     ({"learner": {"babble": {"clip_to_limits": 1}}}, TypeError,
      "learner.babble.clip_to_limits must be a bool"),
     ({"learner": {"babble": {"clip_to_limits": "false"}}}, TypeError,
