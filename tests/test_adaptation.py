@@ -144,32 +144,32 @@ def _phase(res, phase):
     return [r for r in res.records if r["phase"] == phase]
 
 
+# Claims that hold on every measured run are asserted on seeds 0-2; those that do not
+# are strict xfails on the default study (README section ld, benchmarks/adaptation_claims.py).
+@pytest.fixture(scope="module", params=[0, 1, 2], ids=lambda s: f"seed{s}")
+def seed_run(request):
+    return scenarios.run_adaptation(Study.default("adaptation", "kawato").replace(seed=request.param))
+
+
 @pytest.mark.slow
-def test_r1_learned_planner_reaches_after_babbling_and_baseline(default_run):
-    last = _phase(default_run, "baseline")[-1]
+def test_r1_learned_planner_matches_analytic_after_babbling_and_baseline(seed_run):
+    last = _phase(seed_run, "baseline")[-1]
     assert last["endpoint_error_m"] <= 0.01
+    assert last["cost"] <= 1.05 * seed_run.reference["null"]["cost"]
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: cost ratio 1.29-1.46 over seeds 0-2 (the "
-                   "learned plan's fixed point is biased by LWPR Jacobian errors); README 'ld'")
-def test_r1_cost_within_5_percent(default_run):
-    last = _phase(default_run, "baseline")[-1]
-    assert last["cost"] <= 1.05 * last["oracle_cost"]
-
-
-@pytest.mark.slow
-def test_r3_unadapted_miss_and_adapted_endpoint(default_run):
-    field = _phase(default_run, "field")
-    base = _phase(default_run, "baseline")[-1]
+def test_r3_unadapted_miss_and_adapted_endpoint(seed_run):
+    field = _phase(seed_run, "field")
+    base = _phase(seed_run, "baseline")[-1]
     assert field[0]["oracle_gap_m"] >= 0.01
     assert field[0]["endpoint_error_m"] >= 3 * base["endpoint_error_m"]
     assert field[-1]["endpoint_error_m"] <= 0.005
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: the oracle gap falls within a few field trials "
-                   "and then drifts back (last/first 0.66-1.75), cost ratio 1.16-1.30; README 'ld'")
+@pytest.mark.xfail(strict=True, reason="known gap: the oracle gap plateaus at 65-127 % of field "
+                   "trial 1's (10-30 mm beside the oracle), cost 1.07-1.12 x oracle; README 'ld'")
 def test_r3_convergence_to_the_oracle(default_run):
     field = _phase(default_run, "field")
     assert field[-1]["oracle_gap_m"] <= 0.25 * field[0]["oracle_gap_m"]
@@ -184,8 +184,8 @@ def test_r4_aftereffect_opposite_to_the_field(default_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: after washout trial 1 the path returns to the "
-                   "learned planner's own offset from the null path (+18-30 mm); README 'ld'")
+@pytest.mark.xfail(strict=True, reason="known gap: after washout trial 1 the path settles at the "
+                   "learned planner's own 10-20 mm offset from the null path; README 'ld'")
 def test_r4_aftereffect_decays(default_run):
     wash = [r["deviation_m"] for r in _phase(default_run, "washout")]
     assert abs(wash[-1]) <= 0.3 * abs(wash[0])

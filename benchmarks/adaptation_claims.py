@@ -1,0 +1,96 @@
+"""The iLQG-LD reproduction claims R1, R3, R4 (``experiments.md`` §7) over seeds and field sizes.
+
+Runs the default adaptation study (Kawato arm, constant perpendicular field)
+for several (seed, field magnitude) pairs and prints one JSON object with,
+per run, the figures the claims are judged on and whether each criterion
+holds, plus the range of every figure over the runs:
+
+- R1: last baseline trial's executed cost / analytic-plan cost (<= 1.05) and
+  endpoint error (<= 1 cm);
+- R3: first field trial's oracle gap (>= 1 cm) and endpoint error (>= 3 x the
+  last baseline trial's); last field trial's oracle gap / first field trial's
+  (<= 0.25), endpoint error (<= 5 mm), cost / oracle cost (<= 1.1);
+- R4: first washout trial's deviation from the null-field path (opposite sign
+  to the first field trial's, |.| >= 1 cm) and the last washout trial's
+  deviation / the first's (<= 0.3 in magnitude).
+
+This is a measurement, not a timing: it takes about 10-20 s per run on one
+core. The slow tests in ``tests/test_adaptation.py`` assert the same criteria.
+
+Usage: ``python benchmarks/adaptation_claims.py [--seeds 0 1 2] [--forces 2 1.5 3]``
+(every seed at the first force, then seed ``seeds[0]`` at the other forces).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import warnings
+
+
+def claim_figures(res) -> dict:
+    """Claim figures of one :class:`scenarios.AdaptationResult` (see module docstring)."""
+    def phase(name):
+        return [r for r in res.records if r["phase"] == name]
+
+    base, field, wash = phase("baseline")[-1], phase("field"), phase("washout")
+    null_cost = res.reference["null"]["cost"]
+    f1, fl, w1, wl = field[0], field[-1], wash[0], wash[-1]
+    fig = {
+        "r1_cost_ratio": base["cost"] / null_cost,
+        "r1_endpoint_m": base["endpoint_error_m"],
+        "r3_first_gap_m": f1["oracle_gap_m"],
+        "r3_first_endpoint_over_baseline": f1["endpoint_error_m"] / max(base["endpoint_error_m"],
+                                                                        1e-12),
+        "r3_last_gap_over_first": fl["oracle_gap_m"] / f1["oracle_gap_m"],
+        "r3_last_endpoint_m": fl["endpoint_error_m"],
+        "r3_last_cost_over_oracle": fl["cost"] / fl["oracle_cost"],
+        "r4_first_field_deviation_m": f1["deviation_m"],
+        "r4_first_washout_deviation_m": w1["deviation_m"],
+        "r4_last_over_first_washout": abs(wl["deviation_m"]) / max(abs(w1["deviation_m"]), 1e-12),
+    }
+    fig["holds"] = {
+        "r1_cost": fig["r1_cost_ratio"] <= 1.05,
+        "r1_endpoint": fig["r1_endpoint_m"] <= 0.01,
+        "r3_first_trial": fig["r3_first_gap_m"] >= 0.01 and fig["r3_first_endpoint_over_baseline"] >= 3,
+        "r3_last_gap": fig["r3_last_gap_over_first"] <= 0.25,
+        "r3_last_endpoint": fig["r3_last_endpoint_m"] <= 0.005,
+        "r3_last_cost": fig["r3_last_cost_over_oracle"] <= 1.1,
+        "r4_sign": (fig["r4_first_washout_deviation_m"] * fig["r4_first_field_deviation_m"] < 0
+                    and abs(fig["r4_first_washout_deviation_m"]) >= 0.01),
+        "r4_decay": fig["r4_last_over_first_washout"] <= 0.3,
+    }
+    return fig
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--forces", type=float, nargs="+", default=[2.0, 1.5, 3.0])
+    parser.add_argument("--learner", default=None,
+                        help="learner.kind to use instead of the default (e.g. lwpr)")
+    args = parser.parse_args(argv)
+    warnings.simplefilter("ignore")
+
+    import scenarios
+    from scenarios._study import FieldSpec, Study
+
+    pairs = [(s, args.forces[0]) for s in args.seeds]
+    pairs += [(args.seeds[0], f) for f in args.forces[1:]]
+    runs = []
+    for seed, force in pairs:
+        study = Study.default("adaptation", "kawato").replace(
+            seed=seed, field=FieldSpec("constant", force))
+        if args.learner is not None:
+            study = study.replace(learner={"kind": args.learner})
+        res = scenarios.run_adaptation(study)
+        runs.append({"seed": seed, "force_n": force, "learner": study.learner.kind,
+                     **claim_figures(res)})
+    keys = [k for k in runs[0] if k not in ("seed", "force_n", "learner", "holds")]
+    summary = {k: [min(r[k] for r in runs), max(r[k] for r in runs)] for k in keys}
+    holds = {k: sum(r["holds"][k] for r in runs) for k in runs[0]["holds"]}
+    print(json.dumps({"runs": runs, "range": summary, "holds_in_runs": holds,
+                      "n_runs": len(runs)}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
