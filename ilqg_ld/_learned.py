@@ -136,11 +136,12 @@ def default_lwpr_options(plant) -> dict:
       commands, on which the accelerations depend most nonlinearly (moment
       arms, muscle force-length curves), wider along the velocities. About
       1000 fields per output after 2e4 babbling samples. Together with sparse,
-      low babbling commands (``scenarios.BabbleSettings``: ``u_exponent = 2``,
-      ``p_silent = 0.5``) this took the babbled Kawato model's relative error
-      along the optimal reach from 0.91 / 0.87 / 1.61 to 0.09 / 0.24 / 0.50
-      (qddot / dqddot/dx / dqddot/du) compared with the old uniform
-      ``init_D = 4`` (about 300 fields per output).
+      low babbling commands from 50 interleaved babbling arms
+      (``scenarios.BabbleSettings``: ``u_exponent = 2``, ``p_silent = 0.5``,
+      ``n_parallel = 50``) this took the babbled Kawato model's relative error
+      along the optimal reach from 0.91 / 0.87 / 1.61 to 0.15 / 0.30 / 0.49
+      (qddot / dqddot/dx / dqddot/du, default study) compared with the old
+      uniform ``init_D = 4`` (about 300 fields per output).
     - ``diag_only`` on, Gaussian kernel; predictions and Jacobians use
       ``cutoff = 0`` (set in :class:`LearnedDynamics`), which keeps the model
       smooth and its Jacobian consistent with its rollouts.
