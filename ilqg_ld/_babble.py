@@ -164,10 +164,9 @@ def babble(plant, n_samples: int, *, dt: float, seed: int, q_low, q_high,
         hold_left = 0
         for _ in range(ep_steps):
             if hold_left <= 0:
-                u = u_min + (u_max - u_min) * rng.random(n_u) ** u_exponent
-                if p_silent > 0.0:  # only then: p_silent=0 keeps the random stream unchanged
-                    u = np.where(rng.random(n_u) < p_silent, u_min, u)
-                hold_left = max(1, int(round(rng.uniform(hold[0], hold[1]) / dt)))
+                draw, steps = _draw_commands(rng, 1, n_u, u_min, u_max, u_exponent, p_silent,
+                                             hold, dt)
+                u, hold_left = draw[0], int(steps[0])
             x_next = np.asarray(plant.step(x, u, dt), dtype=np.float64)
             if not np.all(np.isfinite(x_next)):
                 raise ValueError("plant.step returned non-finite state while babbling")
@@ -187,6 +186,15 @@ def babble(plant, n_samples: int, *, dt: float, seed: int, q_low, q_high,
             hold_left -= 1
         n_ep += 1
     return BabbleData(X=X, U=U, X_next=X_next, episode=episode, dt=dt, n_resets=resets)
+
+
+def _draw_commands(rng, k, n_u, u_min, u_max, u_exponent, p_silent, hold, dt):
+    """``k`` new commands (k, n_u) and their hold lengths in steps (k,), each >= 1."""
+    u = u_min + (u_max - u_min) * rng.random((k, n_u)) ** u_exponent
+    if p_silent > 0.0:  # only then: p_silent=0 keeps the random stream unchanged
+        u = np.where(rng.random((k, n_u)) < p_silent, u_min, u)
+    steps = np.rint(rng.uniform(hold[0], hold[1], k) / dt).astype(np.int64)
+    return u, np.maximum(1, steps)
 
 
 def _babble_parallel(plant, n_samples, dt, rng, lo, hi, s_lo, s_hi, hold, episode_s, u_exponent,
@@ -210,12 +218,8 @@ def _babble_parallel(plant, n_samples, dt, rng, lo, hi, s_lo, s_hi, hold, episod
         new = hold_left <= 0
         k = int(new.sum())
         if k:
-            draw = u_min + (u_max - u_min) * rng.random((k, n_u)) ** u_exponent
-            if p_silent > 0.0:
-                draw = np.where(rng.random((k, n_u)) < p_silent, u_min, draw)
-            u[new] = draw
-            steps = np.rint(rng.uniform(hold[0], hold[1], k) / dt).astype(np.int64)
-            hold_left[new] = np.maximum(1, steps)
+            u[new], hold_left[new] = _draw_commands(rng, k, n_u, u_min, u_max, u_exponent,
+                                                    p_silent, hold, dt)
         x_next = np.asarray(plant.step(x, u, dt), dtype=np.float64)
         if not np.all(np.isfinite(x_next)):
             raise ValueError("plant.step returned non-finite state while babbling")
