@@ -226,7 +226,7 @@ def _compiled_models(learner):
     if (isinstance(learner, TwoRateLearner) and isinstance(learner.slow, LWPR)
             and isinstance(learner.fast, LWPR)):
         # an empty fast model contributes exactly 0: leave it out (as predict does)
-        if not np.any(learner.fast.num_rfs > 0):
+        if learner._fast_is_empty():
             return [learner.slow]
         return [learner.slow, learner.fast]
     return None

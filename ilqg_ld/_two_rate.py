@@ -128,9 +128,7 @@ class TwoRateLearner:
 
     # --------------------------------------------------------------- learning
     def _check_XY(self, X, Y):
-        X = as_float_array(X, "X", ndim=2)
-        if X.shape[1] != self.n_in:
-            raise ValueError(f"X must have shape (n_samples, {self.n_in}), got {X.shape}")
+        X = self._query(X)
         Y = as_float_array(Y, "Y")
         if Y.ndim == 1 and self.n_out == 1:
             Y = Y[:, None]

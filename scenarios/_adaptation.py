@@ -153,7 +153,7 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
     # value and Jacobian accuracy of the babbled model along the optimal reach: the
     # planner's fixed point depends on the Jacobian, which LWPR learns far less well
     babble_info["model_quality_null_plan"] = M.model_quality(model, plant, X_null, U_null)
-    problem = learned_problem(model, task.cost, T)
+    plain_problem = learned_problem(model, task.cost, T)
 
     phases = _phases(study)
     n = len(phases)
@@ -165,13 +165,12 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
     loop = study.loop
     cold = loop.first_warm_start == "u_init"
     U_warm = U_init if cold else np.asarray(null_res.U)
-    if not cold and loop.trust_weight:
-        problem = learned_problem(model, task.cost, T, U_ref=U_warm,
-                                  trust_weight=loop.trust_weight)
     warm_options = S.warm_solver_options(options, loop)
     for j, phase in enumerate(phases):
         f = field if phase == "field" else None
-        if j > 0 and loop.trust_weight:
+        # every warm-started replan (trial 1 too, unless cold) is held near its warm start
+        problem = plain_problem
+        if loop.trust_weight and not (j == 0 and cold):
             problem = learned_problem(model, task.cost, T, U_ref=U_warm,
                                       trust_weight=loop.trust_weight)
         out = run_trial(model, plant, problem, x0, U_warm, field=f,
