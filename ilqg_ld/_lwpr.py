@@ -224,6 +224,7 @@ class LWPR:
         # any change of a hyperparameter invalidates the packed (validated) copy
         if not name.startswith("_"):
             self.__dict__.pop("_packed", None)
+            self.__dict__.pop("_table_cache", None)
         object.__setattr__(self, name, value)
 
     def get_params(self, deep=True):
@@ -384,6 +385,7 @@ class LWPR:
         """
         self.__dict__.pop("_state", None)
         self.__dict__.pop("_packed", None)
+        self.__dict__.pop("_table_cache", None)
         return self
 
     def update(self, x, y):
@@ -413,6 +415,7 @@ class LWPR:
         """
         p = self.__dict__.get("_packed") or self._pack()
         st = self.__dict__["_state"]
+        self.__dict__.pop("_table_cache", None)
         n, nout = p["n"], p["nout"]
         # fast path: exactly the array type the compiled kernel was built for
         # (anything else, e.g. read-only or strided, is copied: a new array type
@@ -476,6 +479,7 @@ class LWPR:
 
     def _learn_rows(self, X, Y):
         p, st = self._require_state()
+        self.__dict__.pop("_table_cache", None)
         X, Y = self._check_XY(X, Y, p)
         Yp = np.empty((X.shape[0], p["nout"]))
         K = _k()
@@ -643,11 +647,41 @@ class LWPR:
         npt, nout, n = Xa.shape[0], p["nout"], p["n"]
         Y = np.empty((npt, nout))
         J = np.empty((npt, nout, n))
-        _kp().predict_jacobian_batch(Xa, st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"],
-                                    p["par"], p["norm_in"], p["norm_out"], cutoff, Y, J)
+        _kp().predict_jacobian(Xa, st["F"], st["Q"], st["cnt"], p["par"],
+                               self._tables("jacobian"), p["norm_in"], p["norm_out"], cutoff,
+                               Y, J)
         if single:
             return Y[0], J[0]
         return Y, J
+
+    def _tables(self, kind):
+        """Per-RF tables derived from the learned state, kept until the next learning call.
+
+        ``kind`` is ``"jacobian"`` (``_lwpr_predict._rf_tables``: slopes, centres,
+        metrics) or ``"step"`` (``_lwpr_rollout._step_tables``, the rollout's
+        layout). They cost about as much as a 50-row Jacobian batch of a
+        1000-RF model, and a replan asks for them several times between two
+        learning calls. Any learning call, ``reset`` or hyperparameter change
+        drops them (the model's predictions never depend on them being stale).
+        """
+        p, st = self._require_state()
+        cache = self.__dict__.get("_table_cache")
+        if cache is None:
+            cache = {}
+            object.__setattr__(self, "_table_cache", cache)
+        tables = cache.get(kind)
+        if tables is None:
+            args = (st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"])
+            if kind == "jacobian":
+                tables = _kp()._rf_tables(*args, p["par"][_k().P_DIAG_D] != 0.0)
+            elif kind == "step":
+                from . import _lwpr_rollout
+
+                tables = _lwpr_rollout._step_tables(*args, p["par"])
+            else:
+                raise ValueError(f"kind must be 'jacobian' or 'step', got {kind!r}")
+            cache[kind] = tables
+        return tables
 
     def _rollout_euler_closed_loop(self, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
         """Closed-loop Euler rollouts for all ``alphas`` in one compiled call.
@@ -658,9 +692,7 @@ class LWPR:
         """
         from . import _lwpr_rollout
 
-        p, st = self._require_state()
-        return _lwpr_rollout.rollout_euler(p, st, x0, Xbar, Ubar, k, K, alphas, u_min, u_max,
-                                           dt)
+        return _lwpr_rollout.rollout_euler(self, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
 
     # ---------------------------------------------------------- introspection
     @property

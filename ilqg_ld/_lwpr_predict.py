@@ -7,7 +7,7 @@ Pure functions of the receptive-field store described in ``_lwpr_kernels``
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, njit, prange
 
 from ._lwpr_kernels import (FP, FU, INREG, ITRUST, NO_PRED_CONF, P_DIAG_D, P_KERNEL, SB0,
                             SSP, QC, QDG, VBETA, VMX, VN, VSE, VSS2, VSW, _distance, _kernel,
@@ -269,19 +269,35 @@ def _jacobian_diag_rows(X, C, Dg, MX, G, B0, T, cnt, kern, norm_in, norm_out, cu
                     J[p, k, a] = 0.0
 
 
+@njit(cache=True, error_model="numpy", parallel=True)
+def _jacobian_diag_rows_parallel(X, C, Dg, MX, G, B0, T, cnt, kern, norm_in, norm_out, cutoff,
+                                 Y, J, n_chunks):
+    """``_jacobian_diag_rows`` on ``n_chunks`` contiguous row blocks in parallel threads.
+
+    Rows are independent, so every row's result is bit-identical to the serial call.
+    """
+    npt = X.shape[0]
+    for c in prange(n_chunks):
+        s = (npt * c) // n_chunks
+        e = (npt * (c + 1)) // n_chunks
+        _jacobian_diag_rows(X[s:e], C, Dg, MX, G, B0, T, cnt, kern, norm_in, norm_out, cutoff,
+                            Y[s:e], J[s:e])
+
+
 @njit(cache=True, error_model="numpy")
-def predict_jacobian_batch(X, F, V, S, I, Q, cnt, par, norm_in, norm_out, cutoff, Y, J):
+def predict_jacobian_batch(X, F, Q, cnt, par, tables, norm_in, norm_out, cutoff, Y, J):
     """Predictions and Jacobians dy/dx (raw units) of raw rows X (lwpr.md 8).
 
     Each RF's local model is evaluated as beta0 + g.(x - mean_x) with its slope
-    g computed once per call (the library's slope-cache path, without writing
-    the cache into the model).
+    g taken from ``tables`` = :func:`_rf_tables` of the current store (the
+    library's slope-cache path; ``LWPR`` keeps the tables outside the RFs and
+    drops them at the next learning call).
     """
     npt, n = X.shape
     nout = cnt.shape[0]
     kern = int(par[P_KERNEL])
     diag = par[P_DIAG_D] != 0.0
-    C, Dg, MX, G, B0, T = _rf_tables(F, V, S, I, Q, cnt, diag)
+    C, Dg, MX, G, B0, T = tables
     if diag and npt >= JAC_BATCH_ROWS:
         _jacobian_diag_rows(X, C, Dg, MX, G, B0, T, cnt, kern, norm_in, norm_out, cutoff, Y, J)
         return
@@ -329,3 +345,18 @@ def predict_jacobian_batch(X, F, V, S, I, Q, cnt, par, norm_in, norm_out, cutoff
                 Y[p, k] = 0.0
                 for a in range(n):
                     J[p, k, a] = 0.0
+
+
+def predict_jacobian(X, F, Q, cnt, par, tables, norm_in, norm_out, cutoff, Y, J):
+    """``predict_jacobian_batch``, with large diagonal-metric batches split over threads.
+
+    Rows are independent, so the result does not depend on the thread count
+    (numba's, ``NUMBA_NUM_THREADS``).
+    """
+    n_chunks = min(get_num_threads(), X.shape[0] // JAC_BATCH_ROWS)
+    if par[P_DIAG_D] != 0.0 and n_chunks > 1:
+        C, Dg, MX, G, B0, T = tables
+        _jacobian_diag_rows_parallel(X, C, Dg, MX, G, B0, T, cnt, int(par[P_KERNEL]), norm_in,
+                                     norm_out, cutoff, Y, J, n_chunks)
+    else:
+        predict_jacobian_batch(X, F, Q, cnt, par, tables, norm_in, norm_out, cutoff, Y, J)

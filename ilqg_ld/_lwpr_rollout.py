@@ -29,7 +29,7 @@ numbers, so again bit-identical, at about two thirds of the cost.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ._lwpr_kernels import P_DIAG_D, P_KERNEL, _distance, _kernel
 from ._lwpr_predict import _rf_tables, same_rf_layout
@@ -111,17 +111,20 @@ def _predict_step(z, F, Q, cnt, par, norm_in, norm_out, MX, G, B0, Tr, CT, DT, M
         out[k] = (sy / sw if sw > 0.0 else 0.0) * norm_out[k]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", parallel=True)
 def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
-                              F, V, S, I, Q, cnt, par, norm_in, norm_out,
-                              F2, V2, S2, I2, Q2, cnt2, par2, norm_in2, norm_out2, n_models,
+                              F, Q, cnt, par, norm_in, norm_out, tabs,
+                              F2, Q2, cnt2, par2, norm_in2, norm_out2, tabs2, n_models,
                               X, U):
     """Closed-loop Euler rollouts for every alpha; fills X (n_alpha, T+1, 2 n_q), U (n_alpha, T, n_u).
 
     u_t = clip(Ubar_t + alpha kff_t + K_t (x_t - Xbar_t), u_min, u_max) (NaN
     propagates as in ``np.clip``); qddot = LWPR_1(q, qdot, u) with cutoff 0,
     plus LWPR_2(q, qdot, u) when ``n_models == 2`` (the tables of the second
-    model are ignored when ``n_models == 1``).
+    model are ignored when ``n_models == 1``). ``tabs``/``tabs2`` are the
+    models' :func:`_step_tables`. The alphas run in parallel threads (the
+    parallel line search); each rollout is the same serial computation whatever
+    the thread count, so results do not depend on it.
     """
     T = Ubar.shape[0]
     nu = Ubar.shape[1]
@@ -129,27 +132,22 @@ def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
     nx = 2 * nout
     n = nx + nu
     na = alphas.shape[0]
-    MX, G, B0, Tr, CT, DT, MT, GT, shared = _step_tables(F, V, S, I, Q, cnt, par)
-    kmax = CT.shape[2]
+    MX, G, B0, Tr, CT, DT, MT, GT, shared = tabs
+    MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = tabs2
     two = n_models == 2
-    if two:
-        MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = _step_tables(F2, V2, S2, I2, Q2, cnt2,
-                                                                      par2)
-    else:
-        MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = MX, G, B0, Tr, CT, DT, MT, GT, shared
-    kmax = max(kmax, CT2.shape[2])
-    qv = np.empty(kmax)
-    yv = np.empty(kmax)
-    wv = np.empty(kmax)
-    z = np.empty(n)
-    xn = np.empty(n)
-    dx = np.empty(n)
-    Dd = np.empty(n)
-    x = np.empty(nx)
-    u = np.empty(nu)
-    qdd = np.empty(nout)
-    qdd2 = np.empty(nout)
-    for p in range(na):
+    kmax = max(CT.shape[2], CT2.shape[2])
+    for p in prange(na):
+        qv = np.empty(kmax)
+        yv = np.empty(kmax)
+        wv = np.empty(kmax)
+        z = np.empty(n)
+        xn = np.empty(n)
+        dx = np.empty(n)
+        Dd = np.empty(n)
+        x = np.empty(nx)
+        u = np.empty(nu)
+        qdd = np.empty(nout)
+        qdd2 = np.empty(nout)
         alpha = alphas[p]
         for j in range(nx):
             x[j] = x0[j]
@@ -203,14 +201,13 @@ def rollout_euler_models(models, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
     """
     if len(models) not in (1, 2):
         raise ValueError(f"models must hold one or two LWPR models, got {len(models)}")
-    packs = [m._require_state() for m in models]
-    if len(packs) == 2 and (packs[0][0]["n"], packs[0][0]["nout"]) != (packs[1][0]["n"],
-                                                                        packs[1][0]["nout"]):
+    packs = [m._require_state()[0] for m in models]
+    if len(packs) == 2 and (packs[0]["n"], packs[0]["nout"]) != (packs[1]["n"], packs[1]["nout"]):
         raise ValueError("models must have the same n_in and n_out")
-    return _rollout(packs, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
+    return _rollout(models, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
 
 
-def rollout_euler(p, st, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
+def rollout_euler(model, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
     """Closed-loop explicit-Euler rollouts of a learned second-order model, one compiled call.
 
     Checked wrapper of :func:`rollout_euler_closed_loop`, called as
@@ -224,8 +221,8 @@ def rollout_euler(p, st, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
 
     Parameters
     ----------
-    p, st : dict
-        The model's packed hyperparameters and receptive-field store.
+    model : ilqg_ld.LWPR
+        The learned model.
     x0 : array_like, shape (2 n_q,)
         Initial state (q [rad], qdot [rad/s]).
     Xbar : array_like, shape (T+1, 2 n_q) or (T, 2 n_q)
@@ -249,12 +246,12 @@ def rollout_euler(p, st, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
     U : ndarray, shape (n_alpha, T, n_u)
         The clipped controls applied.
     """
-    return _rollout([(p, st)], x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
+    return _rollout([model], x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
 
 
-def _rollout(packs, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
-    p, st = packs[0]
-    p2, st2 = packs[-1]
+def _rollout(models, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
+    p, st = models[0]._require_state()
+    p2, st2 = models[-1]._require_state()
     n, nout = p["n"], p["nout"]
     Ubar = _f64(Ubar)
     if Ubar.ndim != 2:
@@ -281,8 +278,8 @@ def _rollout(packs, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
     X = np.empty((na, T + 1, nx))
     U = np.empty((na, T, nu))
     rollout_euler_closed_loop(x0, Xbar, Ubar, k, K, alphas, u_min, u_max, float(dt),
-                              st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"], p["par"],
-                              p["norm_in"], p["norm_out"],
-                              st2["F"], st2["V"], st2["S"], st2["I"], st2["Q"], st2["cnt"],
-                              p2["par"], p2["norm_in"], p2["norm_out"], len(packs), X, U)
+                              st["F"], st["Q"], st["cnt"], p["par"], p["norm_in"], p["norm_out"],
+                              models[0]._tables("step"),
+                              st2["F"], st2["Q"], st2["cnt"], p2["par"], p2["norm_in"],
+                              p2["norm_out"], models[-1]._tables("step"), len(models), X, U)
     return X, U

@@ -169,6 +169,79 @@ def test_batched_jacobian_rows_path_equals_per_row_path(kawato_model):
         np.testing.assert_allclose(J[:, :, a], fd, rtol=1e-6, atol=1e-6)
 
 
+def _with_threads(n, fn):
+    import numba
+
+    old = numba.get_num_threads()
+    numba.set_num_threads(n)
+    try:
+        return fn()
+    finally:
+        numba.set_num_threads(old)
+
+
+@pytest.mark.skipif(__import__("numba").config.NUMBA_NUM_THREADS < 2,
+                    reason="needs two numba threads")
+def test_threaded_jacobian_and_line_search_equal_one_thread(kawato_model):
+    """Batches of >= 32 rows are split over threads and the line search rolls the alphas out
+    in parallel: the results are bit-identical to one thread."""
+    _, model = kawato_model
+    lw = model.learner
+    rng = np.random.default_rng(11)
+    Z = np.concatenate([model.inputs(X[:-1], U) for X, U, _, _ in
+                        (_plan_like(rng, 0.1) for _ in range(3))])  # 90 rows
+    X, U, k, K = _plan_like(rng, 0.5)
+    alphas = np.array([1.0, 0.3, 0.1, 0.01])
+
+    def run():
+        return lw.predict_jacobian(Z), model.rollout_closed_loop(X[0], X, U, k, K, alphas)
+
+    (Y1, J1), (Xr1, Ur1) = _with_threads(1, run)
+    (Y2, J2), (Xr2, Ur2) = _with_threads(2, run)
+    for a, b in ((Y1, Y2), (J1, J2), (Xr1, Xr2), (Ur1, Ur2)):
+        np.testing.assert_array_equal(a, b)
+    per_row = np.concatenate([lw.predict_jacobian(Z[i:i + 5])[1] for i in range(0, 90, 5)])
+    np.testing.assert_array_equal(J2, per_row)
+    for p in range(4):  # each alpha's rollout is the one-alpha rollout
+        Xa, _ = model.rollout_closed_loop(X[0], X, U, k, K, alphas[p:p + 1])
+        np.testing.assert_array_equal(Xr2[p], Xa[0])
+
+
+def test_cached_rf_tables_are_dropped_by_learning(kawato_model):
+    """Slopes and RF tables are kept between learning calls; every learning call, reset and
+    hyperparameter change drops them, so predictions always follow the current model."""
+    import copy
+
+    arm, model = kawato_model
+    rng = np.random.default_rng(12)
+    X, U, k, K = _plan_like(rng, 0.2)
+    Z = model.inputs(X[:-1], U)
+    lw = copy.deepcopy(model.learner)
+
+    def fresh(m):  # a copy carries no cached tables
+        c = copy.deepcopy(m)
+        assert "_table_cache" not in c.__dict__
+        return c
+
+    def jac_and_rollout(m):
+        dyn = ilqg_ld.LearnedDynamics(arm, DT, m)
+        return m.predict_jacobian(Z), dyn.rollout_closed_loop(X[0], X, U, k, K, [1.0])
+
+    before = jac_and_rollout(lw)
+    assert set(lw.__dict__["_table_cache"]) == {"jacobian", "step"}
+    y = lw.predict(Z) + 5.0
+    for learn in (lambda: lw.update(Z[0], y[0]), lambda: lw.partial_fit(Z[:10], y[:10]),
+                  lambda: lw.set_params(w_gen=0.3)):
+        learn()
+        assert "_table_cache" not in lw.__dict__
+        now, ref = jac_and_rollout(lw), jac_and_rollout(fresh(lw))
+        np.testing.assert_array_equal(now[0][1], ref[0][1])
+        np.testing.assert_array_equal(now[1][0], ref[1][0])
+    assert not np.array_equal(now[0][1], before[0][1])  # learning changed the Jacobians
+    lw.reset()
+    assert "_table_cache" not in lw.__dict__
+
+
 @pytest.fixture(scope="module")
 def two_rate_model():
     """A TwoRateLearner model: slow from babbling, fast from a field-perturbed reach set."""
