@@ -5,7 +5,10 @@ Prints one JSON object:
 - ``default_study``: wall time of ``scenarios.run_adaptation`` on the default
   study (Kawato arm, constant 2 N field), with its babbling and trial counts;
 - ``replan``: median / max solve time of the warm-started replans (trials >= 2)
-  and of the cold first plan, from the study's own records;
+  and of the cold first plan, from the study's own records; and, as a baseline
+  run in this process, the same study with the solver's own stopping rule and
+  parallel line search (``warm_tol_fun`` 1e-7, ``warm_line_search`` "parallel")
+  on one numba thread, with the ratio of the medians;
 - ``linearize`` (the R2 claim): per call over a whole trajectory (T = 50) of
   the default task, the learned model's one batched LWPR Jacobian call
   versus central finite differences of the analytic plant -- both the batched
@@ -52,6 +55,19 @@ def main(argv=None):
     t_study = time.perf_counter() - t0
     warm = [r["solve_time_s"] for r in res.records[1:]]
     it_warm = [r["iterations"] for r in res.records[1:]]
+    import numba
+
+    n_threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        base = scenarios.run_adaptation(study.replace(
+            loop={"warm_tol_fun": 1e-7, "warm_line_search": "parallel"}))
+    finally:
+        numba.set_num_threads(n_threads)
+    warm_base = [r["solve_time_s"] for r in base.records[1:]]
+    cost_change = max(abs(a["cost"] / b["cost"] - 1.0) for a, b in zip(res.records, base.records))
+    gap_change = max(abs(a["oracle_gap_m"] - b["oracle_gap_m"])
+                     for a, b in zip(res.records, base.records))
 
     # linearisation along the last executed reach of the study
     import arm_models
@@ -107,6 +123,13 @@ def main(argv=None):
             "warm_median_s_per_iteration": float(np.median(np.asarray(warm)
                                                            / np.maximum(it_warm, 1))),
             "loop_settings": res.config["loop"],
+            "numba_threads": n_threads,
+            "baseline_warm_median_s": float(np.median(warm_base)),
+            "baseline_warm_median_iterations": float(np.median([r["iterations"] for r in
+                                                                base.records[1:]])),
+            "baseline_over_default": float(np.median(warm_base) / np.median(warm)),
+            "max_relative_cost_change_vs_baseline": float(cost_change),
+            "max_oracle_gap_change_vs_baseline_m": float(gap_change),
         },
         "linearize": {
             "T": T, "n_x": n_x, "n_u": n_u, "plant_calls_per_step_fd": 2 * (n_x + n_u),

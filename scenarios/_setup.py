@@ -85,9 +85,11 @@ def solver_options(study):
 
 
 def warm_solver_options(options, loop):
-    """Solver options of warm-started replans: ``loop.warm_max_iter`` iterations and, unless
-    ``loop.warm_alphas`` is None, those line-search step sizes (``loop``: LoopSettings)."""
-    changes = {"max_iter": int(loop.warm_max_iter)}
+    """Solver options of warm-started replans: ``loop.warm_max_iter`` iterations,
+    ``loop.warm_line_search``, ``loop.warm_tol_fun`` and, unless ``loop.warm_alphas`` is None,
+    those line-search step sizes (``loop``: LoopSettings)."""
+    changes = {"max_iter": int(loop.warm_max_iter), "line_search": loop.warm_line_search,
+               "tol_fun": float(loop.warm_tol_fun)}
     if loop.warm_alphas is not None:
         changes["alphas"] = tuple(float(a) for a in loop.warm_alphas)
     return dataclasses.replace(options, **changes)

@@ -27,6 +27,7 @@ LEARNERS = ("lwpr", "two-rate-lwpr")
 UPDATE_MODES = ("after_trial", "online")
 TRAINING_TARGETS = ("finite_difference", "exact")
 FIRST_WARM_STARTS = ("null_plan", "u_init")
+LINE_SEARCHES = ("parallel", "serial")
 
 
 # --------------------------------------------------------------------------- helpers
@@ -490,6 +491,16 @@ class LoopSettings:
         Line-search step sizes of warm-started replans, each in (0, 1]; None
         keeps ``study.solver``'s. In TOML (which has no null) write
         ``warm_alphas = "solver"`` for None; ``to_dict`` writes it that way too.
+    warm_line_search : {"serial", "parallel"}, default="serial"
+        Line search of warm-started replans (``ilqg_ld.SolverOptions.line_search``):
+        ``"serial"`` accepts the first step size that passes the reduction test,
+        ``"parallel"`` rolls all of them out (in parallel threads) and takes the
+        best. Near the loop's fixed point the full step is both accepted and best,
+        so on the default study both give the same plans and serial is cheaper.
+    warm_tol_fun : float, default=1e-4
+        ``tol_fun`` of warm-started replans: stop after an accepted step that
+        lowers the cost by less than this (cost units; the default study's
+        cost is about 0.18). Must be >= 0.
     """
 
     passes: int = 8
@@ -497,6 +508,8 @@ class LoopSettings:
     trust_weight: float = 300.0
     first_warm_start: str = "null_plan"
     warm_alphas: tuple[float, ...] | None = (1.0, 0.3, 0.1, 0.01)
+    warm_line_search: str = "serial"
+    warm_tol_fun: float = 1e-4
 
     def __post_init__(self):
         _set(self, "passes", check_int(self.passes, "loop.passes", low=1))
@@ -504,12 +517,15 @@ class LoopSettings:
         _set(self, "trust_weight", check_real(self.trust_weight, "loop.trust_weight", low=0.0))
         check_choice(self.first_warm_start, "loop.first_warm_start", FIRST_WARM_STARTS)
         _set(self, "warm_alphas", _alphas(self.warm_alphas, "loop.warm_alphas"))
+        check_choice(self.warm_line_search, "loop.warm_line_search", LINE_SEARCHES)
+        _set(self, "warm_tol_fun", check_real(self.warm_tol_fun, "loop.warm_tol_fun", low=0.0))
 
     def to_dict(self) -> dict:
         """JSON/TOML-able form; ``warm_alphas`` None is written as ``"solver"``."""
         return {"passes": self.passes, "warm_max_iter": self.warm_max_iter,
                 "trust_weight": self.trust_weight, "first_warm_start": self.first_warm_start,
-                "warm_alphas": "solver" if self.warm_alphas is None else list(self.warm_alphas)}
+                "warm_alphas": "solver" if self.warm_alphas is None else list(self.warm_alphas),
+                "warm_line_search": self.warm_line_search, "warm_tol_fun": self.warm_tol_fun}
 
     @classmethod
     def from_dict(cls, d, prefix: str = "loop.") -> "LoopSettings":

@@ -213,11 +213,14 @@ def test_loop_and_babble_settings_reach_the_run():
     study = base.replace(n_baseline=1, n_field=1, n_washout=0,
                          learner={"n_babble": 1500,
                                   "babble": {"clip_to_limits": False, "p_silent": 0.5}},
-                         loop={"passes": 3, "warm_alphas": "solver"})
+                         loop={"passes": 3, "warm_alphas": "solver", "warm_tol_fun": 1e3,
+                               "warm_line_search": "parallel"})
     res = scenarios.run_adaptation(study)
     loop = res.config["loop"]
     assert loop == study.loop.to_dict()
     assert loop["passes"] == 3 and loop["warm_alphas"] == "solver"
+    # any accepted step lowers the cost by less than warm_tol_fun = 1e3: replans stop at once
+    assert all(r["status"] == "tol_fun" and r["iterations"] <= 2 for r in res.records)
     assert [r["n_updates"] for r in res.records] == [1500 + 3 * study.n_steps * (j + 1)
                                                       for j in range(2)]
     babble = res.config["babble"]

@@ -37,7 +37,8 @@ def test_defaults_match_the_protocol():
     assert Study.default("adaptation", "kawato").learner.babble.clip_to_limits is False
     assert Study.default("adaptation", "todorov-li").learner.babble.clip_to_limits is True
     assert s.loop == LoopSettings(passes=8, warm_max_iter=20, trust_weight=300.0,
-                                  first_warm_start="null_plan", warm_alphas=(1.0, 0.3, 0.1, 0.01))
+                                  first_warm_start="null_plan", warm_alphas=(1.0, 0.3, 0.1, 0.01),
+                                  warm_line_search="serial", warm_tol_fun=1e-4)
 
 
 def test_default_constructor_and_plant_defaults():
@@ -96,7 +97,7 @@ def test_babble_and_loop_tables_round_trip(tmp_path):
     bs = BabbleSettings(margin_deg=10, episode_s=0.5, u_exponent=2, p_silent=0.6,
                         clip_to_limits=False, n_parallel=7)
     for loop in (LoopSettings(passes=3, warm_max_iter=5, trust_weight=0, first_warm_start="u_init",
-                              warm_alphas=[1, 0.5]),
+                              warm_alphas=[1, 0.5], warm_line_search="parallel", warm_tol_fun=0),
                  LoopSettings(warm_alphas=None)):
         s = Study(learner=LearnerSettings(n_babble=300, babble=bs), loop=loop)
         d = json.loads(json.dumps(s.to_dict()))
@@ -322,6 +323,9 @@ BAD = [
     ({"loop": {"warm_alphas": [1.0, 0.0]}}, ValueError, r"loop.warm_alphas\[1\] must be > 0"),
     ({"loop": {"warm_alphas": [1.5]}}, ValueError, r"loop.warm_alphas\[0\] must be <= 1"),
     ({"loop": {"warm_alphas": [1.0, "x"]}}, TypeError, r"loop.warm_alphas\[1\] must be a real"),
+    ({"loop": {"warm_line_search": "best"}}, ValueError, "loop.warm_line_search must be one of"),
+    ({"loop": {"warm_tol_fun": -1e-6}}, ValueError, "loop.warm_tol_fun must be >= 0"),
+    ({"loop": {"warm_tol_fun": "1e-5"}}, TypeError, "loop.warm_tol_fun must be a real number"),
     ({"solver": 1}, TypeError, "solver must be a table"),
     ({"seed": -1}, ValueError, "seed must be >= 0"),
     ({"seed": 1.0}, TypeError, "seed must be an integer"),
