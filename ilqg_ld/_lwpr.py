@@ -13,13 +13,14 @@ None of these changes the learned model or its predictions unless opted in.
 1. **Input validation.**  Non-finite or wrongly shaped samples raise
    ``ValueError``/``TypeError`` and leave the model bitwise unchanged (the C
    library silently creates NaN receptive fields).
-2. **Pure prediction.**  ``predict``/``predict_jacobian`` never write the
-   library's slope cache or any buffer inside the model, so they are
-   thread-safe and side-effect free.  Instead, each call computes every RF's
-   local slope once (reverse mode through the PLS recursion) into temporary
-   tables and evaluates beta0 + slope.(x - mean_x), i.e. the library's
-   slope-cache path; ``predict_conf`` projects through the PLS directions as
-   the library does.  The two agree to rounding (~1e-15 relative).
+2. **Slopes outside the RFs.**  ``predict``/``predict_jacobian`` never write the
+   library's slope cache or any buffer inside the RFs.  ``predict_jacobian``
+   and the compiled rollout compute every RF's local slope (reverse mode
+   through the PLS recursion) into tables kept beside the RFs until the next
+   learning call, ``reset`` or hyperparameter change, and evaluate
+   beta0 + slope.(x - mean_x), i.e. the library's slope-cache path;
+   ``predict``/``predict_conf`` project through the PLS directions as the
+   library does.  The two agree to rounding (~1e-15 relative).
 3. **Diagonal distances.**  When every distance metric is diagonal
    (``diag_only`` with a diagonal ``init_D``), q = d'Dd uses only the diagonal.
    Only exact-zero products are dropped, so results are bit-identical.

@@ -51,7 +51,10 @@ class AdaptationResult:
         learning them), ``coactivation`` [s]; extras ``status``,
         ``planned_cost``, ``stationarity``, ``joint_error_rad``,
         ``final_speed``, ``perp_error_at_peak_speed_m``, ``bound_share``,
-        ``u_range``, ``n_updates``, ``coverage``, ``target_index``.
+        ``u_range``, ``n_updates``, ``coverage``, ``target_index``,
+        ``model_oracle_cost`` (the cost the trial's planning model predicts for
+        the oracle's controls, rolled out open loop from x0; compare
+        ``planned_cost``).
     reference : dict
         ``{"oracle": {phase: record}, "field_ignoring": {phase: record},
         "null": record}`` for the analytic planners executed on the plant.
@@ -86,6 +89,14 @@ class AdaptationResult:
                 f"dev {1e3 * b['deviation_m']:+6.1f} mm, end {1e3 * b['endpoint_error_m']:5.1f} mm,"
                 f" cost/oracle {b['cost'] / b['oracle_cost']:.3f}")
         return "\n".join(lines)
+
+
+def _model_cost(model, cost, x0, U) -> float:
+    """Cost J of the controls U (T, n_u), rolled out open loop on the learned model from x0."""
+    T, nu = U.shape
+    X, Uc = model.rollout_closed_loop(x0, np.zeros((T + 1, model.n_x)), U, np.zeros((T, nu)),
+                                      np.zeros((T, nu, model.n_x)), np.ones(1))
+    return float(cost.total(X[0], Uc[0]))
 
 
 def _phases(study) -> list[str]:
@@ -173,10 +184,12 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
         if loop.trust_weight and not (j == 0 and cold):
             problem = learned_problem(model, task.cost, T, U_ref=U_warm,
                                       trust_weight=loop.trust_weight)
+        in_field = phase == "field" and field is not None
+        # the planning model's view of the best plan: does it rate it above its own?
+        model_oracle_cost = _model_cost(model, task.cost, x0, U_orc if in_field else U_null)
         out = run_trial(model, plant, problem, x0, U_warm, field=f,
                         options=options if (j == 0 and cold) else warm_options,
                         update_mode=study.learner.update_mode, passes=loop.passes)
-        in_field = phase == "field" and field is not None
         meas, hand = S.measure(task, out.X, out.U, null_hand=null_hand,
                                oracle_hand=oracle_hand if in_field else null_hand,
                                oracle_cost=oracle_cost if in_field else null_cost)
@@ -184,7 +197,7 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
                **S.plan_record(out.result, out.solve_time_s),
                "num_rfs": model.num_rfs, "model_error": out.model_error,
                "n_updates": model.n_updates, "coverage": model.coverage(out.X[:-1], out.U),
-               "target_index": 0}
+               "model_oracle_cost": model_oracle_cost, "target_index": 0}
         records.append(rec)
         Xs[j], Us[j], hands[j] = out.X, out.U, hand
         plan_hands[j] = np.asarray(plant.hand_position(np.asarray(out.result.X)[:, :2]))

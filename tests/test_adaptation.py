@@ -61,6 +61,26 @@ def test_records_references_and_trajectories(short_run):
     assert "field" in res.summary()
 
 
+def test_model_oracle_cost_is_the_planning_models_view_of_the_best_plan(short_run):
+    # trial 1 plans on the babbled model; rebuild it (same seed, same model) and step the
+    # null-field plan's controls through it in Python, independently of the compiled rollout
+    from scenarios import _setup as S
+
+    study, res, _ = short_run
+    plant = S.make_plant(study)
+    task = S.make_task(study, plant, 0)
+    model, _ = S.build_model(study, plant)
+    U = res.trajectories["null_U"]
+    X = np.empty((U.shape[0] + 1, plant.n_x))
+    X[0] = task.x0
+    for k in range(U.shape[0]):
+        X[k + 1] = model.step(X[k], U[k], k)
+    first = res.records[0]
+    assert first["model_oracle_cost"] == pytest.approx(task.cost.total(X, U), rel=1e-9)
+    assert all(np.isfinite(r["model_oracle_cost"]) and r["model_oracle_cost"] > 0
+               for r in res.records)
+
+
 def test_r5_commands_in_bounds_and_coactivation_reported(short_run):
     _, res, _ = short_run
     U = res.trajectories["U"]
