@@ -158,7 +158,8 @@ def test_babble_box_honours_clip_to_limits():
     np.testing.assert_allclose(np.degrees([lo, hi]), [[45.0, 40.0], [80.0, 70.0]])
 
 
-@pytest.mark.parametrize("name", ["default_adaptation", "curl_adaptation", "centre_out_reaching"])
+@pytest.mark.parametrize("name", ["default_adaptation", "curl_adaptation", "centre_out_reaching",
+                                  "fine_model_adaptation"])
 def test_shipped_study_files_load(name):
     s = scenarios.load_study(STUDIES / f"{name}.toml")
     assert s.n_steps == 50
