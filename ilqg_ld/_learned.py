@@ -185,14 +185,16 @@ def default_fast_lwpr_options(plant) -> dict:
 
     The same as :func:`default_lwpr_options` except:
 
-    - ``init_D = [10, 10, 4, 4, 1, ...]``: as wide as the slow model along
-      the joint velocities and as narrow along the angles, but 10 times wider
-      along the commands/activations. The fast model learns the residual
-      y - slow(z), an external force (a field acting on the hand, smooth in the
-      posture and independent of the muscle commands) plus model error; wide
-      fields along the commands keep its contribution to dqddot/du small and
-      smooth (the plan depends most on the command Jacobian, which the slow
-      model learned from the babbling data).
+    - ``init_D = [30, 30, 4, 4, 10, ...]``: 3 times narrower than the slow
+      model along the joint angles, as wide along the velocities and as narrow
+      along the commands/activations. The fast model learns the residual y - slow(z):
+      an external force (a field acting on the hand) plus the babbled model's
+      error, from the exploratory reaches (``scenarios.LoopSettings``
+      ``explore_trials``) and every trial. Narrow fields let it correct the
+      babbled model near the task's path, where babbling's wide fields are
+      biased (default study, seeds 0-2 at 2 N and seed 0 at 1.5 / 3 N, with the
+      exploratory reaches: final oracle gap 28-42 % of the first field trial's
+      instead of 64-125 %, the aftereffect's sign in 5 of 5 runs instead of 3).
     - ``norm_out = 5`` rad/s^2 (instead of 30): the order of the residual, so
       that the regression's relative precision suits it.
 
@@ -211,7 +213,7 @@ def default_fast_lwpr_options(plant) -> dict:
     """
     n_c = int(plant.n_u) if int(plant.n_act) == 0 else int(plant.n_act)
     opts = default_lwpr_options(plant)
-    opts["init_D"] = [10.0, 10.0, 4.0, 4.0] + [1.0] * n_c
+    opts["init_D"] = [30.0, 30.0, 4.0, 4.0] + [10.0] * n_c
     opts["norm_out"] = [5.0, 5.0]
     return opts
 

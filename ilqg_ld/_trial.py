@@ -248,10 +248,10 @@ def plan(problem, x0, U0, options=None):
 
 
 # -------------------------------------------------------------------- execution
-def execute(plant, result, x0, dt, field=None, *, noise_rng=None):
+def execute(plant, result, x0, dt, field=None, *, noise_rng=None, command_offsets=None):
     """Execute a plan closed loop on the plant.
 
-    u_k = clip(ubar_k + K_k (x_k - xbar_k), u_min, u_max), then
+    u_k = clip(ubar_k + K_k (x_k - xbar_k) + o_k, u_min, u_max), then
     x_{k+1} = plant.step(x_k, u_k, dt, field, t_k) with t_k = k dt, for the
     plan's T steps. With ``noise_rng`` the plant's motor noise (if any) is
     applied to each command.
@@ -270,6 +270,8 @@ def execute(plant, result, x0, dt, field=None, *, noise_rng=None):
         The force field acting during execution.
     noise_rng : numpy.random.Generator, optional
         Generator for motor noise (``plant.apply_motor_noise``).
+    command_offsets : array_like, shape (T, n_u), optional
+        o_k added to every command before clipping (exploration); zero if None.
 
     Returns
     -------
@@ -287,9 +289,15 @@ def execute(plant, result, x0, dt, field=None, *, noise_rng=None):
     X = np.empty((T + 1, Xbar.shape[1]))
     U = np.empty_like(Ubar)
     x = as_float_array(x0, "x0", shape=(Xbar.shape[1],))
+    offsets = None
+    if command_offsets is not None:
+        offsets = as_float_array(command_offsets, "command_offsets", shape=Ubar.shape)
     X[0] = x
     for k in range(T):
-        u = np.clip(Ubar[k] + K[k] @ (x - Xbar[k]), u_min, u_max)
+        u = Ubar[k] + K[k] @ (x - Xbar[k])
+        if offsets is not None:
+            u = u + offsets[k]
+        u = np.clip(u, u_min, u_max)
         if noise_rng is not None:
             u = plant.apply_motor_noise(u, noise_rng)
         U[k] = u
@@ -338,7 +346,7 @@ def _exact_qddot(plant, X, U, field, dt):
 
 def run_trial(model, plant, problem, x0, U0, *, field=None, options=None,
               update_mode: str = "after_trial", learn: bool = True, passes: int = 1,
-              noise_rng=None) -> TrialOutcome:
+              noise_rng=None, command_offsets=None) -> TrialOutcome:
     """One iLQG-LD trial: plan on ``model``, execute on ``plant``, learn.
 
     Parameters
@@ -370,6 +378,9 @@ def run_trial(model, plant, problem, x0, U0, *, field=None, options=None,
         dozens. Online mode learns each sample ``passes`` times in a row.
     noise_rng : numpy.random.Generator, optional
         Motor-noise generator (only if the plant has motor noise).
+    command_offsets : array_like, shape (T, n_u), optional
+        Added to the commands before clipping (exploratory reaches, see
+        :func:`execute`); the learner sees the commands actually applied.
 
     Returns
     -------
@@ -380,7 +391,8 @@ def run_trial(model, plant, problem, x0, U0, *, field=None, options=None,
     dt = model.dt
     result, t_solve = plan(problem, x0, U0, options)
     t0 = time.perf_counter()
-    X, U = execute(plant, result, x0, dt, field, noise_rng=noise_rng)
+    X, U = execute(plant, result, x0, dt, field, noise_rng=noise_rng,
+                   command_offsets=command_offsets)
     t_exec = time.perf_counter() - t0
     qdd = _exact_qddot(plant, X, U, field, dt) if model.target == "exact" else None
     t0 = time.perf_counter()

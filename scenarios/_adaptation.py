@@ -164,6 +164,9 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
     # value and Jacobian accuracy of the babbled model along the optimal reach: the
     # planner's fixed point depends on the Jacobian, which LWPR learns far less well
     babble_info["model_quality_null_plan"] = M.model_quality(model, plant, X_null, U_null)
+    cold = study.loop.first_warm_start == "u_init"
+    explore_info = S.explore(model, plant, task, study, U_init if cold else null_res.U, options)
+    explore_info["model_quality_null_plan"] = M.model_quality(model, plant, X_null, U_null)
     plain_problem = learned_problem(model, task.cost, T)
 
     phases = _phases(study)
@@ -174,7 +177,6 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
     plan_hands = np.empty((n, T + 1, 2))
     records = []
     loop = study.loop
-    cold = loop.first_warm_start == "u_init"
     U_warm = U_init if cold else np.asarray(null_res.U)
     warm_options = S.warm_solver_options(options, loop)
     for j, phase in enumerate(phases):
@@ -218,7 +220,7 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
         **study.to_dict(), "package_version": __version__, "plant_config": S.plant_config(plant),
         "model": model.config(), "update_mode": study.learner.update_mode,
         "training_target": model.target, "integrator": "euler", "babble": babble_info,
-        "loop": loop.to_dict(),
+        "explore": explore_info, "loop": loop.to_dict(),
         "field_applied": repr(field) if field is not None else "none",
         "rf_input_names": list(model.input_names), "rf_output_names": ["qddot1", "qddot2"],
         "q_target_rad": task.q_target.tolist(), "n_trials": n,

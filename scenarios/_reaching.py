@@ -96,7 +96,7 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
     model, babble_info = S.build_model(study, plant)
     n_t = len(study.targets_deg)
     total = 2 * n_t
-    records, analytic_refs = [], []
+    records, analytic_refs, explore_infos = [], [], []
     tr = {k: [] for k in ("analytic_hand", "learned_hand", "analytic_X", "learned_X",
                           "analytic_U", "learned_U", "target_hand")}
     for i in range(n_t):
@@ -118,6 +118,8 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
         loop = study.loop
         cold = loop.first_warm_start == "u_init"
         U_warm, out = (U_init if cold else np.asarray(res.U)), None
+        explore_infos.append(S.explore(model, plant, task, study, U_warm, options,
+                                       target_index=i))
         warm_options = S.warm_solver_options(options, loop)
         for j in range(max(1, study.n_baseline)):
             if (j > 0 or not cold) and loop.trust_weight:
@@ -153,7 +155,8 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
     config = {**study.to_dict(), "package_version": __version__,
               "plant_config": S.plant_config(plant), "model": model.config(),
               "update_mode": study.learner.update_mode, "training_target": model.target,
-              "integrator": "euler", "babble": babble_info, "loop": study.loop.to_dict(),
+              "integrator": "euler", "babble": babble_info, "explore": explore_infos,
+              "loop": study.loop.to_dict(),
               "rf_input_names": list(model.input_names), "rf_output_names": ["qddot1", "qddot2"],
               "wall_time_s": time.perf_counter() - t_start}
     return ReachingResult(config=config, records=records, reference={"analytic": analytic_refs},

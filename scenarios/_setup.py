@@ -223,6 +223,49 @@ def build_model(study, plant):
     return model, info
 
 
+def explore(model, plant, task: Task, study, U0, options, *, target_index: int = 0) -> dict:
+    """Exploratory reaches on the unperturbed plant (``study.loop.explore_*``), learned.
+
+    Each reach plans on ``model`` like a replan (warm-started from the previous
+    reach's plan, the first from ``U0``; held near it by the trust region unless
+    ``loop.first_warm_start`` is ``"u_init"``, whose first reach is a cold plan),
+    executes it closed loop with piecewise-constant random command offsets
+    (std ``explore_noise``, held ``explore_hold_s``; a seeded stream of its own),
+    and learns every executed sample once. ``model`` is updated in place.
+
+    Returns
+    -------
+    dict
+        JSON-able report: settings, updates, #RFs, wall time.
+    """
+    from ilqg_ld._trial import learned_problem, run_trial
+
+    loop = study.loop
+    T, n_u, x0 = task.n_steps, plant.n_u, task.x0
+    hold = max(1, int(round(loop.explore_hold_s / task.dt)))
+    rng = np.random.default_rng([study.seed, target_index, 0xE1])
+    cold = loop.first_warm_start == "u_init"
+    warm = warm_solver_options(options, loop)
+    U_warm = np.asarray(U0, dtype=np.float64)
+    n0, t0 = model.n_updates, time.perf_counter()
+    for j in range(loop.explore_trials):
+        first_cold = j == 0 and cold
+        problem = learned_problem(model, task.cost, T)
+        if loop.trust_weight and not first_cold:
+            problem = learned_problem(model, task.cost, T, U_ref=U_warm,
+                                      trust_weight=loop.trust_weight)
+        n_holds = -(-T // hold)
+        offsets = np.repeat(loop.explore_noise * rng.standard_normal((n_holds, n_u)), hold,
+                            axis=0)[:T]
+        out = run_trial(model, plant, problem, x0, U_warm,
+                        options=options if first_cold else warm,
+                        update_mode=study.learner.update_mode, command_offsets=offsets)
+        U_warm = np.asarray(out.result.U)
+    return {"n_trials": loop.explore_trials, "noise": loop.explore_noise,
+            "hold_s": loop.explore_hold_s, "n_updates": int(model.n_updates - n0),
+            "num_rfs": model.num_rfs, "time_s": time.perf_counter() - t0}
+
+
 def plant_config(plant) -> dict:
     params = getattr(plant, "params", None)
     try:

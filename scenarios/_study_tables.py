@@ -501,6 +501,19 @@ class LoopSettings:
         ``tol_fun`` of warm-started replans: stop after an accepted step that
         lowers the cost by less than this (cost units; the default study's
         cost is about 0.18). Must be >= 0.
+    explore_trials : int, default=40
+        Exploratory reaches after babbling, before the first trial (per target
+        in reaching studies): plan on the learned model (warm-started and held
+        near the previous plan like a replan), execute on the unperturbed plant
+        with smooth random command offsets, learn the samples (the fast model
+        of ``"two-rate-lwpr"``). They show the model the neighbourhood of the
+        task's path, which babbling covers only coarsely. Not recorded as
+        trials. Must be >= 0 (0: none).
+    explore_noise : float, default=0.15
+        Standard deviation of the command offsets (command units), drawn per
+        muscle and held for ``explore_hold_s``. Must be >= 0.
+    explore_hold_s : float, default=0.1
+        Hold time of each offset [s]. Must be > 0.
     """
 
     passes: int = 8
@@ -510,6 +523,9 @@ class LoopSettings:
     warm_alphas: tuple[float, ...] | None = (1.0, 0.3, 0.1, 0.01)
     warm_line_search: str = "serial"
     warm_tol_fun: float = 1e-4
+    explore_trials: int = 40
+    explore_noise: float = 0.15
+    explore_hold_s: float = 0.1
 
     def __post_init__(self):
         _set(self, "passes", check_int(self.passes, "loop.passes", low=1))
@@ -519,13 +535,19 @@ class LoopSettings:
         _set(self, "warm_alphas", _alphas(self.warm_alphas, "loop.warm_alphas"))
         check_choice(self.warm_line_search, "loop.warm_line_search", LINE_SEARCHES)
         _set(self, "warm_tol_fun", check_real(self.warm_tol_fun, "loop.warm_tol_fun", low=0.0))
+        _set(self, "explore_trials", check_int(self.explore_trials, "loop.explore_trials", low=0))
+        _set(self, "explore_noise", check_real(self.explore_noise, "loop.explore_noise", low=0.0))
+        _set(self, "explore_hold_s", check_real(self.explore_hold_s, "loop.explore_hold_s",
+                                                low=0.0, low_open=True))
 
     def to_dict(self) -> dict:
         """JSON/TOML-able form; ``warm_alphas`` None is written as ``"solver"``."""
         return {"passes": self.passes, "warm_max_iter": self.warm_max_iter,
                 "trust_weight": self.trust_weight, "first_warm_start": self.first_warm_start,
                 "warm_alphas": "solver" if self.warm_alphas is None else list(self.warm_alphas),
-                "warm_line_search": self.warm_line_search, "warm_tol_fun": self.warm_tol_fun}
+                "warm_line_search": self.warm_line_search, "warm_tol_fun": self.warm_tol_fun,
+                "explore_trials": self.explore_trials, "explore_noise": self.explore_noise,
+                "explore_hold_s": self.explore_hold_s}
 
     @classmethod
     def from_dict(cls, d, prefix: str = "loop.") -> "LoopSettings":

@@ -62,14 +62,19 @@ def test_records_references_and_trajectories(short_run):
 
 
 def test_model_oracle_cost_is_the_planning_models_view_of_the_best_plan(short_run):
-    # trial 1 plans on the babbled model; rebuild it (same seed, same model) and step the
-    # null-field plan's controls through it in Python, independently of the compiled rollout
+    # trial 1 plans on the babbled and explored model; rebuild it (same seed, same model) and
+    # step the null-field plan's controls through it in Python, not the compiled rollout
     from scenarios import _setup as S
+
+    from ilqg_ld._trial import plan
 
     study, res, _ = short_run
     plant = S.make_plant(study)
     task = S.make_task(study, plant, 0)
     model, _ = S.build_model(study, plant)
+    options = S.solver_options(study)
+    null_res, _ = plan(S.analytic_problem(task), task.x0, np.full((task.n_steps, 6), 0.1), options)
+    S.explore(model, plant, task, study, null_res.U, options)  # as run_adaptation does
     U = res.trajectories["null_U"]
     X = np.empty((U.shape[0] + 1, plant.n_x))
     X[0] = task.x0
@@ -90,17 +95,20 @@ def test_r5_commands_in_bounds_and_coactivation_reported(short_run):
 
 
 def test_internal_model_learns_the_plant_and_the_field(short_run):
-    """Real learning in the loop: the model's error on each executed reach (measured
-    before learning from it) falls well below the babbled model's, it falls again while
-    the field stays on (the field's acceleration is being absorbed), and the executed
-    reaches end near the target. Checked on seeds 0-2 when tuned (README section ld).
+    """Real learning in the loop: the exploratory reaches cut the babbled model's error
+    along the optimal reach, the model's error on each executed reach (measured before
+    learning from it) falls again while the field stays on (the field's acceleration is
+    being absorbed), and the executed reaches end near the target. Checked on seeds 0-2
+    when tuned (README section ld).
     """
     _, res, _ = short_run
-    err = [r["model_error"] for r in res.records]
+    babbled = res.config["babble"]["model_quality_null_plan"]["value_rel_rmse"]
+    explored = res.config["explore"]["model_quality_null_plan"]["value_rel_rmse"]
+    assert explored < 0.6 * babbled
     field = [r["model_error"] for r in res.records if r["phase"] == "field"]
-    assert min(err[4:]) < 0.5 * err[0]
     assert min(field[-2:]) < 0.7 * field[0]
-    assert min(r["endpoint_error_m"] for r in res.records[-3:]) < 0.01
+    field_end = [r["endpoint_error_m"] for r in res.records if r["phase"] == "field"]
+    assert field_end[-1] < 0.01 and field_end[-1] < 0.5 * max(field_end)
 
 
 def test_two_rate_learner_is_consolidated_after_babbling(short_run):
@@ -110,7 +118,7 @@ def test_two_rate_learner_is_consolidated_after_babbling(short_run):
     model = res.config["model"]
     assert model["learner"] == "two-rate-lwpr" and model["learn_slow"] is False
     assert model["lwpr_options"]["init_D"] == [10.0, 10.0, 4.0, 4.0] + [10.0] * 6
-    assert model["fast_lwpr_options"]["init_D"] == [10.0, 10.0, 4.0, 4.0] + [1.0] * 6
+    assert model["fast_lwpr_options"]["init_D"] == [30.0, 30.0, 4.0, 4.0] + [10.0] * 6
     assert model["fast_lwpr_options"]["norm_out"] == [5.0, 5.0]
     slow = res.config["babble"]["num_rfs_slow"]
     assert res.config["babble"]["num_rfs"] == slow  # the fast model is empty after babbling
@@ -188,24 +196,25 @@ def test_r3_unadapted_miss_and_adapted_endpoint(seed_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: the oracle gap plateaus at 65-127 % of field "
-                   "trial 1's (10-30 mm beside the oracle), cost 1.07-1.12 x oracle; README 'ld'")
-def test_r3_convergence_to_the_oracle(default_run):
-    field = _phase(default_run, "field")
-    assert field[-1]["oracle_gap_m"] <= 0.25 * field[0]["oracle_gap_m"]
+def test_r3_adapted_cost_and_r4_aftereffect_opposite_to_the_field(seed_run):
+    field = _phase(seed_run, "field")
     assert field[-1]["cost"] <= 1.1 * field[-1]["oracle_cost"]
-
-
-@pytest.mark.slow
-def test_r4_aftereffect_opposite_to_the_field(default_run):
-    f1 = _phase(default_run, "field")[0]["deviation_m"]
-    w1 = _phase(default_run, "washout")[0]["deviation_m"]
+    f1 = field[0]["deviation_m"]
+    w1 = _phase(seed_run, "washout")[0]["deviation_m"]
     assert np.sign(w1) == -np.sign(f1) and abs(w1) >= 0.01
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: after washout trial 1 the path settles at the "
-                   "learned planner's own 10-20 mm offset from the null path; README 'ld'")
+@pytest.mark.xfail(strict=True, reason="known gap: the oracle gap plateaus at 28-42 % of field "
+                   "trial 1's (about 10 mm beside the oracle); README 'ld'")
+def test_r3_convergence_to_the_oracle(default_run):
+    field = _phase(default_run, "field")
+    assert field[-1]["oracle_gap_m"] <= 0.25 * field[0]["oracle_gap_m"]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="known gap: the washout path settles 10-22 mm off the null "
+                   "path (decay to 26-80 %, met in 1 of 5 claim runs); README 'ld'")
 def test_r4_aftereffect_decays(default_run):
     wash = [r["deviation_m"] for r in _phase(default_run, "washout")]
     assert abs(wash[-1]) <= 0.3 * abs(wash[0])
@@ -220,7 +229,9 @@ def test_learner_options_run_and_learn_every_sample(learner):
     res = scenarios.run_adaptation(study)
     passes = res.config["loop"]["passes"]
     n_steps = study.n_steps
-    assert [r["n_updates"] for r in res.records] == [1500 + passes * n_steps * (j + 1)
+    n_explore = study.loop.explore_trials * n_steps
+    assert res.config["explore"]["n_updates"] == n_explore
+    assert [r["n_updates"] for r in res.records] == [1500 + n_explore + passes * n_steps * (j + 1)
                                                       for j in range(2)]
     for key, value in learner.items():
         assert res.config["learner"][key] == value
@@ -234,17 +245,55 @@ def test_loop_and_babble_settings_reach_the_run():
                          learner={"n_babble": 1500,
                                   "babble": {"clip_to_limits": False, "p_silent": 0.5}},
                          loop={"passes": 3, "warm_alphas": "solver", "warm_tol_fun": 1e3,
-                               "warm_line_search": "parallel"})
+                               "warm_line_search": "parallel", "explore_trials": 2})
     res = scenarios.run_adaptation(study)
     loop = res.config["loop"]
     assert loop == study.loop.to_dict()
     assert loop["passes"] == 3 and loop["warm_alphas"] == "solver"
     # any accepted step lowers the cost by less than warm_tol_fun = 1e3: replans stop at once
     assert all(r["status"] == "tol_fun" and r["iterations"] <= 2 for r in res.records)
-    assert [r["n_updates"] for r in res.records] == [1500 + 3 * study.n_steps * (j + 1)
+    assert [r["n_updates"] for r in res.records] == [1500 + 2 * study.n_steps
+                                                      + 3 * study.n_steps * (j + 1)
                                                       for j in range(2)]
     babble = res.config["babble"]
     assert babble["p_silent"] == 0.5 and babble["clip_to_limits"] is False
     assert babble["margin_deg"] == 25.0 and babble["n_samples"] == 1500
     # unclipped: the box reaches past the Kawato arm's +90 deg elbow limit (70 + 25 deg)
     np.testing.assert_allclose(np.degrees(babble["q_high_rad"]), [105.0, 95.0])
+
+
+def test_exploratory_reaches_are_learned_before_the_first_trial():
+    study = _study(n_baseline=1, n_field=0, n_washout=0, n_babble=1500,
+                   loop={"explore_trials": 3, "explore_noise": 0.2})
+    res = scenarios.run_adaptation(study)
+    ex = res.config["explore"]
+    T = study.n_steps
+    assert ex["n_trials"] == 3 and ex["n_updates"] == 3 * T and ex["noise"] == 0.2
+    assert res.records[0]["n_updates"] == 1500 + 3 * T + study.loop.passes * T
+    # the fast model learned them: it has receptive fields before any trial
+    assert sum(ex["num_rfs"]) > sum(res.config["babble"]["num_rfs_slow"])
+    none = scenarios.run_adaptation(study.replace(loop={"explore_trials": 0}))
+    assert none.config["explore"]["n_updates"] == 0
+    assert none.records[0]["n_updates"] == 1500 + study.loop.passes * T
+
+
+def test_command_offsets_are_added_before_clipping():
+    import arm_models
+    from ilqg_ld._trial import execute
+    from scenarios import _setup as S
+
+    study = _study()
+    plant = arm_models.KawatoArm()
+    task = S.make_task(study, plant, 0)
+    T = task.n_steps
+    from ilqg_ld._trial import plan
+
+    res, _ = plan(S.analytic_problem(task), task.x0, np.full((T, 6), 0.1), S.solver_options(study))
+    X0, U0 = execute(plant, res, task.x0, task.dt)
+    X1, U1 = execute(plant, res, task.x0, task.dt, command_offsets=np.zeros((T, 6)))
+    np.testing.assert_array_equal(X0, X1)
+    np.testing.assert_array_equal(U0, U1)
+    _, U2 = execute(plant, res, task.x0, task.dt, command_offsets=np.full((T, 6), 100.0))
+    assert np.all(U2 == plant.u_max)  # saturated: every command at its upper bound
+    with pytest.raises(ValueError, match="command_offsets"):
+        execute(plant, res, task.x0, task.dt, command_offsets=np.zeros((T - 1, 6)))

@@ -214,7 +214,7 @@ def test_two_rate_learner_linearize_config_and_defaults(kawato_model):
     slow_opts = ilqg_ld._learned.default_lwpr_options(arm)
     fast_opts = ilqg_ld._learned.default_fast_lwpr_options(arm)
     assert slow_opts["init_D"] == [10.0, 10.0, 4.0, 4.0] + [10.0] * 6
-    assert fast_opts["init_D"] == [10.0, 10.0, 4.0, 4.0] + [1.0] * 6
+    assert fast_opts["init_D"] == [30.0, 30.0, 4.0, 4.0] + [10.0] * 6
     assert fast_opts["norm_out"] == [5.0, 5.0]
     assert {k: v for k, v in fast_opts.items() if k not in ("init_D", "norm_out")} == \
         {k: v for k, v in slow_opts.items() if k not in ("init_D", "norm_out")}

@@ -55,7 +55,9 @@ def test_practice_trials_use_the_study_loop_settings():
     res = scenarios.run_reaching(study)
     assert res.config["loop"] == study.loop.to_dict() and res.config["loop"]["passes"] == 2
     learned = [r for r in res.records if r["planner"] == "learned"]
-    assert learned[0]["n_updates"] == 1500 + 2 * study.n_steps
+    n_explore = study.loop.explore_trials * study.n_steps
+    assert res.config["explore"][0]["n_updates"] == n_explore
+    assert learned[0]["n_updates"] == 1500 + n_explore + 2 * study.n_steps
     assert res.config["babble"]["clip_to_limits"] is False  # Kawato PLANT_DEFAULTS
     # the default two-rate learner: slow RFs from babbling, fast RFs from the practice trial
     assert res.config["model"]["learner"] == "two-rate-lwpr"

@@ -38,7 +38,8 @@ def test_defaults_match_the_protocol():
     assert Study.default("adaptation", "todorov-li").learner.babble.clip_to_limits is True
     assert s.loop == LoopSettings(passes=8, warm_max_iter=20, trust_weight=300.0,
                                   first_warm_start="null_plan", warm_alphas=(1.0, 0.3, 0.1, 0.01),
-                                  warm_line_search="serial", warm_tol_fun=1e-4)
+                                  warm_line_search="serial", warm_tol_fun=1e-4,
+                                  explore_trials=40, explore_noise=0.15, explore_hold_s=0.1)
 
 
 def test_default_constructor_and_plant_defaults():
@@ -97,7 +98,8 @@ def test_babble_and_loop_tables_round_trip(tmp_path):
     bs = BabbleSettings(margin_deg=10, episode_s=0.5, u_exponent=2, p_silent=0.6,
                         clip_to_limits=False, n_parallel=7)
     for loop in (LoopSettings(passes=3, warm_max_iter=5, trust_weight=0, first_warm_start="u_init",
-                              warm_alphas=[1, 0.5], warm_line_search="parallel", warm_tol_fun=0),
+                              warm_alphas=[1, 0.5], warm_line_search="parallel", warm_tol_fun=0,
+                              explore_trials=0, explore_noise=0.0, explore_hold_s=0.05),
                  LoopSettings(warm_alphas=None)):
         s = Study(learner=LearnerSettings(n_babble=300, babble=bs), loop=loop)
         d = json.loads(json.dumps(s.to_dict()))
@@ -158,8 +160,7 @@ def test_babble_box_honours_clip_to_limits():
     np.testing.assert_allclose(np.degrees([lo, hi]), [[45.0, 40.0], [80.0, 70.0]])
 
 
-@pytest.mark.parametrize("name", ["default_adaptation", "curl_adaptation", "centre_out_reaching",
-                                  "fine_model_adaptation"])
+@pytest.mark.parametrize("name", ["default_adaptation", "curl_adaptation", "centre_out_reaching"])
 def test_shipped_study_files_load(name):
     s = scenarios.load_study(STUDIES / f"{name}.toml")
     assert s.n_steps == 50
@@ -327,6 +328,10 @@ BAD = [
     ({"loop": {"warm_line_search": "best"}}, ValueError, "loop.warm_line_search must be one of"),
     ({"loop": {"warm_tol_fun": -1e-6}}, ValueError, "loop.warm_tol_fun must be >= 0"),
     ({"loop": {"warm_tol_fun": "1e-5"}}, TypeError, "loop.warm_tol_fun must be a real number"),
+    ({"loop": {"explore_trials": -1}}, ValueError, "loop.explore_trials must be >= 0"),
+    ({"loop": {"explore_trials": 2.5}}, TypeError, "loop.explore_trials must be an integer"),
+    ({"loop": {"explore_noise": -0.1}}, ValueError, "loop.explore_noise must be >= 0"),
+    ({"loop": {"explore_hold_s": 0.0}}, ValueError, "loop.explore_hold_s must be > 0"),
     ({"solver": 1}, TypeError, "solver must be a table"),
     ({"seed": -1}, ValueError, "seed must be >= 0"),
     ({"seed": 1.0}, TypeError, "seed must be an integer"),
