@@ -41,6 +41,8 @@ class AdaptationResult:
         ``study.to_dict()`` plus package version, plant parameters, LWPR
         settings, integrator, training target, update mode, babbling report
         (``config["babble"]``, including the ``learner.babble`` settings), the
+        exploratory reaches' report (``config["explore"]``: settings, updates,
+        #RFs, time, model quality along the null-field plan afterwards), the
         loop settings (``config["loop"]``) and the field actually applied.
     records : list of dict
         One per trial (1-based ``trial``), keys: ``trial``, ``phase``,

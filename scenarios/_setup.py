@@ -250,10 +250,11 @@ def explore(model, plant, task: Task, study, U0, options, *, target_index: int =
     n0, t0 = model.n_updates, time.perf_counter()
     for j in range(loop.explore_trials):
         first_cold = j == 0 and cold
-        problem = learned_problem(model, task.cost, T)
         if loop.trust_weight and not first_cold:
             problem = learned_problem(model, task.cost, T, U_ref=U_warm,
                                       trust_weight=loop.trust_weight)
+        else:
+            problem = learned_problem(model, task.cost, T)
         n_holds = -(-T // hold)
         offsets = np.repeat(loop.explore_noise * rng.standard_normal((n_holds, n_u)), hold,
                             axis=0)[:T]
