@@ -126,7 +126,7 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
         If ``study`` is not a Study.
     """
     from ilqg_ld import __version__
-    from ilqg_ld._trial import execute, learned_problem, plan, run_trial
+    from ilqg_ld._trial import execute, plan, run_trial
 
     from ._study import Study
 
@@ -169,7 +169,6 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
     cold = study.loop.first_warm_start == "u_init"
     explore_info = S.explore(model, plant, task, study, U_init if cold else null_res.U, options)
     explore_info["model_quality_null_plan"] = M.model_quality(model, plant, X_null, U_null)
-    plain_problem = learned_problem(model, task.cost, T)
 
     phases = _phases(study)
     n = len(phases)
@@ -184,10 +183,7 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
     for j, phase in enumerate(phases):
         f = field if phase == "field" else None
         # every warm-started replan (trial 1 too, unless cold) is held near its warm start
-        problem = plain_problem
-        if loop.trust_weight and not (j == 0 and cold):
-            problem = learned_problem(model, task.cost, T, U_ref=U_warm,
-                                      trust_weight=loop.trust_weight)
+        problem = S.replan_problem(model, task, loop, U_warm, cold=j == 0 and cold)
         in_field = phase == "field" and field is not None
         # the planning model's view of the best plan: does it rate it above its own?
         model_oracle_cost = _model_cost(model, task.cost, x0, U_orc if in_field else U_null)

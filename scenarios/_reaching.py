@@ -84,7 +84,7 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
         If ``study`` is not a Study.
     """
     from ilqg_ld import __version__
-    from ilqg_ld._trial import execute, learned_problem, plan, run_trial
+    from ilqg_ld._trial import execute, plan, run_trial
 
     from ._study import Study
 
@@ -114,7 +114,6 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
         analytic_refs.append(rec_a)
         if progress is not None:
             progress(len(records), total, rec_a)
-        problem = learned_problem(model, task.cost, T)
         loop = study.loop
         cold = loop.first_warm_start == "u_init"
         U_warm, out = (U_init if cold else np.asarray(res.U)), None
@@ -122,9 +121,7 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
                                        target_index=i))
         warm_options = S.warm_solver_options(options, loop)
         for j in range(max(1, study.n_baseline)):
-            if (j > 0 or not cold) and loop.trust_weight:
-                problem = learned_problem(model, task.cost, T, U_ref=U_warm,
-                                          trust_weight=loop.trust_weight)
+            problem = S.replan_problem(model, task, loop, U_warm, cold=j == 0 and cold)
             out = run_trial(model, plant, problem, x0, U_warm,
                             options=options if (j == 0 and cold) else warm_options,
                             update_mode=study.learner.update_mode,

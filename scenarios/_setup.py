@@ -223,6 +223,17 @@ def build_model(study, plant):
     return model, info
 
 
+def replan_problem(model, task: Task, loop, U_ref, *, cold: bool = False):
+    """The learned problem of a warm-started replan: held near ``U_ref`` (T, n_u) by the
+    trust region ``loop.trust_weight``, or the plain cost for a cold plan or weight 0."""
+    from ilqg_ld._trial import learned_problem
+
+    if loop.trust_weight and not cold:
+        return learned_problem(model, task.cost, task.n_steps, U_ref=U_ref,
+                               trust_weight=loop.trust_weight)
+    return learned_problem(model, task.cost, task.n_steps)
+
+
 def explore(model, plant, task: Task, study, U0, options, *, target_index: int = 0) -> dict:
     """Exploratory reaches on the unperturbed plant (``study.loop.explore_*``), learned.
 
@@ -238,7 +249,7 @@ def explore(model, plant, task: Task, study, U0, options, *, target_index: int =
     dict
         JSON-able report: settings, updates, #RFs, wall time.
     """
-    from ilqg_ld._trial import learned_problem, run_trial
+    from ilqg_ld._trial import run_trial
 
     loop = study.loop
     T, n_u, x0 = task.n_steps, plant.n_u, task.x0
@@ -250,11 +261,7 @@ def explore(model, plant, task: Task, study, U0, options, *, target_index: int =
     n0, t0 = model.n_updates, time.perf_counter()
     for j in range(loop.explore_trials):
         first_cold = j == 0 and cold
-        if loop.trust_weight and not first_cold:
-            problem = learned_problem(model, task.cost, T, U_ref=U_warm,
-                                      trust_weight=loop.trust_weight)
-        else:
-            problem = learned_problem(model, task.cost, T)
+        problem = replan_problem(model, task, loop, U_warm, cold=first_cold)
         n_holds = -(-T // hold)
         offsets = np.repeat(loop.explore_noise * rng.standard_normal((n_holds, n_u)), hold,
                             axis=0)[:T]
