@@ -27,16 +27,6 @@ def _fd_jacobians(step, X, U, h=1e-6):
     return A, B
 
 
-@pytest.fixture(scope="module")
-def kawato_model():
-    arm = arm_models.KawatoArm()
-    lo, hi = np.radians([20.0, 20.0]), np.radians([100.0, 100.0])
-    data = babble(arm, 3000, dt=DT, seed=0, q_low=lo, q_high=hi)
-    model = ilqg_ld.LearnedDynamics(arm, DT)
-    model.learn(data.X, data.U, data.X_next)
-    return arm, model, data
-
-
 def _interior_trajectory(arm, rng, T=20):
     X = np.zeros((T + 1, arm.n_x))
     X[:, :2] = np.radians([50.0, 60.0]) + 0.2 * rng.standard_normal((T + 1, 2))

@@ -21,16 +21,6 @@ DT = 0.01
 T = 30
 
 
-@pytest.fixture(scope="module")
-def kawato_model():
-    arm = arm_models.KawatoArm()
-    lo, hi = np.radians([20.0, 20.0]), np.radians([100.0, 100.0])
-    data = babble(arm, 3000, dt=DT, seed=0, q_low=lo, q_high=hi)
-    model = ilqg_ld.LearnedDynamics(arm, DT)
-    model.learn(data.X, data.U, data.X_next)
-    return arm, model
-
-
 @pytest.mark.parametrize("options", [{"update_D": True},
                                      {"update_D": True, "diag_only": False}])
 def test_compiled_rollout_with_per_output_rf_layouts(options):
@@ -78,7 +68,7 @@ def _python_loop(model, *args):
 
 @pytest.mark.parametrize("seed,gain", [(0, 0.05), (1, 0.5), (2, 2.0)])
 def test_compiled_rollout_equals_python_loop(kawato_model, seed, gain):
-    arm, model = kawato_model
+    arm, model, _ = kawato_model
     rng = np.random.default_rng(seed)
     X, U, k, K = _plan_like(rng, gain)
     alphas = np.array([1.0, 0.3, 0.1, 0.01, 0.0, 3.0])
@@ -96,7 +86,7 @@ def test_compiled_rollout_equals_python_loop(kawato_model, seed, gain):
 
 def test_compiled_rollout_is_euler_on_predict(kawato_model):
     """Each step is explicit Euler on exactly what LWPR.predict returns (bitwise)."""
-    arm, model = kawato_model
+    arm, model, _ = kawato_model
     rng = np.random.default_rng(5)
     X, U, k, K = _plan_like(rng, 0.5)
     alphas = np.array([1.0, 0.1])
@@ -112,7 +102,7 @@ def test_compiled_rollout_is_euler_on_predict(kawato_model):
 
 
 def test_compiled_rollout_shapes_are_checked(kawato_model):
-    _, model = kawato_model
+    _, model, _ = kawato_model
     rng = np.random.default_rng(6)
     X, U, k, K = _plan_like(rng, 0.1)
     lw = model.learner
@@ -150,7 +140,7 @@ def test_adaptation_records_match_the_python_loop(monkeypatch):
 def test_batched_jacobian_rows_path_equals_per_row_path(kawato_model):
     """LWPR.predict_jacobian on >= 16 rows (RF-major kernel, vectorised over rows, used by
     LearnedDynamics.linearize) is bit-identical to the per-row kernel used for small batches."""
-    _, model = kawato_model
+    _, model, _ = kawato_model
     rng = np.random.default_rng(7)
     X, U, _, _ = _plan_like(rng, 0.1)
     Z = model.inputs(X[:-1], U)
@@ -185,7 +175,7 @@ def _with_threads(n, fn):
 def test_threaded_jacobian_and_line_search_equal_one_thread(kawato_model):
     """Batches of >= 32 rows are split over threads and the line search rolls the alphas out
     in parallel: the results are bit-identical to one thread."""
-    _, model = kawato_model
+    _, model, _ = kawato_model
     lw = model.learner
     rng = np.random.default_rng(11)
     Z = np.concatenate([model.inputs(X[:-1], U) for X, U, _, _ in
@@ -212,7 +202,7 @@ def test_cached_rf_tables_are_dropped_by_learning(kawato_model):
     hyperparameter change drops them, so predictions always follow the current model."""
     import copy
 
-    arm, model = kawato_model
+    arm, model, _ = kawato_model
     rng = np.random.default_rng(12)
     X, U, k, K = _plan_like(rng, 0.2)
     Z = model.inputs(X[:-1], U)
