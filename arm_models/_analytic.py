@@ -303,6 +303,35 @@ class AnalyticArm(PlantBase):
     def _casadi_name(self) -> str:
         return self.name.replace("-", "_")
 
+    # ------------------------------------------------- discretisation facts
+    def position_weight(self, dt) -> float:
+        """Weight c of the acceleration in one step's position increment.
+
+        Over one :meth:`step` of ``dt`` with a constant acceleration qddot the
+        integrator gives q+ = q + dt qdot + c dt^2 qddot: c = (n - 1) / (2n) for
+        ``"euler"`` with n substeps (0 for one), (n + 1) / (2n) for
+        ``"semi_implicit"`` and 1/2 for ``"rk4"``. A learned model that predicts
+        the step's mean acceleration (qdot+ - qdot) / dt uses c to reproduce the
+        step's positions (``ilqg_ld.LearnedDynamics``).
+
+        Parameters
+        ----------
+        dt : float
+            Step length [s], > 0 (the weight depends only on the scheme).
+
+        Returns
+        -------
+        float
+            c, dimensionless.
+        """
+        check_real(dt, "dt", low=0.0, low_open=True)
+        n = self.substeps
+        if self.integrator == "euler":
+            return (n - 1) / (2 * n)
+        if self.integrator == "semi_implicit":
+            return (n + 1) / (2 * n)
+        return 0.5
+
     # ---------------------------------------------------------------- misc
     def config(self) -> dict:
         """JSON-serialisable plant description (name, parameters, integrator) for results."""

@@ -583,6 +583,67 @@ class MujocoArm(PlantBase):
             a = np.clip(a + h * self._adot(a, u), 0.0, 1.0)
         return a
 
+    def force_activation(self, a, u, dt) -> np.ndarray:
+        """Mean activation at which one :meth:`step` of ``dt`` evaluates muscle forces.
+
+        MuJoCo computes each substep's actuator force from the activation at the
+        substep's start and then updates it (``actearly`` off), so over the
+        ceil(dt / params.timestep) substeps of :meth:`step` the force sees the
+        mean of those activations. At dt = 10 ms (2 substeps) a command moves
+        the activation within the step (tau_act is 5 ms at a = 0), so the step's
+        mean acceleration depends on u as well as on the start activation: the
+        learned model is fed this mean instead of ``a``
+        (``ilqg_ld.LearnedDynamics``; MuJoCo's muscle force is linear in the
+        activation, so the mean is what the force sees).
+
+        Parameters
+        ----------
+        a : array_like, shape (..., 6)
+            Activations at the start of the step [0, 1].
+        u : array_like, shape (..., 6)
+            Commands held over the step [0, 1].
+        dt : float
+            Step length [s].
+
+        Returns
+        -------
+        ndarray, shape (..., 6)
+            The mean activation [0, 1].
+        """
+        a = self._check_activations(a)
+        u = self._check_controls(u, "u")
+        dt = check_real(dt, "dt", low=0.0, low_open=True)
+        n, h = self._n_sub(dt)
+        a = np.clip(a, 0.0, 1.0)
+        total = np.zeros(np.broadcast_shapes(a.shape, u.shape))
+        for _ in range(n):
+            total = total + a
+            a = np.clip(a + h * self._adot(a, u), 0.0, 1.0)
+        return total / n
+
+    def position_weight(self, dt) -> float:
+        """Weight c of the acceleration in one step's position increment.
+
+        MuJoCo's integrators update the positions with the new velocities, so
+        n substeps with a constant acceleration qddot give
+        q+ = q + dt qdot + c dt^2 qddot with c = (n + 1) / (2n) (0.75 at
+        dt = 10 ms). A learned model that predicts the step's mean acceleration
+        (qdot+ - qdot) / dt uses c to reproduce the step's positions
+        (``ilqg_ld.LearnedDynamics``).
+
+        Parameters
+        ----------
+        dt : float
+            Step length [s], > 0.
+
+        Returns
+        -------
+        float
+            c, dimensionless.
+        """
+        n, _ = self._n_sub(check_real(dt, "dt", low=0.0, low_open=True))
+        return (n + 1) / (2 * n)
+
     # -------------------------------------------------------------- muscles
     def _check_qqa(self, q, qdot, a):
         q, qdot = self._check_joint(q, "q"), self._check_joint(qdot, "qdot")

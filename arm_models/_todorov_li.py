@@ -492,6 +492,50 @@ class TodorovLiArm(AnalyticArm):
                 a = a + h * self._adot(a, u)
         return self._check_finite_result(a, "activation_step")
 
+    def force_activation(self, a, u, dt) -> np.ndarray:
+        """Mean activation at which one :meth:`step` of ``dt`` evaluates muscle forces.
+
+        The average, with the integrator's weights, of the activations at the
+        force evaluations of the step's substeps (Euler and semi-implicit: each
+        substep's start; RK4: its four stages, weights 1, 2, 2, 1 over 6). With
+        one Euler substep (the default) it is ``a`` itself. A learned model fed
+        this instead of ``a`` sees what drives the step's mean acceleration
+        when the activation moves within the step (``ilqg_ld.LearnedDynamics``).
+
+        Parameters
+        ----------
+        a : array_like, shape (..., 6)
+            Activations [0, 1] at the start of the step.
+        u : array_like, shape (..., 6)
+            Commands in [0, 1], held over the step.
+        dt : float
+            Step length [s], > 0.
+
+        Returns
+        -------
+        ndarray, shape (..., 6)
+            The mean activation, in [0, 1] up to the integrator's overshoot.
+        """
+        a = self._check_activations(a)
+        u = self._check_controls(u, "u")
+        dt = check_real(dt, "dt", low=0.0, low_open=True)
+        h = dt / self.substeps
+        total = np.zeros(np.broadcast_shapes(a.shape, u.shape))
+        for _ in range(self.substeps):
+            if self.integrator == "rk4":
+                k1 = self._adot(a, u)
+                a2 = a + 0.5 * h * k1
+                k2 = self._adot(a2, u)
+                a3 = a + 0.5 * h * k2
+                k3 = self._adot(a3, u)
+                a4 = a + h * k3
+                total = total + (a + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
+                a = a + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + self._adot(a4, u))
+            else:
+                total = total + a
+                a = a + h * self._adot(a, u)
+        return self._check_finite_result(total / self.substeps, "force_activation")
+
     def mechanical_energy(self, X) -> np.ndarray:
         """Kinetic energy 0.5 qdot^T M qdot (...,) [J].
 

@@ -12,20 +12,32 @@ What is learned (``experiments.md`` §2)
 - Plants without activation state (``KawatoArm``): z = (q, qdot, u) in R^10 ->
   qddot in R^2. Any force field acting on the arm is part of this map.
 - Plants with activation state (``TodorovLiArm``, ``MujocoArm``):
-  z = (q, qdot, a) in R^10 -> qddot in R^2, and the first-order activation
-  dynamics a_{k+1} = plant.activation_step(a_k, u_k, dt) stay analytic. The
-  16-input alternative (q, qdot, a, u) -> (qddot, adot) is not used: the
-  activation dynamics are known muscle physiology, not part of what the arm
-  has to learn, and 10 inputs keep LWPR small.
+  z = (q, qdot, abar) in R^10 -> qddot in R^2, and the first-order activation
+  dynamics a_{k+1} = plant.activation_step(a_k, u_k, dt) stay analytic. abar
+  is ``plant.force_activation(a_k, u_k, dt)``, the mean activation at which the
+  plant's step evaluates the muscle forces (a_k itself for one explicit-Euler
+  step, the Todorov-Li default; on MuJoCo at dt = 10 ms the activation moves
+  within the step's two substeps, so the step's mean acceleration depends on
+  u_k too and a model fed a_k cannot learn it: at random states and commands
+  the continuous qddot at a_k leaves 7 / 24 rad/s^2 RMS of it unexplained, at
+  abar 1.5 / 4.6). Plants without ``force_activation``
+  feed a_k. The 16-input alternative (q, qdot, a, u) -> (qddot, adot) is not
+  used: the activation dynamics are known muscle physiology, not part of what
+  the arm has to learn, and 10 inputs keep LWPR small.
 
-The discrete model is explicit Euler, like the plans of the papers
-(``ilqg.md`` §1): q+ = q + dt qdot, qdot+ = qdot + dt f(z), hence
-A = I + dt [[0, I], [J_x]] and B = dt [[0], [J_u]] with J = df/dz from the
-learner (for activation plants J_a enters A and B comes from the activation
-step). The default training target is the finite difference
-(qdot_{k+1} - qdot_k)/dt of the executed trajectory, which is exactly what an
-explicit-Euler model must predict to reproduce the observed step (and what a
-real arm would provide).
+The discrete model is Euler, like the plans of the papers (``ilqg.md`` §1):
+qdot+ = qdot + dt f(z) and q+ = q + dt qdot + c dt^2 f(z), where
+c = ``plant.position_weight(dt)`` says how the plant's integrator moves the
+positions within a step (0 for one explicit-Euler step, the Kawato and
+Todorov-Li default, so q+ = q + dt qdot; 0.75 for MuJoCo's two semi-implicit
+substeps; 0 for plants without the method). Hence
+A = I + dt [[0, I], [J_x]] (+ c dt^2 J_x in the position rows) and
+B = dt [[0], [J_u]] with J = df/dz from the learner (for activation plants
+J_abar enters A and B through d abar / d(a, u), and B's activation block comes
+from the activation step). The default training target is the finite
+difference (qdot_{k+1} - qdot_k)/dt of the executed trajectory, which is
+exactly what this model must predict to reproduce the observed velocities
+(and what a real arm would provide).
 """
 from __future__ import annotations
 
@@ -282,6 +294,9 @@ class LearnedDynamics:
         State, control and learner input dimensions.
     n_updates : int
         Samples learned so far.
+    position_weight : float
+        c of the position update q+ = q + dt qdot + c dt^2 qddot
+        (``plant.position_weight(dt)``, 0 if the plant has none).
     """
 
     input_names_base = ("q1", "q2", "qdot1", "qdot2")
@@ -302,6 +317,11 @@ class LearnedDynamics:
                 f"plant {getattr(plant, 'name', type(plant).__name__)!r} has activation states "
                 "but no activation_step(a, u, dt); LearnedDynamics needs it analytic")
         self.n_in = 4 + (self.n_act if self.n_act else self.n_u)
+        weight = getattr(plant, "position_weight", None)
+        self.position_weight = 0.0 if weight is None else check_real(
+            weight(self.dt), "plant.position_weight(dt)", low=0.0, high=1.0)
+        self._force_activation = bool(self.n_act) and callable(
+            getattr(plant, "force_activation", None))
         self.u_min = np.asarray(plant.u_min, dtype=np.float64)
         self.u_max = np.asarray(plant.u_max, dtype=np.float64)
         self.target = check_choice(target, "target", TARGETS)
@@ -330,7 +350,7 @@ class LearnedDynamics:
     @property
     def input_names(self) -> tuple[str, ...]:
         """Names of the learner inputs, in order."""
-        c = "a" if self.n_act else "u"
+        c = ("abar" if self._force_activation else "a") if self.n_act else "u"
         return self.input_names_base + tuple(f"{c}{i + 1}" for i in range(self.n_in - 4))
 
     def inputs(self, X, U) -> np.ndarray:
@@ -341,20 +361,26 @@ class LearnedDynamics:
         X : array_like, shape (..., n_x)
             States (q [rad], qdot [rad/s][, a]).
         U : array_like, shape (..., n_u)
-            Commands; ignored by the learner for activation plants (it sees a).
+            Commands (clipped to the bounds); for activation plants they enter
+            through abar = plant.force_activation(a, u, dt), or not at all if
+            the plant has no such method (then the learner sees a).
 
         Returns
         -------
         ndarray, shape (..., n_in)
-            (q, qdot, u) or (q, qdot, a).
+            (q, qdot, u), (q, qdot, abar) or (q, qdot, a).
         """
         X = np.asarray(X, dtype=np.float64)
-        if self.n_act:
+        if self.n_act and not self._force_activation:
             return X[..., : self.n_in]
         U = np.clip(np.asarray(U, dtype=np.float64), self.u_min, self.u_max)
         lead = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
+        last = self._mean_activation(X[..., 4:], U) if self.n_act else U
         return np.concatenate([np.broadcast_to(X[..., :4], lead + (4,)),
-                               np.broadcast_to(U, lead + (self.n_u,))], axis=-1)
+                               np.broadcast_to(last, lead + (last.shape[-1],))], axis=-1)
+
+    def _mean_activation(self, A, U):
+        return np.asarray(self.plant.force_activation(A, U, self.dt), dtype=np.float64)
 
     # ------------------------------------------------------------- prediction
     def _flat_predict(self, Z: np.ndarray) -> np.ndarray:
@@ -367,7 +393,7 @@ class LearnedDynamics:
         return self._flat_predict(self.inputs(X, U))
 
     def step(self, X, U, k=None) -> np.ndarray:
-        """One explicit-Euler step of the learned model.
+        """One Euler step of the learned model (see the module docstring).
 
         Parameters
         ----------
@@ -389,6 +415,8 @@ class LearnedDynamics:
         qdd = self._flat_predict(self.inputs(X, U))
         dt = self.dt
         q_next = X[..., 0:2] + dt * X[..., 2:4]
+        if self.position_weight:
+            q_next = q_next + (self.position_weight * dt * dt) * qdd
         qd_next = X[..., 2:4] + dt * qdd
         parts = [q_next, qd_next]
         if self.n_act:
@@ -401,19 +429,21 @@ class LearnedDynamics:
     def _activation_step(self, A, U):
         return np.asarray(self.plant.activation_step(A, U, self.dt), dtype=np.float64)
 
-    def _activation_derivatives(self, A, U):
-        """Diagonals of d a_next/d a and d a_next/d u, each (..., n_act).
+    def _activation_derivatives(self, A, U, fn=None):
+        """Diagonals of d fn/d a and d fn/d u, each (..., n_act), for an element-wise
+        map fn(A, U) of the activations (default: the activation step).
 
         The activation dynamics are element-wise (muscle i depends on a_i, u_i
         only), so one central difference that perturbs all muscles at once
         yields both diagonals exactly up to O(h^2).
         """
+        fn = self._activation_step if fn is None else fn
         h = 1e-6
-        dA = (self._activation_step(A + h, U) - self._activation_step(A - h, U)) / (2 * h)
+        dA = (fn(A + h, U) - fn(A - h, U)) / (2 * h)
         # one-sided at a bound: the plant clips commands, so stay inside the box
         Up = np.minimum(U + h, self.u_max)
         Um = np.maximum(U - h, self.u_min)
-        dU = (self._activation_step(A, Up) - self._activation_step(A, Um)) / (Up - Um)
+        dU = (fn(A, Up) - fn(A, Um)) / (Up - Um)
         return dA, dU
 
     def linearize(self, X, U, k=None) -> tuple[np.ndarray, np.ndarray]:
@@ -456,12 +486,26 @@ class LearnedDynamics:
         A[:, idx, idx] = 1.0
         A[:, 0, 2] = dt
         A[:, 1, 3] = dt
-        A[:, 2:4, 0:4] += dt * J[:, :, 0:4]
+        # G = d f / d x and H = d f / d u of the predicted acceleration f
+        G = np.zeros((T, 2, n_x))
+        G[:, :, 0:4] = J[:, :, 0:4]
+        Uc = np.clip(U, self.u_min, self.u_max)
         if not self.n_act:
-            B[:, 2:4, :] = dt * J[:, :, 4:]
+            H = J[:, :, 4:]
+        elif self._force_activation:
+            dA, dU = self._activation_derivatives(X[:, 4:], Uc, self._mean_activation)
+            G[:, :, 4:] = J[:, :, 4:] * dA[:, None, :]
+            H = J[:, :, 4:] * dU[:, None, :]
         else:
-            A[:, 2:4, 4:] = dt * J[:, :, 4:]
-            dA, dU = self._activation_derivatives(X[:, 4:], np.clip(U, self.u_min, self.u_max))
+            G[:, :, 4:] = J[:, :, 4:]
+            H = np.zeros((T, 2, self.n_u))
+        A[:, 2:4, :] += dt * G
+        B[:, 2:4, :] = dt * H
+        if self.position_weight:
+            A[:, 0:2, :] += (self.position_weight * dt * dt) * G
+            B[:, 0:2, :] = (self.position_weight * dt * dt) * H
+        if self.n_act:
+            dA, dU = self._activation_derivatives(X[:, 4:], Uc)
             ia = np.arange(self.n_act)
             A[:, 4 + ia, 4 + ia] = dA
             B[:, 4 + ia, ia] = dU
@@ -472,7 +516,8 @@ class LearnedDynamics:
 
         u_t = clip(Ubar_t + alpha k_t + K_t (x_t - Xbar_t)), x_{t+1} = step(x_t, u_t),
         for all alphas at once. This is the ``rollout`` hook of :class:`ilqg_ld.Problem`.
-        For plants without activation state and an :class:`ilqg_ld.LWPR` learner
+        For plants without activation state whose ``position_weight`` is 0 (the
+        Kawato arm's one explicit-Euler step) and an :class:`ilqg_ld.LWPR` learner
         (or a :class:`ilqg_ld.TwoRateLearner` of two) the whole rollout is one
         compiled call (``ilqg_ld._lwpr_rollout.rollout_euler_models``);
         otherwise one learner call per time step serves the whole batch. Both give
@@ -498,7 +543,7 @@ class LearnedDynamics:
         X : ndarray, shape (n_alpha, T+1, n_x)
         U : ndarray, shape (n_alpha, T, n_u)
         """
-        if not self.n_act and self._compiled_rollout:
+        if not self.n_act and not self.position_weight and self._compiled_rollout:
             compiled = _compiled_models(self.learner)
             if compiled is not None:
                 # the whole line search in one compiled call (same numbers as the loop below)
@@ -528,12 +573,14 @@ class LearnedDynamics:
                 if self.n_act:
                     x = self.step(x, u)
                 else:
-                    # the same explicit-Euler step as step(), without its per-call overhead
+                    # the same Euler step as step(), without its per-call overhead
                     Z[:, :4] = x[:, :4]
                     Z[:, 4:] = u
                     qdd = np.asarray(self.learner.predict(Z), dtype=np.float64)
                     x_new = np.empty_like(x)
                     x_new[:, 0:2] = x[:, 0:2] + dt * x[:, 2:4]
+                    if self.position_weight:
+                        x_new[:, 0:2] += (self.position_weight * dt * dt) * qdd
                     x_new[:, 2:4] = x[:, 2:4] + dt * qdd
                     x = x_new
                 X[:, t + 1] = x
@@ -742,7 +789,10 @@ class LearnedDynamics:
             "inputs": list(self.input_names),
             "outputs": ["qddot1", "qddot2"],
             "activation_dynamics": "analytic" if self.n_act else None,
+            "activation_input": (("force_activation" if self._force_activation else "state")
+                                 if self.n_act else None),
             "integrator": "euler",
+            "position_weight": self.position_weight,
             "dt": self.dt,
             "target": self.target,
             "sensor_noise": self.sensor_noise,

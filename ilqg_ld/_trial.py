@@ -341,7 +341,12 @@ class TrialOutcome:
 
 def _exact_qddot(plant, X, U, field, dt):
     t = np.arange(U.shape[0]) * dt
-    return np.asarray(plant.dynamics(X[:-1], U, field, t))[:, 2:4]
+    Xs = X[:-1]
+    if plant.n_act and callable(getattr(plant, "force_activation", None)):
+        # at the activation the learned model is fed (LearnedDynamics.inputs)
+        Xs = Xs.copy()
+        Xs[:, 4:] = plant.force_activation(Xs[:, 4:], U, dt)
+    return np.asarray(plant.dynamics(Xs, U, field, t))[:, 2:4]
 
 
 def run_trial(model, plant, problem, x0, U0, *, field=None, options=None,

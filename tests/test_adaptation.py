@@ -151,7 +151,7 @@ def test_activation_plants_run_end_to_end(plant):
     X = res.trajectories["X"]
     assert X.shape[-1] == 10
     assert X[..., 4:].min() >= -1e-12 and X[..., 4:].max() <= 1 + 1e-12  # activations
-    assert res.config["rf_input_names"][4] == "a1"
+    assert res.config["rf_input_names"][4] == "abar1"  # force_activation, not a_k
     assert all(np.isfinite(r["oracle_gap_m"]) for r in res.records)
 
 

@@ -397,3 +397,18 @@ def test_casadi_step_plugs_into_problem_from_casadi():
         A_fd, B_fd = central_diff(lambda x_, u_: arm.step(x_, u_, dt, field), X[k], U[k])
         np.testing.assert_allclose(A[k], A_fd, atol=1e-7)
         np.testing.assert_allclose(B[k], B_fd, atol=1e-7)
+
+
+@pytest.mark.parametrize("integrator, substeps, c", [("euler", 1, 0.0), ("euler", 4, 0.375),
+                                                     ("semi_implicit", 1, 1.0),
+                                                     ("semi_implicit", 2, 0.75), ("rk4", 1, 0.5)])
+def test_position_weight_describes_the_step(integrator, substeps, c):
+    """q+ = q + dt qdot + c dt^2 qddot_step, with qddot_step = (qdot+ - qdot) / dt."""
+    arm = arm_models.KawatoArm(integrator=integrator, substeps=substeps)
+    assert arm.position_weight(0.01) == pytest.approx(c)
+    x = np.array([0.8, 1.2, 1.5, -2.0])
+    u = np.array([0.6, 0.1, 0.2, 0.7, 0.3, 0.4])
+    dt = 1e-3  # short enough that the acceleration is nearly constant over the step
+    xn = arm.step(x, u, dt)
+    ratio = (xn[:2] - x[:2] - dt * x[2:]) / (dt * (xn[2:] - x[2:]))
+    np.testing.assert_allclose(ratio, c, atol=2e-2)

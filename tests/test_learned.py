@@ -75,7 +75,7 @@ def test_linearize_matches_central_differences_activation_plant():
     data = babble(arm, 1500, dt=DT, seed=0, q_low=lo, q_high=hi)
     model = ilqg_ld.LearnedDynamics(arm, DT)
     model.learn(data.X, data.U, data.X_next)
-    assert model.n_in == 10 and model.input_names[4] == "a1"
+    assert model.n_in == 10 and model.input_names[4] == "abar1"
     X, U = _interior_trajectory(arm, np.random.default_rng(3), T=10)
     # keep the command away from the activation's rise/fall switch u == a (a kink)
     U = np.clip(X[:-1, 4:] + np.where(np.arange(6) % 2, 0.2, -0.2), 0.05, 0.95)
@@ -86,6 +86,93 @@ def test_linearize_matches_central_differences_activation_plant():
     # activations follow the plant's analytic activation step exactly
     np.testing.assert_allclose(model.step(X[:-1], U)[:, 4:],
                                arm.activation_step(X[:-1, 4:], U, DT), rtol=0, atol=1e-15)
+
+
+class _PlantAcceleration:
+    """A 'learner' that knows the plant: z -> the plant's continuous qddot at z."""
+
+    num_rfs = [0, 0]
+
+    def __init__(self, plant):
+        self.plant = plant
+
+    def update(self, x, y):
+        return None
+
+    def partial_fit(self, X, Y):
+        return self
+
+    def predict(self, X):
+        X = np.atleast_2d(X)
+        return np.asarray(self.plant.dynamics(X, np.zeros((X.shape[0], 6))))[:, 2:4]
+
+    def predict_jacobian(self, X):
+        X = np.atleast_2d(X)
+        J = np.empty((X.shape[0], 2, 10))
+        for i in range(10):
+            e = np.zeros(10)
+            e[i] = 1e-6
+            J[:, :, i] = (self.predict(X + e) - self.predict(X - e)) / 2e-6
+        return self.predict(X), J
+
+
+class _SchemeUnaware:
+    """The MuJoCo arm without force_activation / position_weight (the old scheme)."""
+
+    def __init__(self, plant):
+        self._p = plant
+
+    def __getattr__(self, name):
+        if name in ("force_activation", "position_weight"):
+            raise AttributeError(name)
+        return getattr(self._p, name)
+
+
+def test_mujoco_model_scheme_reproduces_the_plant_step():
+    """With the plant's own acceleration as the 'learned' map, the model's step matches
+    MuJoCo's 10 ms step (two substeps) far better with the force activation and the
+    position weight than with a_k and explicit Euler; its Jacobians match central
+    differences of its step."""
+    arm = arm_models.MujocoArm()
+    rng = np.random.default_rng(7)
+    X, U = _interior_trajectory(arm, rng, T=40)
+    X, U = X[:-1], U
+    model = ilqg_ld.LearnedDynamics(arm, DT, learner=_PlantAcceleration(arm))
+    old = ilqg_ld.LearnedDynamics(_SchemeUnaware(arm), DT, learner=_PlantAcceleration(arm))
+    assert model.position_weight == pytest.approx(0.75) and old.position_weight == 0.0
+    assert model.input_names[4] == "abar1" and old.input_names[4] == "a1"
+    assert model.config()["activation_input"] == "force_activation"
+    Xn = arm.step(X, U, DT)
+
+    def rms(a, b):
+        return float(np.sqrt(np.mean((a - b) ** 2)))
+
+    new_q, old_q = rms(model.step(X, U)[:, :2], Xn[:, :2]), rms(old.step(X, U)[:, :2], Xn[:, :2])
+    new_v, old_v = (rms(model.step(X, U)[:, 2:4], Xn[:, 2:4]),
+                    rms(old.step(X, U)[:, 2:4], Xn[:, 2:4]))
+    assert new_q < 0.4 * old_q and new_v < 0.4 * old_v
+    np.testing.assert_allclose(model.step(X, U)[:, 4:], Xn[:, 4:], rtol=0, atol=1e-14)
+    # keep the commands away from the activation's rise/fall switch u == a (a kink)
+    Xl, Ul = X[:10], np.clip(X[:10, 4:] + np.where(np.arange(6) % 2, 0.2, -0.2), 0.05, 0.95)
+    A, B = model.linearize(Xl, Ul)
+    A_fd, B_fd = _fd_jacobians(model.step, Xl, Ul)
+    np.testing.assert_allclose(A, A_fd, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(B, B_fd, rtol=1e-5, atol=1e-6)
+    Xr, _ = model.rollout_closed_loop(Xl[0], np.vstack([Xl, Xl[-1:]]), Ul, np.zeros_like(Ul),
+                                      np.zeros((10, 6, 10)), np.ones(1))
+    x = Xl[0]
+    for t in range(10):
+        x = model.step(x, Ul[t])
+    np.testing.assert_allclose(Xr[0, -1], x, rtol=0, atol=1e-12)
+
+
+def test_position_weight_of_the_plant_is_checked():
+    class Odd(_SchemeUnaware):
+        def position_weight(self, dt):
+            return 2.0
+
+    with pytest.raises(ValueError, match=r"plant.position_weight\(dt\)"):
+        ilqg_ld.LearnedDynamics(Odd(arm_models.KawatoArm()), DT)
 
 
 def test_fused_rollout_equals_step_loop(kawato_model):

@@ -496,3 +496,49 @@ def test_linearize_with_time_varying_field_uses_knot_times(arm):
     np.testing.assert_allclose(A[:, :, 0], fd, atol=1e-7 * np.abs(fd).max())
     with pytest.raises(ValueError, match="t must be"):
         arm.linearize(X, U, DT, field, t=np.zeros(3))
+
+
+def test_force_activation_is_the_mean_substep_activation(arm):
+    rng = np.random.default_rng(21)
+    a = rng.uniform(0, 1, (30, 6))
+    u = rng.uniform(0, 1, (30, 6))
+    u[:3] = 1.0
+    a[3:6] = 0.0
+    h = arm.params.timestep
+    # reference: MuJoCo evaluates each substep's force at the substep's start activation
+    a_mid = arm.activation_step(a, u, h)
+    np.testing.assert_allclose(arm.force_activation(a, u, 2 * h), 0.5 * (a + a_mid),
+                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(arm.force_activation(a, u, h), a, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="dt"):
+        arm.force_activation(a, u, 0.0)
+
+
+def test_step_acceleration_is_explained_by_force_activation_and_position_weight(arm):
+    """The finite-difference acceleration of one 10 ms step (what a learned model is
+    trained on) depends on u through the activation within the step; evaluated at
+    force_activation, the plant's own acceleration explains it, and position_weight
+    reproduces the step's positions."""
+    rng = np.random.default_rng(22)
+    X = random_states(rng, 200)
+    X[:, 2:4] = rng.uniform(-2, 2, (200, 2))
+    U = rng.uniform(0, 1, (200, 6))
+    Xn = arm.step(X, U, DT)
+    qdd_fd = (Xn[:, 2:4] - X[:, 2:4]) / DT
+    Xbar = X.copy()
+    Xbar[:, 4:] = arm.force_activation(X[:, 4:], U, DT)
+    err_start = np.sqrt(np.mean((qdd_fd - arm.dynamics(X, U)[:, 2:4]) ** 2))
+    err_mean = np.sqrt(np.mean((qdd_fd - arm.dynamics(Xbar, U)[:, 2:4]) ** 2))
+    assert err_mean < 0.35 * err_start
+    c = arm.position_weight(DT)
+    assert c == pytest.approx(0.75)
+    assert arm.position_weight(arm.params.timestep) == pytest.approx(1.0)
+
+    def pos_err(w):
+        pred = X[:, :2] + DT * X[:, 2:4] + w * DT**2 * qdd_fd
+        return np.sqrt(np.mean((Xn[:, :2] - pred) ** 2))
+
+    # near the best constant weight (the acceleration also changes between the substeps),
+    # and far better than explicit Euler's 0
+    assert pos_err(c) < min(pos_err(0.6), pos_err(0.9))
+    assert pos_err(c) < 0.4 * pos_err(0.0)

@@ -258,3 +258,27 @@ def test_protocol_and_config(arm):
     cfg = arm.config()
     assert cfg["params"]["m2"] == 1.0 and cfg["params"]["fp_sign"] == 1
     np.testing.assert_allclose(arm.default_state(), np.r_[Q0, np.zeros(8)])
+
+
+@pytest.mark.parametrize("integrator, substeps", [("euler", 1), ("euler", 3), ("semi_implicit", 2),
+                                                  ("rk4", 1)])
+def test_force_activation_averages_the_step_activations(integrator, substeps):
+    arm = arm_models.TodorovLiArm(integrator=integrator, substeps=substeps)
+    rng = np.random.default_rng(8)
+    a = rng.uniform(0.05, 0.9, (20, 6))
+    u = rng.uniform(0, 1, (20, 6))
+    dt = 0.01
+    got = arm.force_activation(a, u, dt)
+    if integrator == "rk4":
+        # the activation's mean over the step, a + dt/2 adot, to O(dt^2)
+        ref = a + 0.5 * dt * arm.activation_derivative(a, u)
+        assert np.max(np.abs(got - ref)) < 0.1 * np.max(np.abs(ref - a))
+    else:
+        # each substep's force sees the activation at the substep's start
+        h, ai, ref = dt / substeps, a, np.zeros_like(a)
+        for _ in range(substeps):
+            ref += ai / substeps
+            ai = arm_models.TodorovLiArm(integrator=integrator).activation_step(ai, u, h)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14)
+    if (integrator, substeps) == ("euler", 1):
+        np.testing.assert_array_equal(got, a)
