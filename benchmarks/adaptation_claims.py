@@ -17,8 +17,10 @@ holds, plus the range of every figure over the runs:
 This is a measurement, not a timing: it takes about 10-20 s per run on one
 core. The slow tests in ``tests/test_adaptation.py`` assert the same criteria.
 
-Usage: ``python benchmarks/adaptation_claims.py [--seeds 0 1 2] [--forces 2 1.5 3]``
-(every seed at the first force, then seed ``seeds[0]`` at the other forces).
+Usage: ``python benchmarks/adaptation_claims.py [--seeds 0 1 2] [--forces 2 1.5 3]
+[--learner KIND | --study prior_adaptation]`` (every seed at the first force, then
+seed ``seeds[0]`` at the other forces; ``--study`` starts from a study file or
+shipped study instead of the default).
 """
 from __future__ import annotations
 
@@ -68,18 +70,25 @@ def main(argv=None):
     parser.add_argument("--forces", type=float, nargs="+", default=[2.0, 1.5, 3.0])
     parser.add_argument("--learner", default=None,
                         help="learner.kind to use instead of the default (e.g. lwpr)")
+    parser.add_argument("--study", default=None,
+                        help="study file or shipped study name to start from instead of the "
+                             "default (e.g. prior_adaptation)")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
 
+    from pathlib import Path
+
     import scenarios
+    from ilqg_ld.cli import _study_path
     from scenarios._study import FieldSpec, Study
 
     pairs = [(s, args.forces[0]) for s in args.seeds]
     pairs += [(args.seeds[0], f) for f in args.forces[1:]]
     runs = []
     for seed, force in pairs:
-        study = Study.default("adaptation", "kawato").replace(
-            seed=seed, field=FieldSpec("constant", force))
+        base = (Study.default("adaptation", "kawato") if args.study is None
+                else scenarios.load_study(_study_path(Path(args.study))))
+        study = base.replace(seed=seed, field=FieldSpec("constant", force))
         if args.learner is not None:
             study = study.replace(learner={"kind": args.learner})
         res = scenarios.run_adaptation(study)

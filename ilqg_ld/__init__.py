@@ -35,6 +35,8 @@ _EXPORTS = {
     # learners
     "LWPR": "._lwpr",
     "TwoRateLearner": "._two_rate",
+    "PlantPrior": "._priors",
+    "InputSubset": "._priors",
     # learned-model adapter
     "Learner": "._learned",
     "LearnedDynamics": "._learned",

@@ -766,7 +766,10 @@ class LearnedDynamics:
         ``learner`` is ``"lwpr"`` for an :class:`ilqg_ld.LWPR`, ``"two-rate-lwpr"``
         for a :class:`ilqg_ld.TwoRateLearner` of two LWPR models (then
         ``lwpr_options`` are the slow model's and ``fast_lwpr_options`` the fast
-        model's hyperparameters), else the learner's class name.
+        model's hyperparameters, ``fast_inputs`` the inputs the fast model
+        sees), ``"prior-lwpr"`` for one whose slow model is an
+        :class:`ilqg_ld.PlantPrior` (``lwpr_options`` None), else the learner's
+        class name.
         """
         from ._two_rate import TwoRateLearner
 
@@ -778,12 +781,20 @@ class LearnedDynamics:
             kind = "lwpr"
             if options is None:
                 options = _lwpr_params(learner)
-        elif (isinstance(learner, TwoRateLearner) and isinstance(learner.slow, LWPR)
-              and isinstance(learner.fast, LWPR)):
-            kind = "two-rate-lwpr"
-            options = _lwpr_params(learner.slow)
-            extra = {"fast_lwpr_options": _lwpr_params(learner.fast),
-                     "learn_slow": bool(learner.learn_slow)}
+        elif isinstance(learner, TwoRateLearner):
+            from ._priors import InputSubset, PlantPrior
+
+            fast, fast_inputs = learner.fast, list(range(self.n_in))
+            if isinstance(fast, InputSubset):
+                fast, fast_inputs = fast.learner, list(fast.indices)
+            slow_kind = ("lwpr" if isinstance(learner.slow, LWPR)
+                         else "prior" if isinstance(learner.slow, PlantPrior) else None)
+            if slow_kind is not None and isinstance(fast, LWPR):
+                kind = "two-rate-lwpr" if slow_kind == "lwpr" else "prior-lwpr"
+                options = _lwpr_params(learner.slow) if slow_kind == "lwpr" else None
+                extra = {"fast_lwpr_options": _lwpr_params(fast),
+                         "fast_inputs": [self.input_names[i] for i in fast_inputs],
+                         "learn_slow": bool(learner.learn_slow)}
         return {
             "learner": kind,
             "inputs": list(self.input_names),

@@ -140,19 +140,42 @@ def make_learner(learner, plant):
     ``"lwpr"``: an ``ilqg_ld.LWPR`` with ``default_lwpr_options`` updated by
     ``learner.lwpr``. ``"two-rate-lwpr"``: an ``ilqg_ld.TwoRateLearner`` of
     that LWPR (slow) and one with ``default_fast_lwpr_options`` updated by
-    ``learner.fast_lwpr`` (fast).
+    ``learner.fast_lwpr`` (fast; wrapped in ``ilqg_ld.InputSubset`` if
+    ``learner.fast_inputs`` selects a subset). ``"prior-lwpr"``: the same with
+    ``ilqg_ld.PlantPrior(plant)`` as the slow model, already consolidated.
     """
-    from ilqg_ld import LWPR, TwoRateLearner
+    from ilqg_ld import LWPR, InputSubset, PlantPrior, TwoRateLearner
     from ilqg_ld._learned import default_fast_lwpr_options, default_lwpr_options
 
     from ._study_tables import _thaw
 
     n_in = 4 + (plant.n_act if plant.n_act else plant.n_u)
-    slow = LWPR(n_in, 2, **{**default_lwpr_options(plant), **_thaw(learner.lwpr)})
+    if learner.kind == "prior-lwpr":
+        slow = PlantPrior(plant)
+    else:
+        slow = LWPR(n_in, 2, **{**default_lwpr_options(plant), **_thaw(learner.lwpr)})
     if learner.kind == "lwpr":
         return slow
-    fast = LWPR(n_in, 2, **{**default_fast_lwpr_options(plant), **_thaw(learner.fast_lwpr)})
-    return TwoRateLearner(slow, fast)
+    fast_opts = {**default_fast_lwpr_options(plant), **_thaw(learner.fast_lwpr)}
+    idx = fast_input_indices(learner, n_in)
+    if len(idx) == n_in:
+        fast = LWPR(n_in, 2, **fast_opts)
+    else:
+        # per-input options (norm_in, init_D) are given for all inputs: keep the subset's
+        for key in ("norm_in", "init_D"):
+            v = np.asarray(fast_opts.get(key, 1.0), dtype=np.float64)
+            if v.ndim == 1 and v.size == n_in:
+                fast_opts[key] = v[list(idx)].tolist()
+        fast = InputSubset(LWPR(len(idx), 2, **fast_opts), idx, n_in)
+    return TwoRateLearner(slow, fast, learn_slow=learner.kind != "prior-lwpr")
+
+
+def fast_input_indices(learner, n_in: int) -> tuple[int, ...]:
+    """Learner-input indices the fast model sees (``learner.fast_inputs`` resolved)."""
+    choice = learner.fast_inputs
+    if choice == "auto":
+        choice = "q" if learner.kind == "prior-lwpr" else "all"
+    return {"all": tuple(range(n_in)), "q": (0, 1), "q_qdot": (0, 1, 2, 3)}[choice]
 
 
 def rf_centre_trajectories(learner, n_in: int) -> dict:
@@ -178,7 +201,8 @@ def build_model(study, plant):
     Babbling follows ``study.learner`` (``n_babble``, ``babble_hold_s``, ``babble``).
     For ``learner.kind = "two-rate-lwpr"`` the babbling data train the slow model,
     which is then consolidated (``TwoRateLearner.consolidate``): the trials train
-    the fast model only.
+    the fast model only. ``"prior-lwpr"`` does not babble (its slow model is the
+    plant's own ``PlantPrior``); the held-out check still runs.
 
     Returns
     -------
@@ -198,24 +222,29 @@ def build_model(study, plant):
     kw = dict(dt=study.dt, q_low=lo, q_high=hi, hold_s=ls.babble_hold_s,
               episode_s=bs.episode_s, u_exponent=bs.u_exponent, p_silent=bs.p_silent,
               n_parallel=bs.n_parallel)
-    t0 = time.perf_counter()
-    data = babble(plant, ls.n_babble, seed=study.seed, **kw)
-    t_babble = time.perf_counter() - t0
-    qdd = None
-    if ls.target == "exact":
-        qdd = np.asarray(plant.dynamics(data.X, data.U))[:, 2:4]
-    t0 = time.perf_counter()
-    model.learn(data.X, data.U, data.X_next, qdd)
-    t_learn = time.perf_counter() - t0
-    two_rate = ls.kind == "two-rate-lwpr"
-    if two_rate:
-        model.learner.consolidate()  # from now on only the fast (residual) model learns
+    two_rate = ls.kind in ("two-rate-lwpr", "prior-lwpr")
+    if ls.kind == "prior-lwpr":
+        # the known arm: nothing to babble, the fast model learns from the reaches only
+        data_config, t_babble, t_learn = {"n_samples": 0, "prior": "PlantPrior"}, 0.0, 0.0
+    else:
+        t0 = time.perf_counter()
+        data = babble(plant, ls.n_babble, seed=study.seed, **kw)
+        data_config = data.config()
+        t_babble = time.perf_counter() - t0
+        qdd = None
+        if ls.target == "exact":
+            qdd = np.asarray(plant.dynamics(data.X, data.U))[:, 2:4]
+        t0 = time.perf_counter()
+        model.learn(data.X, data.U, data.X_next, qdd)
+        t_learn = time.perf_counter() - t0
+        if two_rate:
+            model.learner.consolidate()  # from now on only the fast (residual) model learns
     # held-out check on fresh babbling (another seed stream), never learned from
     held = babble(plant, max(200, ls.n_babble // 20), seed=study.seed + 7919, **kw)
     Y = (held.X_next[:, 2:4] - held.X[:, 2:4]) / study.dt
     P = model.acceleration(held.X, held.U)
     nmse = (np.mean((P - Y) ** 2, axis=0) / np.maximum(np.var(Y, axis=0), 1e-12)).tolist()
-    info = {**data.config(), **bs.to_dict(), "q_low_rad": lo.tolist(), "q_high_rad": hi.tolist(),
+    info = {**data_config, **bs.to_dict(), "q_low_rad": lo.tolist(), "q_high_rad": hi.tolist(),
             "hold_s": list(ls.babble_hold_s), "num_rfs": model.num_rfs,
             **({"num_rfs_slow": [int(v) for v in model.learner.slow.num_rfs]} if two_rate else {}),
             "heldout_nmse": [float(v) for v in nmse], "babble_time_s": t_babble,

@@ -23,7 +23,8 @@ from ilqg_ld._validation import check_choice, check_int, check_real
 __all__ = ["FieldSpec", "CostWeights", "BabbleSettings", "LearnerSettings", "LoopSettings"]
 
 FIELD_KINDS = ("none", "constant", "curl", "custom")
-LEARNERS = ("lwpr", "two-rate-lwpr")
+LEARNERS = ("lwpr", "two-rate-lwpr", "prior-lwpr")
+FAST_INPUTS = ("auto", "all", "q", "q_qdot")
 UPDATE_MODES = ("after_trial", "online")
 TRAINING_TARGETS = ("finite_difference", "exact")
 FIRST_WARM_STARTS = ("null_plan", "u_init")
@@ -358,13 +359,17 @@ class LearnerSettings:
 
     Parameters
     ----------
-    kind : {"lwpr", "two-rate-lwpr"}, default="two-rate-lwpr"
+    kind : {"lwpr", "two-rate-lwpr", "prior-lwpr"}, default="two-rate-lwpr"
         The online learner. ``"lwpr"``: one LWPR model learns the babbling data
         and every executed sample. ``"two-rate-lwpr"``: an
         ``ilqg_ld.TwoRateLearner``, a slow LWPR learned from babbling and then
         frozen plus a fast LWPR (with forgetting) of the residual of every
         executed sample; it keeps the babbled model's Jacobian along the
         repeated reaching path, which a single LWPR degrades trial by trial.
+        ``"prior-lwpr"``: the *known-arm* case, no babbling: the slow model is
+        ``ilqg_ld.PlantPrior`` (the plant's own unperturbed accelerations) and
+        the fast LWPR learns only the perturbation. Use it with
+        ``loop.trust_weight = 0`` (``studies/prior_adaptation.toml``).
     n_babble : int, default=20000
         Motor-babbling samples (one per time step ``dt``) used to build the
         initial model on the unperturbed plant. Must be >= 1.
@@ -387,7 +392,16 @@ class LearnerSettings:
         used are reported in the results' ``config["model"]``.
     fast_lwpr : mapping, default={}
         Overrides of ``ilqg_ld._learned.default_fast_lwpr_options`` for the
-        fast model of ``"two-rate-lwpr"`` (must be empty for ``"lwpr"``).
+        fast model of ``"two-rate-lwpr"`` / ``"prior-lwpr"`` (must be empty for
+        ``"lwpr"``; for a subset of inputs, vectors such as ``init_D`` are
+        given for all inputs and sliced).
+    fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
+        Which learner inputs the fast model sees (``ilqg_ld.InputSubset``):
+        all of (q, qdot, u|a), the joint angles only (a constant hand field's
+        torque J(q)^T F depends on q alone) or angles and velocities (also
+        velocity fields such as curl fields). ``"auto"``: ``"all"`` for
+        ``"two-rate-lwpr"``, ``"q"`` for ``"prior-lwpr"``. Must be ``"auto"`` or
+        ``"all"`` for ``"lwpr"``.
     babble : BabbleSettings
         Babbling box, episode length and command distribution
         (TOML table ``[learner.babble]``).
@@ -401,6 +415,7 @@ class LearnerSettings:
     sensor_noise: float = 0.0
     lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
     fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    fast_inputs: str = "auto"
     babble: BabbleSettings = _field(default_factory=BabbleSettings)
 
     def __post_init__(self):
@@ -417,9 +432,14 @@ class LearnerSettings:
         _set(self, "sensor_noise", check_real(self.sensor_noise, "learner.sensor_noise", low=0.0))
         _set(self, "lwpr", _freeze_mapping(self.lwpr, "learner.lwpr"))
         _set(self, "fast_lwpr", _freeze_mapping(self.fast_lwpr, "learner.fast_lwpr"))
-        if self.fast_lwpr and self.kind != "two-rate-lwpr":
-            raise ValueError(f"learner.fast_lwpr is only used with kind='two-rate-lwpr', got "
-                             f"kind={self.kind!r} and fast_lwpr keys {sorted(self.fast_lwpr)}")
+        if self.fast_lwpr and self.kind == "lwpr":
+            raise ValueError(f"learner.fast_lwpr is only used with kind='two-rate-lwpr' or "
+                             f"'prior-lwpr', got kind='lwpr' and fast_lwpr keys "
+                             f"{sorted(self.fast_lwpr)}")
+        check_choice(self.fast_inputs, "learner.fast_inputs", FAST_INPUTS)
+        if self.kind == "lwpr" and self.fast_inputs not in ("auto", "all"):
+            raise ValueError(f"learner.fast_inputs must be 'auto' or 'all' for kind='lwpr' (no "
+                             f"fast model), got {self.fast_inputs!r}")
         if not isinstance(self.babble, BabbleSettings):
             raise TypeError(f"learner.babble must be a BabbleSettings, got "
                             f"{type(self.babble).__name__} (use LearnerSettings.from_dict for "
@@ -436,6 +456,7 @@ class LearnerSettings:
             "sensor_noise": self.sensor_noise,
             "lwpr": _thaw(self.lwpr),
             "fast_lwpr": _thaw(self.fast_lwpr),
+            "fast_inputs": self.fast_inputs,
             "babble": self.babble.to_dict(),
         }
 

@@ -6,6 +6,8 @@ slow tests at the end.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -218,6 +220,42 @@ def test_r3_convergence_to_the_oracle(default_run):
 def test_r4_aftereffect_decays(default_run):
     wash = [r["deviation_m"] for r in _phase(default_run, "washout")]
     assert abs(wash[-1]) <= 0.3 * abs(wash[0])
+
+
+# The known-arm learner ("prior-lwpr", studies/prior_adaptation.toml): every claim holds.
+def _prior_study(**changes):
+    path = Path(scenarios.__file__).parent / "studies" / "prior_adaptation.toml"
+    return scenarios.load_study(path).replace(**changes)
+
+
+def _assert_all_claims(res):
+    base, field, wash = (_phase(res, p) for p in ("baseline", "field", "washout"))
+    assert base[-1]["endpoint_error_m"] <= 0.01
+    assert base[-1]["cost"] <= 1.05 * res.reference["null"]["cost"]
+    assert field[0]["oracle_gap_m"] >= 0.01
+    assert field[0]["endpoint_error_m"] >= 3 * base[-1]["endpoint_error_m"]
+    assert field[-1]["oracle_gap_m"] <= 0.25 * field[0]["oracle_gap_m"]
+    assert field[-1]["endpoint_error_m"] <= 0.005
+    assert field[-1]["cost"] <= 1.1 * field[-1]["oracle_cost"]
+    w = [r["deviation_m"] for r in wash]
+    assert np.sign(w[0]) == -np.sign(field[0]["deviation_m"]) and abs(w[0]) >= 0.01
+    assert abs(w[-1]) <= 0.3 * abs(w[0])
+
+
+def test_known_arm_learner_meets_r1_r3_r4():
+    res = scenarios.run_adaptation(_prior_study())
+    model = res.config["model"]
+    assert model["learner"] == "prior-lwpr" and model["fast_inputs"] == ["q1", "q2"]
+    assert res.config["babble"]["n_samples"] == 0 and res.config["loop"]["trust_weight"] == 0.0
+    assert max(res.config["babble"]["heldout_nmse"]) < 1e-12  # the prior is the arm itself
+    _assert_all_claims(res)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, force", [(1, 2.0), (2, 2.0), (0, 1.5), (0, 3.0)])
+def test_known_arm_learner_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force):
+    _assert_all_claims(scenarios.run_adaptation(_prior_study(seed=seed,
+                                                             field=f"constant:{force}")))
 
 
 @pytest.mark.parametrize("learner", [{"update_mode": "online"}, {"target": "exact"},

@@ -443,10 +443,16 @@ def test_learner_kind_and_fast_lwpr_round_trip(tmp_path):
     assert scenarios.load_study(p) == s
     one = Study.default().replace(learner={"kind": "lwpr"})
     assert Study.from_dict(one.to_dict()).learner.kind == "lwpr"
-    with pytest.raises(ValueError, match="learner.fast_lwpr is only used with kind='two-rate-lwpr'"):
+    with pytest.raises(ValueError, match="learner.fast_lwpr is only used with kind='two-rate-lwpr' or"):
         Study.default().replace(learner={"kind": "lwpr", "fast_lwpr": {"w_gen": 0.3}})
     with pytest.raises(TypeError, match="learner.fast_lwpr must be a table"):
         LearnerSettings(fast_lwpr=[1, 2])
+    prior = Study.default().replace(learner={"kind": "prior-lwpr", "fast_inputs": "q_qdot"})
+    assert Study.from_dict(prior.to_dict()) == prior
+    with pytest.raises(ValueError, match="learner.fast_inputs must be one of"):
+        LearnerSettings(fast_inputs="u")
+    with pytest.raises(ValueError, match="learner.fast_inputs must be 'auto' or 'all' for kind='lwpr'"):
+        LearnerSettings(kind="lwpr", fast_inputs="q")
     with pytest.raises(ValueError, match=r"learner.fast_lwpr.w_gen must be finite"):
         LearnerSettings(fast_lwpr={"w_gen": float("nan")})
     with pytest.raises(ValueError, match="learner.kind must be one of"):

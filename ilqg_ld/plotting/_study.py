@@ -503,6 +503,12 @@ def plot_receptive_fields(result, *, fig=None):
         if c.size:
             ax.scatter(np.degrees(c[:, i1]), np.degrees(c[:, i2]), s=10, color="#8e8e8e",
                        alpha=0.55, label=f"RF centres ({c.shape[0]})", zorder=2)
+        cf = np.asarray(result.trajectories.get(f"fast_rf_centers_{k}", np.empty((0, 2))),
+                        dtype=float)
+        if cf.size:
+            ax.scatter(np.degrees(cf[:, i1]), np.degrees(cf[:, i2]), s=12, marker="x",
+                       color="#c0392b", alpha=0.6, label=f"fast-model RF centres ({cf.shape[0]})",
+                       zorder=2)
         for label, colour, paths in groups:
             for i, Xi in enumerate(paths):
                 ax.plot(np.degrees(Xi[:, 0]), np.degrees(Xi[:, 1]), lw=1.0, alpha=0.8,
@@ -516,7 +522,7 @@ def plot_receptive_fields(result, *, fig=None):
                     label="target" if j == 0 else None)
         name = (out_names[int(k)] if isinstance(out_names, (list, tuple)) and k.isdigit()
                 and int(k) < len(out_names) else f"output {k}")
-        ax.set_title(f"{name}: {c.shape[0]} RFs")
+        ax.set_title(f"{name}: {c.shape[0]} RFs" + (f" + {cf.shape[0]} fast" if cf.size else ""))
         ax.set_xlabel("shoulder q1 [deg]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best", framealpha=0.85)

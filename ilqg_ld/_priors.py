@@ -1,0 +1,233 @@
+"""Learner building blocks for a learned residual on top of a known model.
+
+:class:`PlantPrior` is a fixed :class:`ilqg_ld.Learner`: the unperturbed
+plant's own joint accelerations at the learner inputs z. As the slow part of a
+:class:`ilqg_ld.TwoRateLearner` (``learn_slow=False``) it leaves the fast model
+only the perturbation (a force field) to learn: the "known arm" case of
+iLQG-LD, in which the planner's base model has exact derivatives and only the
+field is learned from the reaches.
+
+:class:`InputSubset` feeds a learner a subset of the inputs, e.g. only the joint
+angles for the residual of a constant hand force field (tau = J(q)^T F depends
+on q alone); its Jacobian has zero columns for the unused inputs, so the
+learner cannot attribute the residual to commands or velocities that merely
+co-vary with the angles along the repeated reaching path.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._validation import as_float_array, check_int, check_trailing_dim
+
+
+class PlantPrior:
+    """The plant's unperturbed accelerations as a fixed (non-learning) Learner.
+
+    ``predict(z)`` is the continuous-time qddot of ``plant.dynamics`` without a
+    field at the learner input z = (q, qdot, u) (plants without activation state)
+    or z = (q, qdot, a) (activation plants, whose qddot does not depend on u
+    directly); ``predict_jacobian`` differentiates it by central differences.
+    For a plant stepped by one explicit-Euler step (the Kawato arm's default)
+    this is exactly the map :class:`ilqg_ld.LearnedDynamics` learns; for other
+    integrators it is the continuous-time approximation of it.
+
+    Parameters
+    ----------
+    plant : arm_models.Plant
+        The plant (its ``dynamics``, ``n_u``, ``n_act``, ``n_x`` are used).
+    fd_step : float, default=1e-6
+        Central-difference step of the Jacobian, in input units.
+
+    Attributes
+    ----------
+    n_in, n_out : int
+        4 + (n_u or n_act), and 2.
+    num_rfs : list of int
+        ``[0, 0]`` (no receptive fields).
+
+    Notes
+    -----
+    It does not learn: ``update`` and ``partial_fit`` raise TypeError. Use it as
+    the consolidated slow model, ``TwoRateLearner(PlantPrior(plant), fast,
+    learn_slow=False)``.
+    """
+
+    def __init__(self, plant, *, fd_step: float = 1e-6):
+        for attr in ("dynamics", "n_u", "n_act", "n_x"):
+            if not hasattr(plant, attr):
+                raise TypeError(f"plant must be an arm_models plant with {attr}; got "
+                                f"{type(plant).__name__}")
+        self.plant = plant
+        self.n_act = int(plant.n_act)
+        self.n_u = int(plant.n_u)
+        self.n_in = 4 + (self.n_act if self.n_act else self.n_u)
+        self.n_out = 2
+        self.fd_step = float(fd_step)
+        if not (self.fd_step > 0 and np.isfinite(self.fd_step)):
+            raise ValueError(f"fd_step must be a positive finite number, got {fd_step!r}")
+        self.num_rfs = [0, 0]
+
+    def __repr__(self):
+        return f"PlantPrior({getattr(self.plant, 'name', type(self.plant).__name__)!r})"
+
+    def _query(self, X):
+        X = as_float_array(X, "X")
+        X = np.atleast_2d(X)
+        if X.ndim != 2:
+            raise ValueError(f"X must have shape (n, {self.n_in}), got {X.shape}")
+        check_trailing_dim(X, self.n_in, "X")
+        return X
+
+    def _qdd(self, Z):
+        if self.n_act:
+            X, U = Z, np.zeros(Z.shape[:-1] + (self.n_u,))
+        else:
+            X, U = Z[..., :4], Z[..., 4:]
+        return np.asarray(self.plant.dynamics(X, U), dtype=np.float64)[..., 2:4]
+
+    def predict(self, X):
+        """Unperturbed qddot [rad/s^2] at inputs X (n, n_in), shape (n, 2)."""
+        return self._qdd(self._query(X))
+
+    def predict_jacobian(self, X):
+        """Unperturbed qddot and its derivative, by central differences.
+
+        One batched plant call serves all 2 n_in perturbations; commands at
+        their bounds are differenced one-sided.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, n_in)
+            Learner inputs z: q [rad], qdot [rad/s], then u or a.
+
+        Returns
+        -------
+        Y : ndarray, shape (n, 2)
+            qddot [rad/s^2].
+        J : ndarray, shape (n, 2, n_in)
+            d qddot / d z, raw units.
+        """
+        Z = self._query(X)
+        n, m = Z.shape
+        h = self.fd_step * np.maximum(1.0, np.abs(Z))
+        h = (Z + h) - Z  # exactly representable steps
+        E = np.zeros((m, n, m))
+        E[np.arange(m), :, np.arange(m)] = h.T
+        Zp = (Z[None] + E).reshape(-1, m)
+        Zm = (Z[None] - E).reshape(-1, m)
+        if not self.n_act:
+            # keep commands inside [u_min, u_max]: the plant would clip or reject them
+            lo = np.r_[np.full(4, -np.inf), np.asarray(self.plant.u_min, dtype=np.float64)]
+            hi = np.r_[np.full(4, np.inf), np.asarray(self.plant.u_max, dtype=np.float64)]
+            Zp, Zm = np.minimum(Zp, hi), np.maximum(Zm, lo)
+        Yp = self._qdd(Zp).reshape(m, n, 2)
+        Ym = self._qdd(Zm).reshape(m, n, 2)
+        width = (Zp - Zm).reshape(m, n, m)[np.arange(m), :, np.arange(m)]  # (m, n)
+        J = ((Yp - Ym) / width[:, :, None]).transpose(1, 2, 0)
+        return self._qdd(Z), J
+
+    def rf_centres(self, output=0):
+        """No receptive fields: an empty (0, n_in) array."""
+        check_int(output, "output", low=0, high=1)
+        return np.empty((0, self.n_in))
+
+    def update(self, x, y):
+        """Not supported: a PlantPrior is fixed (raises TypeError)."""
+        raise TypeError("PlantPrior does not learn; use it as the consolidated slow model of "
+                        "TwoRateLearner(PlantPrior(plant), fast, learn_slow=False)")
+
+    def partial_fit(self, X, Y):
+        """Not supported: a PlantPrior is fixed (raises TypeError)."""
+        self.update(X, Y)
+
+
+class InputSubset:
+    """A learner that sees only some of the inputs.
+
+    Parameters
+    ----------
+    learner : Learner
+        Learner with ``n_in == len(indices)``.
+    indices : sequence of int
+        Which of the ``n_in`` full inputs it sees, in order (distinct, in range).
+    n_in : int
+        Full input dimension.
+
+    Attributes
+    ----------
+    learner : Learner
+        The wrapped learner.
+    indices : tuple of int
+    n_in, n_out : int
+    """
+
+    def __init__(self, learner, indices, n_in):
+        self.n_in = check_int(n_in, "n_in", low=1)
+        idx = tuple(check_int(i, f"indices[{k}]", low=0, high=self.n_in - 1)
+                    for k, i in enumerate(indices))
+        if not idx or len(set(idx)) != len(idx):
+            raise ValueError(f"indices must be distinct input indices, got {list(indices)!r}")
+        inner = getattr(learner, "n_in", None)
+        if inner is not None and int(inner) != len(idx):
+            raise ValueError(f"learner must have n_in = len(indices) = {len(idx)}, got {inner}")
+        self.learner = learner
+        self.indices = idx
+        self.n_out = int(getattr(learner, "n_out", 2))
+
+    def __repr__(self):
+        return f"InputSubset({self.learner!r}, indices={list(self.indices)}, n_in={self.n_in})"
+
+    def _sub(self, X):
+        X = np.atleast_2d(as_float_array(X, "X"))
+        check_trailing_dim(X, self.n_in, "X")
+        return X[:, list(self.indices)]
+
+    @property
+    def num_rfs(self):
+        """The wrapped learner's size measure."""
+        n = self.learner.num_rfs
+        return n() if callable(n) else n
+
+    def update(self, x, y):
+        """Learn one sample x (n_in,) -> y (n_out,) from the selected inputs."""
+        return self.learner.update(self._sub(x)[0], y)
+
+    def partial_fit(self, X, Y):
+        """Learn a batch X (n, n_in) -> Y (n, n_out); returns self."""
+        self.learner.partial_fit(self._sub(X), Y)
+        return self
+
+    def predict(self, X):
+        """Predictions (n, n_out) for X (n, n_in)."""
+        return self.learner.predict(self._sub(X))
+
+    def predict_conf(self, X, *args, **kwargs):
+        """The wrapped learner's ``predict_conf`` on the selected inputs."""
+        return self.learner.predict_conf(self._sub(X), *args, **kwargs)
+
+    def predict_jacobian(self, X):
+        """Predictions and their derivative with respect to all inputs.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, n_in)
+            Full inputs, raw units.
+
+        Returns
+        -------
+        Y : ndarray, shape (n, n_out)
+        J : ndarray, shape (n, n_out, n_in)
+            dY/dX; the columns of the unused inputs are zero.
+        """
+        Y, Js = self.learner.predict_jacobian(self._sub(X))
+        Js = np.asarray(Js, dtype=np.float64).reshape(-1, self.n_out, len(self.indices))
+        J = np.zeros(Js.shape[:2] + (self.n_in,))
+        J[:, :, list(self.indices)] = Js
+        return Y, J
+
+    def rf_centres(self, output=0):
+        """The wrapped learner's RF centres (n_rf, n_in); unused inputs are NaN."""
+        c = np.asarray(self.learner.rf_centres(output), dtype=np.float64)
+        out = np.full((c.shape[0], self.n_in), np.nan)
+        out[:, list(self.indices)] = c
+        return out
