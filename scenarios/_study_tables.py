@@ -436,6 +436,10 @@ class LearnerSettings:
             raise ValueError(f"learner.fast_lwpr is only used with kind='two-rate-lwpr' or "
                              f"'prior-lwpr', got kind='lwpr' and fast_lwpr keys "
                              f"{sorted(self.fast_lwpr)}")
+        if self.lwpr and self.kind == "prior-lwpr":
+            raise ValueError(f"learner.lwpr is not used with kind='prior-lwpr' (its slow model is "
+                             f"the plant's own; use learner.fast_lwpr), got keys "
+                             f"{sorted(self.lwpr)}")
         check_choice(self.fast_inputs, "learner.fast_inputs", FAST_INPUTS)
         if self.kind == "lwpr" and self.fast_inputs not in ("auto", "all"):
             raise ValueError(f"learner.fast_inputs must be 'auto' or 'all' for kind='lwpr' (no "

@@ -453,6 +453,8 @@ def test_learner_kind_and_fast_lwpr_round_trip(tmp_path):
         LearnerSettings(fast_inputs="u")
     with pytest.raises(ValueError, match="learner.fast_inputs must be 'auto' or 'all' for kind='lwpr'"):
         LearnerSettings(kind="lwpr", fast_inputs="q")
+    with pytest.raises(ValueError, match="learner.lwpr is not used with kind='prior-lwpr'"):
+        LearnerSettings(kind="prior-lwpr", lwpr={"w_gen": 0.3})
     with pytest.raises(ValueError, match=r"learner.fast_lwpr.w_gen must be finite"):
         LearnerSettings(fast_lwpr={"w_gen": float("nan")})
     with pytest.raises(ValueError, match="learner.kind must be one of"):
