@@ -126,6 +126,29 @@ class PlantPrior:
         J = ((Yp - Ym) / width[:, :, None]).transpose(1, 2, 0)
         return self._qdd(Z), J
 
+    def predict_conf(self, X, *, return_w_max=False):
+        """Predictions with zero uncertainty (the prior is known everywhere).
+
+        Parameters
+        ----------
+        X : array_like, shape (n, n_in)
+            Learner inputs z.
+        return_w_max : bool, default=False
+            Also return w_max = 1 (full coverage), as LWPR reports it.
+
+        Returns
+        -------
+        Y : ndarray, shape (n, 2)
+            qddot [rad/s^2].
+        conf : ndarray, shape (n, 2)
+            Zeros [rad/s^2].
+        w_max : ndarray, shape (n, 2)
+            Ones; only if ``return_w_max``.
+        """
+        Y = self.predict(X)
+        out = (Y, np.zeros_like(Y))
+        return out + (np.ones_like(Y),) if return_w_max else out
+
     def rf_centres(self, output=0):
         """No receptive fields: an empty (0, n_in) array."""
         check_int(output, "output", low=0, high=1)

@@ -69,6 +69,8 @@ def test_plant_prior_rejects_learning_and_bad_input():
     with pytest.raises(ValueError, match="fd_step"):
         ilqg_ld.PlantPrior(arm_models.KawatoArm(), fd_step=0.0)
     assert prior.rf_centres(1).shape == (0, 10)
+    Y, conf, w = prior.predict_conf(np.zeros((3, 10)) + 0.5, return_w_max=True)
+    assert Y.shape == (3, 2) and not conf.any() and np.all(w == 1.0)
 
 
 def test_input_subset_sees_only_its_inputs():
@@ -121,6 +123,8 @@ def test_prior_plus_subset_model_linearises_like_its_step():
     field = arm_models.ConstantField(2.0, [0.6, -0.8])
     model.learn(X, U, arm.step(X, U, DT, field))  # the fast model learns the field's residual
     assert model.config()["learner"] == "prior-lwpr"
+    assert model.coverage(X, U) == 1.0  # the prior covers every state
+    assert model.confidence(X[:3], U[:3]).shape == (3, 2)
     assert model.config()["fast_inputs"] == ["q1", "q2"]
     Xt, Ut = X[:10], U[:10]
     A, B = model.linearize(Xt, Ut)
