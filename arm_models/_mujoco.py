@@ -576,12 +576,17 @@ class MujocoArm(PlantBase):
         """
         a = self._check_activations(a)
         u = self._check_controls(u, "u")
-        dt = check_real(dt, "dt", low=0.0, low_open=True)
+        return self._activation_walk(a, u, check_real(dt, "dt", low=0.0, low_open=True))[0]
+
+    def _activation_walk(self, a, u, dt):
+        """(activations after the step, mean of the substeps' start activations), (..., 6)."""
         n, h = self._n_sub(dt)
         a = np.clip(a, 0.0, 1.0)
+        total = np.zeros(np.broadcast_shapes(a.shape, u.shape))
         for _ in range(n):
+            total = total + a
             a = np.clip(a + h * self._adot(a, u), 0.0, 1.0)
-        return a
+        return a, total / n
 
     def force_activation(self, a, u, dt) -> np.ndarray:
         """Mean activation at which one :meth:`step` of ``dt`` evaluates muscle forces.
@@ -612,14 +617,7 @@ class MujocoArm(PlantBase):
         """
         a = self._check_activations(a)
         u = self._check_controls(u, "u")
-        dt = check_real(dt, "dt", low=0.0, low_open=True)
-        n, h = self._n_sub(dt)
-        a = np.clip(a, 0.0, 1.0)
-        total = np.zeros(np.broadcast_shapes(a.shape, u.shape))
-        for _ in range(n):
-            total = total + a
-            a = np.clip(a + h * self._adot(a, u), 0.0, 1.0)
-        return total / n
+        return self._activation_walk(a, u, check_real(dt, "dt", low=0.0, low_open=True))[1]
 
     def position_weight(self, dt) -> float:
         """Weight c of the acceleration in one step's position increment.

@@ -480,17 +480,28 @@ class TodorovLiArm(AnalyticArm):
         a = self._check_activations(a)
         u = self._check_controls(u, "u")
         dt = check_real(dt, "dt", low=0.0, low_open=True)
+        return self._check_finite_result(self._activation_walk(a, u, dt)[0], "activation_step")
+
+    def _activation_walk(self, a, u, dt):
+        """(activations after the step, integrator-weighted mean of the activations at which
+        the substeps evaluate forces), both (..., 6)."""
         h = dt / self.substeps
+        total = np.zeros(np.broadcast_shapes(a.shape, u.shape))
         for _ in range(self.substeps):
             if self.integrator == "rk4":
                 k1 = self._adot(a, u)
-                k2 = self._adot(a + 0.5 * h * k1, u)
-                k3 = self._adot(a + 0.5 * h * k2, u)
-                k4 = self._adot(a + h * k3, u)
+                a2 = a + 0.5 * h * k1
+                k2 = self._adot(a2, u)
+                a3 = a + 0.5 * h * k2
+                k3 = self._adot(a3, u)
+                a4 = a + h * k3
+                k4 = self._adot(a4, u)
+                total = total + (a + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
                 a = a + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
             else:
+                total = total + a
                 a = a + h * self._adot(a, u)
-        return self._check_finite_result(a, "activation_step")
+        return a, total / self.substeps
 
     def force_activation(self, a, u, dt) -> np.ndarray:
         """Mean activation at which one :meth:`step` of ``dt`` evaluates muscle forces.
@@ -519,22 +530,7 @@ class TodorovLiArm(AnalyticArm):
         a = self._check_activations(a)
         u = self._check_controls(u, "u")
         dt = check_real(dt, "dt", low=0.0, low_open=True)
-        h = dt / self.substeps
-        total = np.zeros(np.broadcast_shapes(a.shape, u.shape))
-        for _ in range(self.substeps):
-            if self.integrator == "rk4":
-                k1 = self._adot(a, u)
-                a2 = a + 0.5 * h * k1
-                k2 = self._adot(a2, u)
-                a3 = a + 0.5 * h * k2
-                k3 = self._adot(a3, u)
-                a4 = a + h * k3
-                total = total + (a + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
-                a = a + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + self._adot(a4, u))
-            else:
-                total = total + a
-                a = a + h * self._adot(a, u)
-        return self._check_finite_result(total / self.substeps, "force_activation")
+        return self._check_finite_result(self._activation_walk(a, u, dt)[1], "force_activation")
 
     def mechanical_energy(self, X) -> np.ndarray:
         """Kinetic energy 0.5 qdot^T M qdot (...,) [J].

@@ -88,34 +88,6 @@ def test_linearize_matches_central_differences_activation_plant():
                                arm.activation_step(X[:-1, 4:], U, DT), rtol=0, atol=1e-15)
 
 
-class _PlantAcceleration:
-    """A 'learner' that knows the plant: z -> the plant's continuous qddot at z."""
-
-    num_rfs = [0, 0]
-
-    def __init__(self, plant):
-        self.plant = plant
-
-    def update(self, x, y):
-        return None
-
-    def partial_fit(self, X, Y):
-        return self
-
-    def predict(self, X):
-        X = np.atleast_2d(X)
-        return np.asarray(self.plant.dynamics(X, np.zeros((X.shape[0], 6))))[:, 2:4]
-
-    def predict_jacobian(self, X):
-        X = np.atleast_2d(X)
-        J = np.empty((X.shape[0], 2, 10))
-        for i in range(10):
-            e = np.zeros(10)
-            e[i] = 1e-6
-            J[:, :, i] = (self.predict(X + e) - self.predict(X - e)) / 2e-6
-        return self.predict(X), J
-
-
 class _SchemeUnaware:
     """The MuJoCo arm without force_activation / position_weight (the old scheme)."""
 
@@ -137,8 +109,8 @@ def test_mujoco_model_scheme_reproduces_the_plant_step():
     rng = np.random.default_rng(7)
     X, U = _interior_trajectory(arm, rng, T=40)
     X, U = X[:-1], U
-    model = ilqg_ld.LearnedDynamics(arm, DT, learner=_PlantAcceleration(arm))
-    old = ilqg_ld.LearnedDynamics(_SchemeUnaware(arm), DT, learner=_PlantAcceleration(arm))
+    model = ilqg_ld.LearnedDynamics(arm, DT, learner=ilqg_ld.PlantPrior(arm))
+    old = ilqg_ld.LearnedDynamics(_SchemeUnaware(arm), DT, learner=ilqg_ld.PlantPrior(arm))
     assert model.position_weight == pytest.approx(0.75) and old.position_weight == 0.0
     assert model.input_names[4] == "abar1" and old.input_names[4] == "a1"
     assert model.config()["activation_input"] == "force_activation"
