@@ -300,7 +300,8 @@ def model_quality(model, plant, X, U, *, eps: float = 1e-6) -> dict:
     U : array_like, shape (T, n_u)
         Its controls.
     eps : float, default=1e-6
-        Central-difference step on the learner inputs.
+        Central-difference step on the learner inputs (one-sided for a command
+        or activation at its bound, where the plant clips it).
 
     Returns
     -------
@@ -326,10 +327,17 @@ def model_quality(model, plant, X, U, *, eps: float = 1e-6) -> dict:
 
     y_true = true_qdd(Z)
     J_true = np.empty((Z.shape[0], 2, n_in))
+    # commands (activations) are clipped to [u_min, u_max] by the plant: at a bound a central
+    # difference would halve the derivative, so the stencil stays inside the box there
+    n_c = n_in - 4
+    lo = np.concatenate([np.full(4, -np.inf), np.broadcast_to(plant.u_min, (n_c,))])
+    hi = np.concatenate([np.full(4, np.inf), np.broadcast_to(plant.u_max, (n_c,))])
     for i in range(n_in):
-        d = np.zeros(n_in)
-        d[i] = eps
-        J_true[:, :, i] = (true_qdd(Z + d) - true_qdd(Z - d)) / (2.0 * eps)
+        up = np.minimum(Z[:, i] + eps, hi[i])
+        down = np.maximum(Z[:, i] - eps, lo[i])
+        Zu, Zd = Z.copy(), Z.copy()
+        Zu[:, i], Zd[:, i] = up, down
+        J_true[:, :, i] = (true_qdd(Zu) - true_qdd(Zd)) / (up - down)[:, None]
     y_hat, J_hat = model.learner.predict_jacobian(Z)
     y_hat = np.asarray(y_hat, dtype=np.float64).reshape(y_true.shape)
     J_hat = np.asarray(J_hat, dtype=np.float64).reshape(J_true.shape)

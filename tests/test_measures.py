@@ -138,3 +138,47 @@ def test_model_quality_is_zero_for_an_exact_learner_and_large_for_a_biased_one()
     qb = M.model_quality(biased, plant, X, U)
     assert abs(qb["value_rel_rmse"] - 0.2) < 1e-9
     assert abs(qb["jacobian_rel_error_command"] - 0.2) < 1e-6
+
+
+def test_model_quality_takes_one_sided_derivatives_at_the_command_bounds():
+    # the plant clips u to [0, 1]; the reference Jacobian is that of the casadi model (not
+    # clipped), which the planner linearises: a learner equal to it has zero error even where
+    # muscles are silent (u = 0) or saturated (u = 1), as on effort-optimal reaches
+    import arm_models
+    import ilqg_ld
+
+    plant = arm_models.KawatoArm()
+    dt = 0.01
+    f = plant.casadi_dynamics(dt)
+
+    class Analytic:
+        def update(self, x, y):
+            return y
+
+        def partial_fit(self, X, Y):
+            return self
+
+        def predict(self, Z):
+            return self.predict_jacobian(Z)[0]
+
+        def predict_jacobian(self, Z):
+            import casadi as ca
+
+            Z = np.atleast_2d(Z)
+            x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 6)
+            acc = (f(x, u)[2:4] - x[2:4]) / dt
+            jf = ca.Function("j", [x, u], [acc, ca.jacobian(acc, ca.vertcat(x, u))])
+            out = [jf(z[:4], z[4:]) for z in Z]
+            return (np.array([np.asarray(a).ravel() for a, _ in out]),
+                    np.array([np.asarray(j) for _, j in out]))
+
+        num_rfs = [0, 0]
+
+    rng = np.random.default_rng(1)
+    U = rng.uniform(0, 1, (12, 6))
+    U[:, [0, 3]] = 0.0
+    U[:, 5] = 1.0
+    X = plant.rollout(plant.default_state(), U, dt)
+    q = M.model_quality(ilqg_ld.LearnedDynamics(plant, dt, Analytic()), plant, X, U)
+    assert q["value_rel_rmse"] < 1e-9
+    assert q["jacobian_rel_error_state"] < 1e-6 and q["jacobian_rel_error_command"] < 1e-6
