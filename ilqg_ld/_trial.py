@@ -175,7 +175,8 @@ class ProximalCost:
         return lx, lu, lxx, lux, luu, lfx, lfxx
 
 
-def learned_problem(model, cost: ReachCost, horizon: int, *, U_ref=None, trust_weight=0.0):
+def learned_problem(model, cost: ReachCost, horizon: int, *, U_ref=None, trust_weight=0.0,
+                    linearize=None):
     """iLQG problem whose dynamics and linearisation come from a learned model.
 
     Parameters
@@ -190,6 +191,10 @@ def learned_problem(model, cost: ReachCost, horizon: int, *, U_ref=None, trust_w
         Controls of the trust-region term (see :class:`ProximalCost`).
     trust_weight : float, default=0.0
         rho [1/s]; 0 (or no ``U_ref``) plans on the plain cost.
+    linearize : callable, optional
+        ``linearize(X, U) -> (A, B)`` replacing ``model.linearize`` (X (T+1, n_x),
+        U (T, n_u); A (T, n_x, n_x), B (T, n_x, n_u)); for ablations that plan
+        on the model's values with other derivatives. Default: the model's.
 
     Returns
     -------
@@ -201,8 +206,12 @@ def learned_problem(model, cost: ReachCost, horizon: int, *, U_ref=None, trust_w
     c = cost
     if rho > 0 and U_ref is not None:
         c = ProximalCost(cost, as_float_array(U_ref, "U_ref", shape=(horizon, model.n_u)), rho)
+    if linearize is None:
+        linearize = model.linearize
+    elif not callable(linearize):
+        raise TypeError(f"linearize must be callable (X, U) -> (A, B), got {type(linearize).__name__}")
     return Problem(model.step, c.running, c.final, model.n_x, model.n_u, horizon,
-                   u_min=model.u_min, u_max=model.u_max, linearize=model.linearize,
+                   u_min=model.u_min, u_max=model.u_max, linearize=linearize,
                    quadratize=c.quadratize, dt=model.dt, integrator="euler",
                    rollout=model.rollout_closed_loop, name="learned")
 

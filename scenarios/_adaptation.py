@@ -167,7 +167,11 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
     # planner's fixed point depends on the Jacobian, which LWPR learns far less well
     babble_info["model_quality_null_plan"] = M.model_quality(model, plant, X_null, U_null)
     cold = study.loop.first_warm_start == "u_init"
-    explore_info = S.explore(model, plant, task, study, U_init if cold else null_res.U, options)
+    # None unless the derivative ablation (loop.derivatives = "plant") is on
+    lin_null = S.planning_linearizer(task, study.loop, None)
+    lin_field = S.planning_linearizer(task, study.loop, field) if field is not None else lin_null
+    explore_info = S.explore(model, plant, task, study, U_init if cold else null_res.U, options,
+                             linearize=lin_null)
     explore_info["model_quality_null_plan"] = M.model_quality(model, plant, X_null, U_null)
 
     phases = _phases(study)
@@ -183,8 +187,12 @@ def run_adaptation(study, *, progress: Callable | None = None) -> AdaptationResu
     for j, phase in enumerate(phases):
         f = field if phase == "field" else None
         # every warm-started replan (trial 1 too, unless cold) is held near its warm start
-        problem = S.replan_problem(model, task, loop, U_warm, cold=j == 0 and cold)
         in_field = phase == "field" and field is not None
+        # the ablation's derivatives are those of the plant the model was last trained on
+        # (the previous trial's), so a field's derivative arrives with its data
+        seen_field = j > 0 and phases[j - 1] == "field" and field is not None
+        problem = S.replan_problem(model, task, loop, U_warm, cold=j == 0 and cold,
+                                   linearize=lin_field if seen_field else lin_null)
         # the planning model's view of the best plan: does it rate it above its own?
         model_oracle_cost = _model_cost(model, task.cost, x0, U_orc if in_field else U_null)
         out = run_trial(model, plant, problem, x0, U_warm, field=f,

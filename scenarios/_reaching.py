@@ -117,11 +117,13 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
         loop = study.loop
         cold = loop.first_warm_start == "u_init"
         U_warm, out = (U_init if cold else np.asarray(res.U)), None
+        lin = S.planning_linearizer(task, loop, None)  # None unless the derivative ablation
         explore_infos.append(S.explore(model, plant, task, study, U_warm, options,
-                                       target_index=i))
+                                       target_index=i, linearize=lin))
         warm_options = S.warm_solver_options(options, loop)
         for j in range(max(1, study.n_baseline)):
-            problem = S.replan_problem(model, task, loop, U_warm, cold=j == 0 and cold)
+            problem = S.replan_problem(model, task, loop, U_warm, cold=j == 0 and cold,
+                                       linearize=lin)
             out = run_trial(model, plant, problem, x0, U_warm,
                             options=options if (j == 0 and cold) else warm_options,
                             update_mode=study.learner.update_mode,

@@ -252,18 +252,29 @@ def build_model(study, plant):
     return model, info
 
 
-def replan_problem(model, task: Task, loop, U_ref, *, cold: bool = False):
+def planning_linearizer(task: Task, loop, field=None):
+    """The planner's linearisation for ``loop.derivatives``: None (the learned
+    model's own) for ``"learned"``; for ``"plant"`` (the ablation) the plant's
+    analytic ``linearize(X, U) -> (A, B)`` with ``field`` (X (T+1, n_x), U (T, n_u))."""
+    if loop.derivatives == "learned":
+        return None
+    return analytic_problem(task, field).linearize
+
+
+def replan_problem(model, task: Task, loop, U_ref, *, cold: bool = False, linearize=None):
     """The learned problem of a warm-started replan: held near ``U_ref`` (T, n_u) by the
-    trust region ``loop.trust_weight``, or the plain cost for a cold plan or weight 0."""
+    trust region ``loop.trust_weight``, or the plain cost for a cold plan or weight 0;
+    ``linearize`` (see :func:`planning_linearizer`) replaces the model's derivatives."""
     from ilqg_ld._trial import learned_problem
 
     if loop.trust_weight and not cold:
         return learned_problem(model, task.cost, task.n_steps, U_ref=U_ref,
-                               trust_weight=loop.trust_weight)
-    return learned_problem(model, task.cost, task.n_steps)
+                               trust_weight=loop.trust_weight, linearize=linearize)
+    return learned_problem(model, task.cost, task.n_steps, linearize=linearize)
 
 
-def explore(model, plant, task: Task, study, U0, options, *, target_index: int = 0) -> dict:
+def explore(model, plant, task: Task, study, U0, options, *, target_index: int = 0,
+            linearize=None) -> dict:
     """Exploratory reaches on the unperturbed plant (``study.loop.explore_*``), learned.
 
     Each reach plans on ``model`` like a replan (warm-started from the previous
@@ -272,6 +283,8 @@ def explore(model, plant, task: Task, study, U0, options, *, target_index: int =
     executes it closed loop with piecewise-constant random command offsets
     (std ``explore_noise``, held ``explore_hold_s``; a seeded stream of its own),
     and learns every executed sample once. ``model`` is updated in place.
+    ``linearize`` replaces the model's derivatives in these plans (the
+    ``loop.derivatives = "plant"`` ablation, :func:`planning_linearizer`).
 
     Returns
     -------
@@ -290,7 +303,8 @@ def explore(model, plant, task: Task, study, U0, options, *, target_index: int =
     n0, t0 = model.n_updates, time.perf_counter()
     for j in range(loop.explore_trials):
         first_cold = j == 0 and cold
-        problem = replan_problem(model, task, loop, U_warm, cold=first_cold)
+        problem = replan_problem(model, task, loop, U_warm, cold=first_cold,
+                                 linearize=linearize)
         n_holds = -(-T // hold)
         offsets = np.repeat(loop.explore_noise * rng.standard_normal((n_holds, n_u)), hold,
                             axis=0)[:T]

@@ -28,6 +28,7 @@ FAST_INPUTS = ("auto", "all", "q", "q_qdot")
 UPDATE_MODES = ("after_trial", "online")
 TRAINING_TARGETS = ("finite_difference", "exact")
 FIRST_WARM_STARTS = ("null_plan", "u_init")
+PLANNING_DERIVATIVES = ("learned", "plant")
 LINE_SEARCHES = ("parallel", "serial")
 
 
@@ -539,6 +540,15 @@ class LoopSettings:
         muscle and held for ``explore_hold_s``. Must be >= 0.
     explore_hold_s : float, default=0.1
         Hold time of each offset [s]. Must be > 0.
+    derivatives : {"learned", "plant"}, default="learned"
+        Where the planner's linearisation (A, B) on the learned model comes
+        from. ``"learned"`` is iLQG-LD. ``"plant"`` is a diagnostic ablation:
+        every plan on the learned model (exploratory reaches and trials) takes
+        its derivatives from the plant's analytic model with the field of the
+        previous trial (the plant the model was last trained on, so that a
+        field's derivative arrives with its data), while every rollout, the
+        line search and the feedback plan stay on the learned model's values. It separates what the learner's values
+        and what its derivatives contribute; it is not a learner.
     """
 
     passes: int = 8
@@ -551,6 +561,7 @@ class LoopSettings:
     explore_trials: int = 40
     explore_noise: float = 0.15
     explore_hold_s: float = 0.1
+    derivatives: str = "learned"
 
     def __post_init__(self):
         _set(self, "passes", check_int(self.passes, "loop.passes", low=1))
@@ -564,6 +575,7 @@ class LoopSettings:
         _set(self, "explore_noise", check_real(self.explore_noise, "loop.explore_noise", low=0.0))
         _set(self, "explore_hold_s", check_real(self.explore_hold_s, "loop.explore_hold_s",
                                                 low=0.0, low_open=True))
+        check_choice(self.derivatives, "loop.derivatives", PLANNING_DERIVATIVES)
 
     def to_dict(self) -> dict:
         """JSON/TOML-able form; ``warm_alphas`` None is written as ``"solver"``."""
@@ -572,7 +584,7 @@ class LoopSettings:
                 "warm_alphas": "solver" if self.warm_alphas is None else list(self.warm_alphas),
                 "warm_line_search": self.warm_line_search, "warm_tol_fun": self.warm_tol_fun,
                 "explore_trials": self.explore_trials, "explore_noise": self.explore_noise,
-                "explore_hold_s": self.explore_hold_s}
+                "explore_hold_s": self.explore_hold_s, "derivatives": self.derivatives}
 
     @classmethod
     def from_dict(cls, d, prefix: str = "loop.") -> "LoopSettings":

@@ -258,6 +258,106 @@ def test_known_arm_learner_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force)
                                                              field=f"constant:{force}")))
 
 
+# The derivative ablation (loop.derivatives = "plant", studies/plant_derivatives.toml): the
+# default babbled learner's values with the plant's derivatives meet every claim.
+def _ablation_study(**changes):
+    path = Path(scenarios.__file__).parent / "studies" / "plant_derivatives.toml"
+    return scenarios.load_study(path).replace(**changes)
+
+
+def test_learned_values_with_plant_derivatives_meet_r1_r3_r4():
+    res = scenarios.run_adaptation(_ablation_study())
+    loop = res.config["loop"]
+    assert loop["derivatives"] == "plant" and loop["trust_weight"] == 0.0
+    assert res.config["model"]["learner"] == "two-rate-lwpr"
+    assert res.config["babble"]["n_samples"] == 20000
+    _assert_all_claims(res)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, force", [(2, 2.0), (0, 1.5), (0, 3.0)])
+def test_learned_values_with_plant_derivatives_on_other_seeds_and_forces(seed, force):
+    _assert_all_claims(scenarios.run_adaptation(_ablation_study(seed=seed,
+                                                                field=f"constant:{force}")))
+
+
+def test_ablation_derivatives_are_the_previously_executed_plants(monkeypatch):
+    # which plant's derivatives each replan gets: the field's only after a field trial
+    from scenarios import _setup as S
+
+    made, calls = {}, []
+    real = S.planning_linearizer
+
+    def tagged(task, loop, field=None):
+        lin = real(task, loop, field)
+        tag = "field" if field is not None else "null"
+        made[tag] = lin
+
+        def linearize(X, U):
+            calls[-1].add(tag)
+            return lin(X, U)
+        return linearize
+
+    monkeypatch.setattr(S, "planning_linearizer", tagged)
+    calls.append(set())  # the exploratory reaches and trial 1; then one set per trial
+    study = _study(n_baseline=2, n_field=2, n_washout=2, n_babble=1500,
+                   loop={"derivatives": "plant", "explore_trials": 1})
+    scenarios.run_adaptation(study, progress=lambda d, n, r: calls.append(set()))
+    assert set(made) == {"null", "field"}
+    # baseline 1-2, field 1 (not yet experienced), field 2, washout 1 (the field was last
+    # trained on), washout 2
+    assert calls == [{"null"}, {"null"}, {"null"}, {"field"}, {"field"}, {"null"}, set()]
+
+
+def test_learned_problem_takes_an_other_linearisation_and_keeps_the_models_values():
+    from ilqg_ld._trial import learned_problem
+    from scenarios import _setup as S
+
+    study = _study(n_babble=1500)
+    plant = S.make_plant(study)
+    task = S.make_task(study, plant, 0)
+    model, _ = S.build_model(study, plant)
+
+    def lin(X, U):
+        return model.linearize(X, U)
+
+    p = learned_problem(model, task.cost, task.n_steps, linearize=lin)
+    assert p.linearize is lin and p.dynamics == model.step
+    assert learned_problem(model, task.cost, task.n_steps).linearize == model.linearize
+    with pytest.raises(TypeError, match="linearize must be callable"):
+        learned_problem(model, task.cost, task.n_steps, linearize=np.eye(4))
+
+
+def test_plant_linearizer_matches_finite_differences_of_the_plant():
+    from scenarios import _setup as S
+
+    study = _study(loop={"derivatives": "plant"})
+    plant = S.make_plant(study)
+    task = S.make_task(study, plant, 0)
+    field = S.make_field(study.field, task)
+    assert S.planning_linearizer(task, study.loop, field) is not None
+    assert S.planning_linearizer(task, study.replace(loop={"derivatives": "learned"}).loop) is None
+    rng = np.random.default_rng(3)
+    T, dt = 5, task.dt
+    X = np.column_stack([np.radians([45.0, 70.0]) + 0.2 * rng.standard_normal((T + 1, 2)),
+                         rng.standard_normal((T + 1, 2))])
+    U = rng.uniform(0.0, 0.6, (T, plant.n_u))
+    A, B = S.planning_linearizer(task, study.loop, field)(X, U)
+    h = 1e-6
+    for k in range(T):
+        t = k * dt
+        for i in range(plant.n_x):
+            e = np.zeros(plant.n_x)
+            e[i] = h
+            d = (plant.step(X[k] + e, U[k], dt, field, t) - plant.step(X[k] - e, U[k], dt, field, t))
+            np.testing.assert_allclose(A[k][:, i], d / (2 * h), rtol=1e-5, atol=1e-6)
+        for i in range(plant.n_u):
+            e = np.zeros(plant.n_u)
+            e[i] = h
+            d = (plant.step(X[k], U[k] + e, dt, field, t) - plant.step(X[k], U[k] - e, dt, field, t))
+            np.testing.assert_allclose(B[k][:, i], d / (2 * h), rtol=1e-5, atol=1e-6)
+
+
 @pytest.mark.parametrize("learner", [{"update_mode": "online"}, {"target": "exact"},
                                      {"sensor_noise": 0.5}, {"kind": "lwpr"}])
 def test_learner_options_run_and_learn_every_sample(learner):

@@ -39,7 +39,8 @@ def test_defaults_match_the_protocol():
     assert s.loop == LoopSettings(passes=8, warm_max_iter=20, trust_weight=300.0,
                                   first_warm_start="null_plan", warm_alphas=(1.0, 0.3, 0.1, 0.01),
                                   warm_line_search="serial", warm_tol_fun=1e-4,
-                                  explore_trials=40, explore_noise=0.15, explore_hold_s=0.1)
+                                  explore_trials=40, explore_noise=0.15, explore_hold_s=0.1,
+                                  derivatives="learned")
 
 
 def test_default_constructor_and_plant_defaults():
@@ -99,7 +100,8 @@ def test_babble_and_loop_tables_round_trip(tmp_path):
                         clip_to_limits=False, n_parallel=7)
     for loop in (LoopSettings(passes=3, warm_max_iter=5, trust_weight=0, first_warm_start="u_init",
                               warm_alphas=[1, 0.5], warm_line_search="parallel", warm_tol_fun=0,
-                              explore_trials=0, explore_noise=0.0, explore_hold_s=0.05),
+                              explore_trials=0, explore_noise=0.0, explore_hold_s=0.05,
+                              derivatives="plant"),
                  LoopSettings(warm_alphas=None)):
         s = Study(learner=LearnerSettings(n_babble=300, babble=bs), loop=loop)
         d = json.loads(json.dumps(s.to_dict()))
@@ -160,7 +162,8 @@ def test_babble_box_honours_clip_to_limits():
     np.testing.assert_allclose(np.degrees([lo, hi]), [[45.0, 40.0], [80.0, 70.0]])
 
 
-@pytest.mark.parametrize("name", ["default_adaptation", "curl_adaptation", "centre_out_reaching"])
+@pytest.mark.parametrize("name", ["default_adaptation", "curl_adaptation", "centre_out_reaching",
+                                  "prior_adaptation", "plant_derivatives"])
 def test_shipped_study_files_load(name):
     s = scenarios.load_study(STUDIES / f"{name}.toml")
     assert s.n_steps == 50
@@ -332,6 +335,7 @@ BAD = [
     ({"loop": {"explore_trials": 2.5}}, TypeError, "loop.explore_trials must be an integer"),
     ({"loop": {"explore_noise": -0.1}}, ValueError, "loop.explore_noise must be >= 0"),
     ({"loop": {"explore_hold_s": 0.0}}, ValueError, "loop.explore_hold_s must be > 0"),
+    ({"loop": {"derivatives": "exact"}}, ValueError, "loop.derivatives must be one of"),
     ({"solver": 1}, TypeError, "solver must be a table"),
     ({"seed": -1}, ValueError, "seed must be >= 0"),
     ({"seed": 1.0}, TypeError, "seed must be an integer"),
