@@ -34,6 +34,7 @@ _EXPORTS = {
     "receding_horizon_step": "._mpc",
     # learners
     "LWPR": "._lwpr",
+    "GaussianProcess": "._gp",
     "TwoRateLearner": "._two_rate",
     "PlantPrior": "._priors",
     "InputSubset": "._priors",

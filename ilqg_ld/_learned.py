@@ -246,6 +246,59 @@ def _compiled_models(learner):
     return None
 
 
+def _compiled_gp(learner):
+    """(gp, fast LWPR or None, fast input indices) for a TwoRateLearner of a GaussianProcess
+    and an LWPR (optionally behind an InputSubset), for the compiled rollout; else None."""
+    from ._gp import GaussianProcess
+    from ._priors import InputSubset
+    from ._two_rate import TwoRateLearner
+
+    if not (isinstance(learner, TwoRateLearner) and isinstance(learner.slow, GaussianProcess)):
+        return None
+    fast, idx = learner.fast, tuple(range(learner.n_in))
+    if isinstance(fast, InputSubset):
+        fast, idx = fast.learner, fast.indices
+    if not isinstance(fast, LWPR):
+        return None
+    return learner.slow, (None if learner._fast_is_empty() else fast), idx
+
+
+_PLACEHOLDERS: dict = {}
+
+
+def _placeholder_lwpr(n_in: int, n_out: int):
+    """A one-RF LWPR whose tables fill the kernel's fast-model arguments when there is no
+    fast model to add (it is never evaluated then)."""
+    key = (n_in, n_out)
+    if key not in _PLACEHOLDERS:
+        model = LWPR(n_in, n_out)
+        model.update(np.zeros(n_in), np.zeros(n_out))
+        _PLACEHOLDERS[key] = model
+    return _PLACEHOLDERS[key]
+
+
+def _rollout_gp(gp_parts, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
+    """The compiled closed-loop rollout of a GP (+ LWPR) model (see ``rollout_closed_loop``)."""
+    from ._gp_rollout import rollout_gp_closed_loop
+    from ._lwpr_rollout import _f64
+
+    gp, fast, idx = gp_parts
+    Ubar = _f64(Ubar)
+    T, nu = Ubar.shape
+    nx = 2 * gp.n_out
+    alphas = _f64(alphas).reshape(-1)
+    X = np.empty((alphas.size, T + 1, nx))
+    U = np.empty((alphas.size, T, nu))
+    model = fast if fast is not None else _placeholder_lwpr(len(idx), gp.n_out)
+    p, st = model._require_state()
+    rollout_gp_closed_loop(_f64(x0), _f64(Xbar), Ubar, _f64(k), _f64(K), alphas,
+                           _f64(np.broadcast_to(u_min, (nu,))), _f64(np.broadcast_to(u_max, (nu,))),
+                           float(dt), *gp._tables(), fast is not None,
+                           np.asarray(idx, dtype=np.int64), st["F"], st["Q"], st["cnt"], p["par"],
+                           p["norm_in"], p["norm_out"], model._tables("step"), X, U)
+    return X, U
+
+
 def _lwpr_params(model) -> dict:
     """JSON-able hyperparameters of an LWPR (without n_in/n_out)."""
     out = {}
@@ -544,6 +597,10 @@ class LearnedDynamics:
         U : ndarray, shape (n_alpha, T, n_u)
         """
         if not self.n_act and not self.position_weight and self._compiled_rollout:
+            gp = _compiled_gp(self.learner)
+            if gp is not None:
+                return _rollout_gp(gp, x0, Xbar, Ubar, k, K, alphas, self.u_min, self.u_max,
+                                   self.dt)
             compiled = _compiled_models(self.learner)
             if compiled is not None:
                 # the whole line search in one compiled call (same numbers as the loop below)
@@ -768,7 +825,9 @@ class LearnedDynamics:
         ``lwpr_options`` are the slow model's and ``fast_lwpr_options`` the fast
         model's hyperparameters, ``fast_inputs`` the inputs the fast model
         sees), ``"prior-lwpr"`` for one whose slow model is an
-        :class:`ilqg_ld.PlantPrior` (``lwpr_options`` None), else the learner's
+        :class:`ilqg_ld.PlantPrior` (``lwpr_options`` None), ``"gp-lwpr"`` for one
+        whose slow model is an :class:`ilqg_ld.GaussianProcess` (``gp_options``,
+        ``gp_hyperparameters``, ``gp_points``), else the learner's
         class name.
         """
         from ._two_rate import TwoRateLearner
@@ -787,14 +846,22 @@ class LearnedDynamics:
             fast, fast_inputs = learner.fast, list(range(self.n_in))
             if isinstance(fast, InputSubset):
                 fast, fast_inputs = fast.learner, list(fast.indices)
-            slow_kind = ("lwpr" if isinstance(learner.slow, LWPR)
-                         else "prior" if isinstance(learner.slow, PlantPrior) else None)
+            from ._gp import GaussianProcess
+
+            slow = learner.slow
+            slow_kind = ("lwpr" if isinstance(slow, LWPR)
+                         else "prior" if isinstance(slow, PlantPrior)
+                         else "gp" if isinstance(slow, GaussianProcess) else None)
             if slow_kind is not None and isinstance(fast, LWPR):
-                kind = "two-rate-lwpr" if slow_kind == "lwpr" else "prior-lwpr"
-                options = _lwpr_params(learner.slow) if slow_kind == "lwpr" else None
+                kind = {"lwpr": "two-rate-lwpr", "prior": "prior-lwpr", "gp": "gp-lwpr"}[slow_kind]
+                options = _lwpr_params(slow) if slow_kind == "lwpr" else None
                 extra = {"fast_lwpr_options": _lwpr_params(fast),
                          "fast_inputs": [self.input_names[i] for i in fast_inputs],
                          "learn_slow": bool(learner.learn_slow)}
+                if slow_kind == "gp":
+                    extra["gp_options"] = slow.get_params()
+                    extra["gp_hyperparameters"] = dict(slow.hyperparameters)
+                    extra["gp_points"] = int(slow.n_points)
         return {
             "learner": kind,
             "inputs": list(self.input_names),

@@ -134,7 +134,7 @@ def babble_box(study, plant):
     return np.maximum(lo, qmin), np.minimum(hi, qmax)
 
 
-def make_learner(learner, plant):
+def make_learner(learner, plant, seed: int = 0):
     """The untrained learner of ``learner.kind`` (``learner``: LearnerSettings).
 
     ``"lwpr"``: an ``ilqg_ld.LWPR`` with ``default_lwpr_options`` updated by
@@ -143,8 +143,10 @@ def make_learner(learner, plant):
     ``learner.fast_lwpr`` (fast; wrapped in ``ilqg_ld.InputSubset`` if
     ``learner.fast_inputs`` selects a subset). ``"prior-lwpr"``: the same with
     ``ilqg_ld.PlantPrior(plant)`` as the slow model, already consolidated.
+    ``"gp-lwpr"``: the same with an ``ilqg_ld.GaussianProcess`` (seeded by
+    ``seed``, settings ``learner.gp``) as the slow model, fitted to babbling.
     """
-    from ilqg_ld import LWPR, InputSubset, PlantPrior, TwoRateLearner
+    from ilqg_ld import LWPR, GaussianProcess, InputSubset, PlantPrior, TwoRateLearner
     from ilqg_ld._learned import default_fast_lwpr_options, default_lwpr_options
 
     from ._study_tables import _thaw
@@ -152,6 +154,8 @@ def make_learner(learner, plant):
     n_in = 4 + (plant.n_act if plant.n_act else plant.n_u)
     if learner.kind == "prior-lwpr":
         slow = PlantPrior(plant)
+    elif learner.kind == "gp-lwpr":
+        slow = GaussianProcess(n_in, 2, seed=seed, **_thaw(learner.gp))
     else:
         slow = LWPR(n_in, 2, **{**default_lwpr_options(plant), **_thaw(learner.lwpr)})
     if learner.kind == "lwpr":
@@ -174,7 +178,7 @@ def fast_input_indices(learner, n_in: int) -> tuple[int, ...]:
     """Learner-input indices the fast model sees (``learner.fast_inputs`` resolved)."""
     choice = learner.fast_inputs
     if choice == "auto":
-        choice = "q" if learner.kind == "prior-lwpr" else "all"
+        choice = "q" if learner.kind in ("prior-lwpr", "gp-lwpr") else "all"
     return {"all": tuple(range(n_in)), "q": (0, 1), "q_qdot": (0, 1, 2, 3)}[choice]
 
 
@@ -215,14 +219,14 @@ def build_model(study, plant):
     from ilqg_ld._babble import babble
 
     ls = study.learner
-    model = LearnedDynamics(plant, study.dt, make_learner(ls, plant), target=ls.target,
+    model = LearnedDynamics(plant, study.dt, make_learner(ls, plant, study.seed), target=ls.target,
                             sensor_noise=ls.sensor_noise, seed=study.seed)
     bs = ls.babble
     lo, hi = babble_box(study, plant)
     kw = dict(dt=study.dt, q_low=lo, q_high=hi, hold_s=ls.babble_hold_s,
               episode_s=bs.episode_s, u_exponent=bs.u_exponent, p_silent=bs.p_silent,
               n_parallel=bs.n_parallel)
-    two_rate = ls.kind in ("two-rate-lwpr", "prior-lwpr")
+    two_rate = ls.kind in ("two-rate-lwpr", "prior-lwpr", "gp-lwpr")
     if ls.kind == "prior-lwpr":
         # the known arm: nothing to babble, the fast model learns from the reaches only
         data_config, t_babble, t_learn = {"n_samples": 0, "prior": "PlantPrior"}, 0.0, 0.0

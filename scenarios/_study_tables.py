@@ -23,7 +23,8 @@ from ilqg_ld._validation import check_choice, check_int, check_real
 __all__ = ["FieldSpec", "CostWeights", "BabbleSettings", "LearnerSettings", "LoopSettings"]
 
 FIELD_KINDS = ("none", "constant", "curl", "custom")
-LEARNERS = ("lwpr", "two-rate-lwpr", "prior-lwpr")
+LEARNERS = ("lwpr", "two-rate-lwpr", "prior-lwpr", "gp-lwpr")
+GP_KEYS = {"max_points": 2, "n_hyper": 2, "n_restarts": 1, "max_iter": 1}  # key -> lowest value
 FAST_INPUTS = ("auto", "all", "q", "q_qdot")
 UPDATE_MODES = ("after_trial", "online")
 TRAINING_TARGETS = ("finite_difference", "exact")
@@ -371,6 +372,10 @@ class LearnerSettings:
         ``ilqg_ld.PlantPrior`` (the plant's own unperturbed accelerations) and
         the fast LWPR learns only the perturbation. Use it with
         ``loop.trust_weight = 0`` (``studies/prior_adaptation.toml``).
+        ``"gp-lwpr"``: the slow model is an ``ilqg_ld.GaussianProcess`` fitted
+        to the babbling data (smooth, with accurate derivatives), then frozen,
+        plus the fast LWPR of every executed sample's residual. Use it with
+        ``loop.trust_weight = 0`` (``studies/gp_adaptation.toml``).
     n_babble : int, default=20000
         Motor-babbling samples (one per time step ``dt``) used to build the
         initial model on the unperturbed plant. Must be >= 1.
@@ -396,12 +401,16 @@ class LearnerSettings:
         fast model of ``"two-rate-lwpr"`` / ``"prior-lwpr"`` (must be empty for
         ``"lwpr"``; for a subset of inputs, vectors such as ``init_D`` are
         given for all inputs and sliced).
+    gp : mapping, default={}
+        Overrides of the ``ilqg_ld.GaussianProcess`` settings of ``"gp-lwpr"``
+        (``max_points``, ``n_hyper``, ``n_restarts``, ``max_iter``; integers);
+        its seed is the study's. Must be empty for the other kinds.
     fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
         Which learner inputs the fast model sees (``ilqg_ld.InputSubset``):
         all of (q, qdot, u|a), the joint angles only (a constant hand field's
         torque J(q)^T F depends on q alone) or angles and velocities (also
         velocity fields such as curl fields). ``"auto"``: ``"all"`` for
-        ``"two-rate-lwpr"``, ``"q"`` for ``"prior-lwpr"``. Must be ``"auto"`` or
+        ``"two-rate-lwpr"``, ``"q"`` for ``"prior-lwpr"`` and ``"gp-lwpr"``. Must be ``"auto"`` or
         ``"all"`` for ``"lwpr"``.
     babble : BabbleSettings
         Babbling box, episode length and command distribution
@@ -416,6 +425,7 @@ class LearnerSettings:
     sensor_noise: float = 0.0
     lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
     fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    gp: Mapping[str, Any] = _field(default_factory=_empty_mapping)
     fast_inputs: str = "auto"
     babble: BabbleSettings = _field(default_factory=BabbleSettings)
 
@@ -441,6 +451,19 @@ class LearnerSettings:
             raise ValueError(f"learner.lwpr is not used with kind='prior-lwpr' (its slow model is "
                              f"the plant's own; use learner.fast_lwpr), got keys "
                              f"{sorted(self.lwpr)}")
+        _set(self, "gp", _freeze_mapping(self.gp, "learner.gp"))
+        if self.gp and self.kind != "gp-lwpr":
+            raise ValueError(f"learner.gp is only used with kind='gp-lwpr', got kind="
+                             f"{self.kind!r} and gp keys {sorted(self.gp)}")
+        for key, value in self.gp.items():
+            if key not in GP_KEYS:
+                raise ValueError(f"unknown key 'learner.gp.{key}' (expected one of "
+                                 f"{sorted(GP_KEYS)})")
+            check_int(value, f"learner.gp.{key}", low=GP_KEYS[key])
+        if self.lwpr and self.kind == "gp-lwpr":
+            raise ValueError(f"learner.lwpr is not used with kind='gp-lwpr' (its slow model is a "
+                             f"GaussianProcess: use learner.gp; the fast model: "
+                             f"learner.fast_lwpr), got keys {sorted(self.lwpr)}")
         check_choice(self.fast_inputs, "learner.fast_inputs", FAST_INPUTS)
         if self.kind == "lwpr" and self.fast_inputs not in ("auto", "all"):
             raise ValueError(f"learner.fast_inputs must be 'auto' or 'all' for kind='lwpr' (no "
@@ -451,7 +474,8 @@ class LearnerSettings:
                             f"plain mappings)")
 
     def to_dict(self) -> dict:
-        """JSON-able form (lists for tuples, plain dicts for ``lwpr``, ``fast_lwpr``, ``babble``)."""
+        """JSON-able form (lists for tuples, plain dicts for ``lwpr``, ``fast_lwpr``, ``gp``,
+        ``babble``)."""
         return {
             "kind": self.kind,
             "n_babble": self.n_babble,
@@ -461,6 +485,7 @@ class LearnerSettings:
             "sensor_noise": self.sensor_noise,
             "lwpr": _thaw(self.lwpr),
             "fast_lwpr": _thaw(self.fast_lwpr),
+            "gp": _thaw(self.gp),
             "fast_inputs": self.fast_inputs,
             "babble": self.babble.to_dict(),
         }

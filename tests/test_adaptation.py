@@ -258,6 +258,32 @@ def test_known_arm_learner_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force)
                                                              field=f"constant:{force}")))
 
 
+# The Gaussian-process base model ("gp-lwpr", studies/gp_adaptation.toml): every claim holds
+# with a model learned from babbling and from the reaches alone.
+def _gp_study(**changes):
+    path = Path(scenarios.__file__).parent / "studies" / "gp_adaptation.toml"
+    return scenarios.load_study(path).replace(**changes)
+
+
+def test_gp_base_learner_meets_r1_r3_r4():
+    res = scenarios.run_adaptation(_gp_study())
+    model = res.config["model"]
+    assert model["learner"] == "gp-lwpr" and model["fast_inputs"] == ["q1", "q2"]
+    assert model["gp_points"] == 4000 and len(model["gp_hyperparameters"]["length_scales"]) == 10
+    assert res.config["babble"]["n_samples"] == 20000 and res.config["loop"]["trust_weight"] == 0.0
+    # the babbled GP's derivatives along the optimal reach, against the plant's
+    quality = res.config["babble"]["model_quality_null_plan"]
+    assert quality["jacobian_rel_error_state"] < 0.05
+    assert quality["jacobian_rel_error_command"] < 0.05
+    _assert_all_claims(res)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, force", [(1, 2.0), (2, 2.0), (0, 1.5), (0, 3.0)])
+def test_gp_base_learner_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force):
+    _assert_all_claims(scenarios.run_adaptation(_gp_study(seed=seed, field=f"constant:{force}")))
+
+
 # The derivative ablation (loop.derivatives = "plant", studies/plant_derivatives.toml): the
 # default babbled learner's values with the plant's derivatives meet every claim.
 def _ablation_study(**changes):

@@ -163,7 +163,7 @@ def test_babble_box_honours_clip_to_limits():
 
 
 @pytest.mark.parametrize("name", ["default_adaptation", "curl_adaptation", "centre_out_reaching",
-                                  "prior_adaptation", "plant_derivatives"])
+                                  "prior_adaptation", "plant_derivatives", "gp_adaptation"])
 def test_shipped_study_files_load(name):
     s = scenarios.load_study(STUDIES / f"{name}.toml")
     assert s.n_steps == 50
@@ -336,6 +336,16 @@ BAD = [
     ({"loop": {"explore_noise": -0.1}}, ValueError, "loop.explore_noise must be >= 0"),
     ({"loop": {"explore_hold_s": 0.0}}, ValueError, "loop.explore_hold_s must be > 0"),
     ({"loop": {"derivatives": "exact"}}, ValueError, "loop.derivatives must be one of"),
+    ({"learner": {"gp": {"max_points": 100}}}, ValueError,
+     "learner.gp is only used with kind='gp-lwpr'"),
+    ({"learner": {"kind": "gp-lwpr", "gp": {"max_pts": 100}}}, ValueError,
+     r"unknown key 'learner.gp.max_pts'"),
+    ({"learner": {"kind": "gp-lwpr", "gp": {"max_points": 1}}}, ValueError,
+     "learner.gp.max_points must be >= 2"),
+    ({"learner": {"kind": "gp-lwpr", "gp": {"n_hyper": 10.5}}}, TypeError,
+     "learner.gp.n_hyper must be an integer"),
+    ({"learner": {"kind": "gp-lwpr", "lwpr": {"w_gen": 0.1}}}, ValueError,
+     "learner.lwpr is not used with kind='gp-lwpr'"),
     ({"solver": 1}, TypeError, "solver must be a table"),
     ({"seed": -1}, ValueError, "seed must be >= 0"),
     ({"seed": 1.0}, TypeError, "seed must be an integer"),

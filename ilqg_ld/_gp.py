@@ -1,0 +1,302 @@
+"""Gaussian-process regression as a :class:`ilqg_ld.Learner` (a smooth base model).
+
+Independent GPs per output sharing one ARD squared-exponential kernel
+k(z, z') = s_f^2 exp(-1/2 sum_j (z_j - z'_j)^2 / l_j^2) and Gaussian noise s_n^2
+(Rasmussen & Williams 2006, ch. 2 and 5). Hyperparameters are type-II maximum
+likelihood (L-BFGS-B with the analytic gradient of the log marginal likelihood,
+several seeded starts, the best kept) on a subset of the data; the posterior
+mean then uses up to ``max_points`` rows. Values, Jacobians dy/dz and predictive
+standard deviations are analytic.
+
+Why it is here: the arm's forward map (q, qdot, u) -> qddot is smooth over
+the whole task region (fitted length scales of radians in q2 and far longer in
+the other inputs), and iLQG's fixed point depends on the model's derivatives.
+LWPR's local linear models, narrow enough to follow the map's curvature, get
+those derivatives wrong by 20-30 % along the reach; a GP fitted to 4,000
+babbling samples gets them to about 1-2 % (README, section ld). It is a batch
+learner: every ``partial_fit`` refits on all rows seen, so use it as the
+consolidated slow model of a :class:`ilqg_ld.TwoRateLearner` whose fast LWPR
+learns online.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._validation import as_float_array, check_int, check_trailing_dim
+
+_JITTER = 1e-8  # added to the noise variance: keeps K's Cholesky factor well defined
+
+
+def _kernel(A, B, ell, sf):
+    """K (n_a, n_b) of rows A (n_a, d), B (n_b, d); ell (d,), sf scalar."""
+    As, Bs = A / ell, B / ell
+    d2 = (np.sum(As**2, 1)[:, None] + np.sum(Bs**2, 1)[None, :] - 2.0 * As @ Bs.T)
+    return sf**2 * np.exp(-0.5 * np.maximum(d2, 0.0))
+
+
+def _cholesky(K, sf2):
+    """Cholesky factor of K, adding jitter (up to 1e-4 s_f^2) if rounding makes K indefinite;
+    returns (L, jitter added)."""
+    eye = np.eye(K.shape[0])
+    for jitter in (0.0, 1e-10, 1e-8, 1e-6, 1e-4):
+        try:
+            return np.linalg.cholesky(K + jitter * sf2 * eye), jitter * sf2
+        except np.linalg.LinAlgError:
+            continue
+    raise ValueError("the Gaussian-process kernel matrix is not positive definite even with "
+                     "jitter 1e-4 s_f^2: the data may hold (near-)duplicate rows")
+
+
+def _neg_log_evidence(p, Z, Y):
+    """-log p(Y | Z, theta) of the columns of Y (n, m) as independent GPs sharing one kernel,
+    and its gradient in theta = (log l (d), log s_f, log s_n)."""
+    n, d = Z.shape
+    m = Y.shape[1]
+    if np.any(np.abs(p) > 30.0):  # e^30: far outside any sensible scale, and overflow beyond
+        return np.inf, np.zeros_like(p)
+    ell, sf, sn2 = np.exp(p[:d]), np.exp(p[d]), np.exp(2.0 * p[d + 1]) + _JITTER
+    diff2 = ((Z[:, None, :] - Z[None, :, :]) / ell) ** 2  # (n, n, d)
+    K0 = sf**2 * np.exp(-0.5 * diff2.sum(-1))
+    try:
+        L = np.linalg.cholesky(K0 + sn2 * np.eye(n))
+    except np.linalg.LinAlgError:
+        return np.inf, np.zeros_like(p)
+    alpha = np.linalg.solve(L.T, np.linalg.solve(L, Y))  # (n, m)
+    Kinv = np.linalg.solve(L.T, np.linalg.solve(L, np.eye(n)))
+    W = m * Kinv - alpha @ alpha.T
+    f = 0.5 * np.sum(Y * alpha) + m * (np.sum(np.log(np.diag(L))) + 0.5 * n * np.log(2.0 * np.pi))
+    WK = W * K0
+    g = np.empty_like(p)
+    g[:d] = 0.5 * np.einsum("ij,ijk->k", WK, diff2)
+    g[d] = np.sum(WK)
+    g[d + 1] = np.trace(W) * (sn2 - _JITTER)
+    return f, g
+
+
+class GaussianProcess:
+    """GP regression with an ARD squared-exponential kernel shared by all outputs.
+
+    One kernel for all outputs (on outputs scaled to unit variance) halves the
+    cost of every prediction: the outputs of one plant share their inputs and,
+    fitted separately, came out with nearly the same length scales.
+
+    Parameters
+    ----------
+    n_in, n_out : int
+        Input and output dimensions (>= 1).
+    max_points : int, default=4000
+        Rows of the posterior mean; with more rows seen, a seeded random subset
+        of this size is used (memory and time grow as max_points^2 and ^3 at
+        fit time, predictions as max_points).
+    n_hyper : int, default=400
+        Rows (a seeded random subset) on which the hyperparameters are fitted.
+    n_restarts : int, default=3
+        Starts of the hyperparameter search: length scales 0.5, 1 and 2 times
+        each input's standard deviation, and so on (more than 3 repeat them
+        scaled by powers of 2); the highest evidence wins.
+    max_iter : int, default=200
+        L-BFGS-B iterations per start.
+    seed : int, default=0
+        Seeds the row subsets (same data and seed, same model).
+
+    Attributes
+    ----------
+    n_in, n_out : int
+    num_rfs : list of int
+        ``[0] * n_out``: a GP has no receptive fields.
+    hyperparameters : dict
+        After fitting (one kernel shared by all outputs, on outputs scaled to
+        unit variance): ``length_scales`` (n_in,) in input units,
+        ``signal_std`` and ``noise_std`` per output in output units,
+        ``neg_log_evidence`` (summed over outputs) on the ``hyper_points``
+        rows of the hyperparameter subset.
+    n_points : int
+        Rows in the posterior mean (0 before fitting).
+
+    Notes
+    -----
+    ``predict_conf`` reports the posterior standard deviation of the GP
+    conditioned on the ``n_hyper`` subset only, which bounds the full model's
+    from above (more data never increases a GP's posterior variance) at a
+    fraction of the memory (no max_points^2 factor is kept).
+    """
+
+    def __init__(self, n_in: int, n_out: int, *, max_points: int = 4000, n_hyper: int = 400,
+                 n_restarts: int = 3, max_iter: int = 200, seed: int = 0):
+        self.n_in = check_int(n_in, "n_in", low=1)
+        self.n_out = check_int(n_out, "n_out", low=1)
+        self.max_points = check_int(max_points, "max_points", low=2)
+        self.n_hyper = check_int(n_hyper, "n_hyper", low=2)
+        self.n_restarts = check_int(n_restarts, "n_restarts", low=1)
+        self.max_iter = check_int(max_iter, "max_iter", low=1)
+        self.seed = check_int(seed, "seed", low=0)
+        self.num_rfs = [0] * self.n_out
+        self._X = np.empty((0, self.n_in))
+        self._Y = np.empty((0, self.n_out))
+        self.hyperparameters: dict = {}
+        self.n_points = 0
+
+    def __repr__(self):
+        return (f"GaussianProcess(n_in={self.n_in}, n_out={self.n_out}, "
+                f"max_points={self.max_points}, n_points={self.n_points})")
+
+    def get_params(self) -> dict:
+        """Constructor settings (JSON-able)."""
+        return {"max_points": self.max_points, "n_hyper": self.n_hyper,
+                "n_restarts": self.n_restarts, "max_iter": self.max_iter, "seed": self.seed}
+
+    # ------------------------------------------------------------- learning
+    def partial_fit(self, X, Y):
+        """Add rows and refit hyperparameters and posterior on all rows seen.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, n_in)
+        Y : array_like, shape (n, n_out)
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes, non-finite values, or fewer than 2 rows in total; the
+            model is then unchanged.
+        """
+        X = np.atleast_2d(as_float_array(X, "X"))
+        Y = np.atleast_2d(as_float_array(Y, "Y"))
+        check_trailing_dim(X, self.n_in, "X")
+        check_trailing_dim(Y, self.n_out, "Y")
+        if X.shape[0] != Y.shape[0]:
+            raise ValueError(f"X and Y must have the same number of rows, got {X.shape[0]} "
+                             f"and {Y.shape[0]}")
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
+            raise ValueError("X and Y must be finite")
+        Xa, Ya = np.vstack([self._X, X]), np.vstack([self._Y, Y])
+        if Xa.shape[0] < 2:
+            raise ValueError(f"a GaussianProcess needs at least 2 rows, got {Xa.shape[0]}")
+        state = self._fitted_state(Xa, Ya)  # everything computed before anything is replaced
+        self._X, self._Y = Xa, Ya
+        for key, value in state.items():
+            setattr(self, key, value)
+        self.__dict__.pop("_table_cache", None)
+        return self
+
+    def update(self, x, y):
+        """``partial_fit`` of one row x (n_in,), y (n_out,) (a full refit: costly)."""
+        self.partial_fit(np.reshape(x, (1, -1)), np.reshape(y, (1, -1)))
+        return self.predict(x)
+
+    def _fitted_state(self, X, Y) -> dict:
+        from scipy.optimize import minimize
+
+        rng = np.random.default_rng([self.seed, X.shape[0]])
+        n = X.shape[0]
+        rows = np.sort(rng.choice(n, self.max_points, replace=False)) if n > self.max_points \
+            else np.arange(n)
+        hyper_rows = rows if rows.size <= self.n_hyper else \
+            np.sort(rng.choice(rows, self.n_hyper, replace=False))
+        Z, Zh = X[rows], X[hyper_rows]
+        z_std = np.maximum(X.std(0), 1e-12)
+        mean, scale = Y.mean(0), np.maximum(Y.std(0), 1e-12)
+        Yh = (Y[hyper_rows] - mean) / scale
+        best = None
+        for r in range(self.n_restarts):
+            factor = 2.0 ** (((r + 1) // 2) * (1 if r % 2 else -1))  # 1, 2, 1/2, 4, 1/4 ..
+            p0 = np.r_[np.log(factor * z_std), 0.0, np.log(0.05)]
+            with np.errstate(over="ignore", under="ignore"):
+                res = minimize(_neg_log_evidence, p0, args=(Zh, Yh), jac=True,
+                               method="L-BFGS-B", options={"maxiter": self.max_iter})
+            if np.isfinite(res.fun) and (best is None or res.fun < best.fun):
+                best = res
+        if best is None:
+            raise ValueError("no finite Gaussian-process fit: the data may be degenerate "
+                             "(e.g. repeated rows with different outputs)")
+        d = self.n_in
+        ell, sf = np.exp(best.x[:d]), float(np.exp(best.x[d]))
+        sn2 = float(np.exp(2.0 * best.x[d + 1])) + _JITTER
+        L, _ = _cholesky(_kernel(Z, Z, ell, sf) + sn2 * np.eye(Z.shape[0]), sf**2)
+        alpha = np.linalg.solve(L.T, np.linalg.solve(L, (Y[rows] - mean) / scale))  # (N, m)
+        Ls, _ = _cholesky(_kernel(Zh, Zh, ell, sf) + sn2 * np.eye(Zh.shape[0]), sf**2)
+        hyper = {"length_scales": ell.tolist(), "signal_std": (sf * scale).tolist(),
+                 "noise_std": (np.sqrt(sn2) * scale).tolist(),
+                 "neg_log_evidence": float(best.fun), "hyper_points": int(Zh.shape[0])}
+        return {"_Z": Z, "_Zh": Zh, "_mean": mean, "_scale": scale, "_alpha": alpha,
+                "_chol_sub": Ls, "_ell": ell, "_sf": sf, "hyperparameters": hyper,
+                "n_points": int(Z.shape[0])}
+
+    # ------------------------------------------------------------ prediction
+    def _query(self, X):
+        if self.n_points == 0:
+            raise ValueError("the GaussianProcess has not been fitted (call partial_fit first)")
+        X = as_float_array(X, "X")
+        single = X.ndim == 1
+        X = np.atleast_2d(X)
+        check_trailing_dim(X, self.n_in, "X")
+        return np.ascontiguousarray(X), single
+
+    def _tables(self):
+        """(Zs, inv_ell, w, mean) of :mod:`ilqg_ld._gp_rollout` (built once per fit)."""
+        tables = self.__dict__.get("_table_cache")
+        if tables is None:
+            inv_ell = 1.0 / self._ell
+            Zs = np.ascontiguousarray(self._Z * inv_ell)
+            w = np.ascontiguousarray((self._sf**2 * self._alpha * self._scale).T)  # (m, N)
+            tables = (Zs, inv_ell, w, np.ascontiguousarray(self._mean, dtype=np.float64))
+            self._table_cache = tables
+        return tables
+
+    def predict(self, X):
+        """Posterior mean, shape (n, n_out) (or (n_out,) for one row X (n_in,))."""
+        from ._gp_rollout import gp_predict
+
+        X, single = self._query(X)
+        Y = np.empty((X.shape[0], self.n_out))
+        gp_predict(X, *self._tables(), Y)
+        return Y[0] if single else Y
+
+    def predict_jacobian(self, X):
+        """Posterior mean Y (n, n_out) and its Jacobian J (n, n_out, n_in), J[t, k, j] = dY[t, k]/dX[t, j]."""
+        from ._gp_rollout import gp_predict_jacobian
+
+        X, single = self._query(X)
+        Y = np.empty((X.shape[0], self.n_out))
+        J = np.empty((X.shape[0], self.n_out, self.n_in))
+        gp_predict_jacobian(X, *self._tables(), Y, J)
+        return (Y[0], J[0]) if single else (Y, J)
+
+    def predict_conf(self, X, *, return_w_max=False):
+        """Posterior mean, an upper bound of its standard deviation and (optionally) coverage.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, n_in)
+        return_w_max : bool, default=False
+            Also return w_max, the largest kernel correlation k(z, z_i) / s_f^2
+            with any hyperparameter-subset row z_i (in [0, 1]; LWPR's analogue is
+            its largest receptive-field activation).
+
+        Returns
+        -------
+        Y : ndarray, shape (n, n_out)
+        conf : ndarray, shape (n, n_out)
+            Posterior standard deviation given the hyperparameter subset, output
+            units (>= the full model's).
+        w_max : ndarray, shape (n, n_out)
+            Only if ``return_w_max``.
+        """
+        X, single = self._query(X)
+        Y = self.predict(X)
+        Ks = _kernel(X, self._Zh, self._ell, self._sf)
+        v = np.linalg.solve(self._chol_sub, Ks.T)
+        sd = np.sqrt(np.maximum(self._sf**2 - np.sum(v**2, 0), 0.0))  # (n,)
+        conf = sd[:, None] * self._scale[None, :]
+        w = np.repeat((Ks.max(1) / self._sf**2)[:, None], self.n_out, axis=1)
+        out = (Y, conf, w) if return_w_max else (Y, conf)
+        return tuple(a[0] for a in out) if single else out
+
+    def rf_centres(self, output=0):
+        """No receptive fields: an empty (0, n_in) array."""
+        check_int(output, "output", low=0, high=self.n_out - 1)
+        return np.empty((0, self.n_in))

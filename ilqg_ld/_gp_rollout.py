@@ -1,0 +1,152 @@
+"""Compiled kernels of :class:`ilqg_ld.GaussianProcess`: predictions and line-search rollouts.
+
+A GP prediction costs O(n_points * n_in) per query row and output. From NumPy
+each call also pays a fixed dispatch cost that dominates the T = 50 one-row
+predictions of a line-search rollout, so, as for LWPR
+(:mod:`ilqg_ld._lwpr_rollout`), the whole closed-loop rollout of a
+:class:`ilqg_ld.TwoRateLearner` whose slow model is a GP and whose fast model
+is an LWPR (optionally on a subset of the inputs) is one compiled call.
+
+GP tables (from ``GaussianProcess._tables``; one kernel shared by all outputs):
+``Zs`` (N, n_in), the training inputs divided by the length scales; ``inv_ell``
+(n_in,); ``w`` (n_out, N) = s_f^2 alpha * scale; ``mean`` (n_out,). Output k at z
+is mean_k + sum_i w_ki exp(-1/2 |z / l - Zs_i|^2): one exponential per training
+row serves every output.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ._lwpr_rollout import _predict_step
+
+
+@njit(cache=True, error_model="numpy")
+def _gp_point(z, Zs, inv_ell, w, mean, out):
+    """out[k] = GP posterior mean of output k at z (n_in,)."""
+    N, n = Zs.shape
+    nout = w.shape[0]
+    zs = np.empty(n)
+    for j in range(n):
+        zs[j] = z[j] * inv_ell[j]
+    for k in range(nout):
+        out[k] = 0.0
+    for i in range(N):
+        d2 = 0.0
+        for j in range(n):
+            d = zs[j] - Zs[i, j]
+            d2 += d * d
+        e = np.exp(-0.5 * d2)
+        for k in range(nout):
+            out[k] += w[k, i] * e
+    for k in range(nout):
+        out[k] += mean[k]
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def gp_predict(X, Zs, inv_ell, w, mean, Y):
+    """Y (n, n_out) = GP posterior means at the rows of X (n, n_in), rows in parallel threads."""
+    for p in prange(X.shape[0]):
+        out = np.empty(Y.shape[1])
+        _gp_point(X[p], Zs, inv_ell, w, mean, out)
+        for k in range(Y.shape[1]):
+            Y[p, k] = out[k]
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def gp_predict_jacobian(X, Zs, inv_ell, w, mean, Y, J):
+    """Y (n, n_out) and J (n, n_out, n_in) = dY/dX at the rows of X (n, n_in).
+
+    dk(z, z_i)/dz_j = -k(z, z_i) (z_j - z_ij) / l_j^2 = -k (zs_j - Zs_ij) / l_j.
+    """
+    N, n = Zs.shape
+    nout = w.shape[0]
+    for p in prange(X.shape[0]):
+        zs = np.empty(n)
+        acc = np.zeros((nout, n))
+        y = np.zeros(nout)
+        for j in range(n):
+            zs[j] = X[p, j] * inv_ell[j]
+        for i in range(N):
+            d2 = 0.0
+            for j in range(n):
+                d = zs[j] - Zs[i, j]
+                d2 += d * d
+            e = np.exp(-0.5 * d2)
+            for k in range(nout):
+                we = w[k, i] * e
+                y[k] += we
+                for j in range(n):
+                    acc[k, j] += we * (zs[j] - Zs[i, j])
+        for k in range(nout):
+            Y[p, k] = mean[k] + y[k]
+            for j in range(n):
+                J[p, k, j] = -acc[k, j] * inv_ell[j]
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def rollout_gp_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
+                           Zs, inv_ell, w, mean,
+                           has_fast, fast_idx, F2, Q2, cnt2, par2, norm_in2, norm_out2, tabs2,
+                           X, U):
+    """Closed-loop Euler rollouts for every alpha with qddot = GP(z) [+ LWPR(z[fast_idx])].
+
+    Fills X (n_alpha, T+1, 2 n_q) and U (n_alpha, T, n_u), as
+    :func:`ilqg_ld._lwpr_rollout.rollout_euler_closed_loop` does for LWPR models.
+    """
+    T = Ubar.shape[0]
+    nu = Ubar.shape[1]
+    nout = w.shape[0]
+    nx = 2 * nout
+    n = nx + nu
+    nf = fast_idx.shape[0]
+    na = alphas.shape[0]
+    MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = tabs2
+    kmax = CT2.shape[2]
+    for p in prange(na):
+        qv = np.empty(kmax)
+        yv = np.empty(kmax)
+        wv = np.empty(kmax)
+        z = np.empty(n)
+        zf = np.empty(nf)
+        xn = np.empty(nf)
+        dx = np.empty(nf)
+        Dd = np.empty(nf)
+        x = np.empty(nx)
+        u = np.empty(nu)
+        qdd = np.empty(nout)
+        qdd2 = np.empty(nout)
+        alpha = alphas[p]
+        for j in range(nx):
+            x[j] = x0[j]
+            X[p, 0, j] = x0[j]
+        for t in range(T):
+            for j in range(nu):
+                fb = 0.0
+                for m in range(nx):
+                    fb += K[t, j, m] * (x[m] - Xbar[t, m])
+                v = (Ubar[t, j] + alpha * kff[t, j]) + fb
+                if v < u_min[j]:
+                    v = u_min[j]
+                if v > u_max[j]:
+                    v = u_max[j]
+                u[j] = v
+                U[p, t, j] = v
+            for j in range(nx):
+                z[j] = x[j]
+            for j in range(nu):
+                z[nx + j] = u[j]
+            _gp_point(z, Zs, inv_ell, w, mean, qdd)
+            if has_fast:
+                for j in range(nf):
+                    zf[j] = z[fast_idx[j]]
+                _predict_step(zf, F2, Q2, cnt2, par2, norm_in2, norm_out2, MX2, G2, B02, Tr2,
+                              CT2, DT2, MT2, GT2, shared2, xn, dx, Dd, qv, yv, wv, qdd2)
+                for j in range(nout):
+                    qdd[j] = qdd[j] + qdd2[j]
+            for j in range(nout):
+                qn = x[j] + dt * x[nout + j]
+                x[nout + j] = x[nout + j] + dt * qdd[j]
+                x[j] = qn
+            for j in range(nx):
+                X[p, t + 1, j] = x[j]

@@ -1,0 +1,177 @@
+"""ilqg_ld.GaussianProcess: values and Jacobians against known functions and finite
+differences, the uncertainty bound, determinism, bad input, and its compiled rollout."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ilqg_ld
+from ilqg_ld._gp import GaussianProcess, _kernel
+
+
+def _smooth(X):
+    """A smooth 3 -> 2 map and its Jacobian (n, 2, 3)."""
+    x0, x1, x2 = X[:, 0], X[:, 1], X[:, 2]
+    Y = np.c_[np.sin(2.0 * x0) * x1, x2**2 + 0.1 * x0]
+    J = np.zeros((X.shape[0], 2, 3))
+    J[:, 0, 0] = 2.0 * np.cos(2.0 * x0) * x1
+    J[:, 0, 1] = np.sin(2.0 * x0)
+    J[:, 1, 0] = 0.1
+    J[:, 1, 2] = 2.0 * x2
+    return Y, J
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1.0, 1.0, (600, 3))
+    Y, _ = _smooth(X)
+    return GaussianProcess(3, 2, max_points=500, n_hyper=150, seed=1).partial_fit(X, Y), X, Y
+
+
+def test_values_and_jacobians_match_the_function(fitted):
+    gp, _, _ = fitted
+    Zq = np.random.default_rng(1).uniform(-0.8, 0.8, (40, 3))
+    Y_true, J_true = _smooth(Zq)
+    Y, J = gp.predict_jacobian(Zq)
+    np.testing.assert_allclose(gp.predict(Zq), Y, rtol=0, atol=1e-9)
+    assert np.abs(Y - Y_true).max() < 1e-3
+    assert np.abs(J - J_true).max() < 1e-2 * np.abs(J_true).max()
+    # the analytic Jacobian is the derivative of the posterior mean itself
+    h = 1e-4
+    J_fd = np.stack([(gp.predict(Zq + h * e) - gp.predict(Zq - h * e)) / (2 * h)
+                     for e in np.eye(3)], axis=-1)
+    np.testing.assert_allclose(J, J_fd, rtol=0, atol=1e-3 * np.abs(J).max())
+    # one row in, one row out
+    y1, j1 = gp.predict_jacobian(Zq[0])
+    assert y1.shape == (2,) and j1.shape == (2, 3)
+    np.testing.assert_allclose(y1, Y[0], atol=1e-12)
+
+
+def test_posterior_mean_is_the_kernel_formula(fitted):
+    gp, _, _ = fitted
+    Zq = np.random.default_rng(2).uniform(-1, 1, (10, 3))
+    ref = gp._mean + gp._scale * (_kernel(Zq, gp._Z, gp._ell, gp._sf) @ gp._alpha)
+    np.testing.assert_allclose(gp.predict(Zq), ref, rtol=1e-6, atol=1e-6)
+
+
+def test_confidence_bounds_the_full_posterior_and_grows_away_from_the_data():
+    # noisy targets keep the variances far above rounding (noise-free data drive them to ~0)
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-1.0, 1.0, (300, 3))
+    Y = _smooth(X)[0] + 0.05 * rng.standard_normal((300, 2))
+    gp = GaussianProcess(3, 2, max_points=300, n_hyper=80, seed=2).partial_fit(X, Y)
+    Zq = np.vstack([rng.uniform(-0.8, 0.8, (5, 3)), [[40.0, 40.0, 40.0]]])
+    Y, conf, w = gp.predict_conf(Zq, return_w_max=True)
+    np.testing.assert_allclose(Y, gp.predict(Zq))
+    # full-data posterior standard deviation (same hyperparameters), computed directly
+    sn2 = (np.asarray(gp.hyperparameters["noise_std"]) / gp._scale)[0] ** 2
+    K = _kernel(gp._Z, gp._Z, gp._ell, gp._sf) + sn2 * np.eye(gp.n_points)
+    Kq = _kernel(Zq, gp._Z, gp._ell, gp._sf)
+    var_full = gp._sf**2 - np.sum(Kq * np.linalg.solve(K, Kq.T).T, axis=1)
+    sd_full = np.sqrt(np.maximum(var_full, 0.0))[:, None] * gp._scale
+    assert np.all(conf[:-1] > 1e-3) and np.all(conf >= sd_full * (1 - 1e-6))
+    assert np.any(conf[:-1] > 1.5 * sd_full[:-1])  # the subset's bound is not the full model
+    # far from every sample: the prior's standard deviation, no coverage
+    np.testing.assert_allclose(conf[-1], gp._sf * gp._scale, rtol=1e-6)
+    assert w[-1].max() < 1e-6 and w[:-1].min() > 0.5
+    assert np.all((w >= 0) & (w <= 1))
+
+
+def test_same_seed_same_model_other_seed_other_subset():
+    rng = np.random.default_rng(4)
+    X = rng.uniform(-1, 1, (300, 3))
+    Y, _ = _smooth(X)
+    a = GaussianProcess(3, 2, max_points=100, n_hyper=60, seed=5).partial_fit(X, Y)
+    b = GaussianProcess(3, 2, max_points=100, n_hyper=60, seed=5).partial_fit(X, Y)
+    c = GaussianProcess(3, 2, max_points=100, n_hyper=60, seed=6).partial_fit(X, Y)
+    assert a.hyperparameters == b.hyperparameters
+    np.testing.assert_array_equal(a.predict(X[:5]), b.predict(X[:5]))
+    assert not np.array_equal(a._Z, c._Z)
+    assert a.n_points == 100 and a.hyperparameters["hyper_points"] == 60
+
+
+def test_partial_fit_refits_on_every_row_seen():
+    rng = np.random.default_rng(7)
+    X = rng.uniform(-1, 1, (120, 3))
+    Y, _ = _smooth(X)
+    gp = GaussianProcess(3, 2, max_points=500, n_hyper=120)
+    gp.partial_fit(X[:60], Y[:60])
+    assert gp.n_points == 60
+    gp.partial_fit(X[60:], Y[60:])
+    assert gp.n_points == 120
+    y = gp.update(X[0], Y[0])
+    assert gp.n_points == 121 and y.shape == (2,)
+
+
+@pytest.mark.parametrize("call, exc, match", [
+    (lambda gp: gp.partial_fit(np.zeros((5, 2)), np.zeros((5, 2))), ValueError,
+     "trailing dimension of X must be 3"),
+    (lambda gp: gp.partial_fit(np.zeros((5, 3)), np.zeros((4, 2))), ValueError,
+     "same number of rows"),
+    (lambda gp: gp.partial_fit(np.full((5, 3), np.nan), np.zeros((5, 2))), ValueError,
+     "non-finite"),
+    (lambda gp: gp.predict(np.zeros((2, 4))), ValueError, "trailing dimension of X must be 3"),
+])
+def test_bad_input_is_rejected_and_leaves_the_model_unchanged(fitted, call, exc, match):
+    gp, X, _ = fitted
+    before = (gp.n_points, dict(gp.hyperparameters), gp.predict(X[:3]))
+    with pytest.raises(exc, match=match):
+        call(gp)
+    assert (gp.n_points, gp.hyperparameters) == before[:2]
+    np.testing.assert_array_equal(gp.predict(X[:3]), before[2])
+
+
+def test_unfitted_and_bad_settings():
+    with pytest.raises(ValueError, match="has not been fitted"):
+        GaussianProcess(3, 2).predict(np.zeros((1, 3)))
+    empty = GaussianProcess(3, 2)
+    with pytest.raises(ValueError, match="at least 2 rows"):
+        empty.partial_fit(np.zeros((1, 3)), np.zeros((1, 2)))
+    assert empty.n_points == 0 and empty._X.shape == (0, 3)
+    with pytest.raises(ValueError, match="max_points must be >= 2"):
+        GaussianProcess(3, 2, max_points=1)
+    with pytest.raises(TypeError, match="n_hyper must be an integer"):
+        GaussianProcess(3, 2, n_hyper=2.5)
+    gp = GaussianProcess(3, 2)
+    assert gp.num_rfs == [0, 0] and gp.rf_centres(1).shape == (0, 3)
+    assert gp.get_params() == {"max_points": 4000, "n_hyper": 400, "n_restarts": 3,
+                               "max_iter": 200, "seed": 0}
+
+
+def test_compiled_rollout_equals_the_stepwise_rollout():
+    # TwoRateLearner(GP, LWPR behind InputSubset) on the Kawato arm: the one-call compiled
+    # line-search rollout against LearnedDynamics' per-step Python rollout
+    import arm_models
+
+    plant = arm_models.KawatoArm()
+    dt = 0.01
+    rng = np.random.default_rng(8)
+    U = rng.uniform(0, 0.5, (300, 6))
+    X = plant.rollout(plant.default_state(), U, dt)
+    Z = np.c_[X[:-1, :4], U]
+    Y = (X[1:, 2:4] - X[:-1, 2:4]) / dt
+    gp = GaussianProcess(10, 2, max_points=300, n_hyper=100).partial_fit(Z, Y)
+    fast = ilqg_ld.InputSubset(ilqg_ld.LWPR(2, 2, norm_in=[1.0, 1.0], init_D=[30.0, 30.0]),
+                               (0, 1), 10)
+    model = ilqg_ld.LearnedDynamics(plant, dt, ilqg_ld.TwoRateLearner(gp, fast,
+                                                                       learn_slow=False))
+    T = 20
+    x0 = plant.default_state()
+    Ubar = rng.uniform(0, 0.4, (T, 6))
+    k = 0.05 * rng.standard_normal((T, 6))
+    K = 0.01 * rng.standard_normal((T, 6, 4))
+    Xbar = plant.rollout(x0, Ubar, dt)
+    alphas = np.array([1.0, 0.3, 0.0])
+    for learned in (False, True):
+        if learned:
+            model.learn(X[:-1], U, X[1:])  # the fast model now predicts something
+        Xc, Uc = model.rollout_closed_loop(x0, Xbar, Ubar, k, K, alphas)
+        model._compiled_rollout = False
+        try:
+            Xp, Up = model.rollout_closed_loop(x0, Xbar, Ubar, k, K, alphas)
+        finally:
+            del model._compiled_rollout
+        np.testing.assert_allclose(Xc, Xp, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(Uc, Up, rtol=0, atol=1e-12)
+    assert sum(fast.num_rfs) > 0
