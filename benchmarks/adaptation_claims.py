@@ -18,7 +18,8 @@ This is a measurement, not a timing: it takes about 10-20 s per run on one
 core. The slow tests in ``tests/test_adaptation.py`` assert the same criteria.
 
 Usage: ``python benchmarks/adaptation_claims.py [--seeds 0 1 2] [--forces 2 1.5 3]
-[--learner KIND | --study prior_adaptation]`` (every seed at the first force, then
+[--learner KIND | --study prior_adaptation | gp_adaptation | plant_derivatives]``
+(every seed at the first force, then
 seed ``seeds[0]`` at the other forces; ``--study`` starts from a study file or
 shipped study instead of the default).
 """

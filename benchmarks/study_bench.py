@@ -17,7 +17,9 @@ Prints one JSON object:
   non-vectorised planner does), with their ratios, measured interleaved in
   this process.
 
-Usage: ``python benchmarks/study_bench.py [--repeats 30]``.
+Usage: ``python benchmarks/study_bench.py [--repeats 30] [--study NAME_OR_FILE]``
+(``--study``: time a study file or shipped study, e.g. ``gp_adaptation``, instead of the
+default; its learner is the one linearised).
 """
 from __future__ import annotations
 
@@ -41,14 +43,22 @@ def _median_time(fn, repeats):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--study", default=None,
+                        help="study file or shipped study name (default: the default study)")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
 
+    from pathlib import Path
+
     import scenarios
     from ilqg_ld._derivatives import fd_dynamics_jacobians
+    from ilqg_ld.cli import _study_path
     from scenarios._study import Study
 
-    study = Study.default("adaptation", "kawato")
+    study = (Study.default("adaptation", "kawato") if args.study is None
+             else scenarios.load_study(_study_path(Path(args.study))))
+    if study.plant != "kawato":
+        parser.error("--study must be a Kawato-arm study (the FD baseline is the Kawato plant)")
     scenarios.run_adaptation(study.replace(n_baseline=1, n_field=1, n_washout=1))  # warm caches
     t0 = time.perf_counter()
     res = scenarios.run_adaptation(study)
@@ -109,6 +119,7 @@ def main(argv=None):
         "machine_note": "2 cores shared with other jobs; compare ratios, not absolute times",
         "package_version": ilqg_ld.__version__,
         "default_study": {
+            "name": study.name, "learner": study.learner.kind,
             "wall_time_s": t_study, "n_trials": len(res.records),
             "n_babble": study.learner.n_babble,
             "babble_and_learn_s": res.config["babble"]["babble_time_s"]

@@ -12,7 +12,7 @@ Why it is here: the arm's forward map (q, qdot, u) -> qddot is smooth over
 the whole task region (fitted length scales of radians in q2 and far longer in
 the other inputs), and iLQG's fixed point depends on the model's derivatives.
 LWPR's local linear models, narrow enough to follow the map's curvature, get
-those derivatives wrong by 20-30 % along the reach; a GP fitted to 4,000
+those derivatives wrong by 20-40 % along the reach; a GP fitted to 2,000
 babbling samples gets them to about 1-2 % (README, section ld). It is a batch
 learner: every ``partial_fit`` refits on all rows seen, so use it as the
 consolidated slow model of a :class:`ilqg_ld.TwoRateLearner` whose fast LWPR
@@ -84,7 +84,7 @@ class GaussianProcess:
     ----------
     n_in, n_out : int
         Input and output dimensions (>= 1).
-    max_points : int, default=4000
+    max_points : int, default=2000
         Rows of the posterior mean; with more rows seen, a seeded random subset
         of this size is used (memory and time grow as max_points^2 and ^3 at
         fit time, predictions as max_points).
@@ -121,7 +121,7 @@ class GaussianProcess:
     fraction of the memory (no max_points^2 factor is kept).
     """
 
-    def __init__(self, n_in: int, n_out: int, *, max_points: int = 4000, n_hyper: int = 400,
+    def __init__(self, n_in: int, n_out: int, *, max_points: int = 2000, n_hyper: int = 400,
                  n_restarts: int = 3, max_iter: int = 200, seed: int = 0):
         self.n_in = check_int(n_in, "n_in", low=1)
         self.n_out = check_int(n_out, "n_out", low=1)

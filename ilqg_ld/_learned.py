@@ -571,8 +571,11 @@ class LearnedDynamics:
         for all alphas at once. This is the ``rollout`` hook of :class:`ilqg_ld.Problem`.
         For plants without activation state whose ``position_weight`` is 0 (the
         Kawato arm's one explicit-Euler step) and an :class:`ilqg_ld.LWPR` learner
-        (or a :class:`ilqg_ld.TwoRateLearner` of two) the whole rollout is one
-        compiled call (``ilqg_ld._lwpr_rollout.rollout_euler_models``);
+        (or a :class:`ilqg_ld.TwoRateLearner` of two, or of a
+        :class:`ilqg_ld.GaussianProcess` and an LWPR, optionally behind an
+        :class:`ilqg_ld.InputSubset`) the whole rollout is one compiled call
+        (``ilqg_ld._lwpr_rollout.rollout_euler_models``,
+        ``ilqg_ld._gp_rollout.rollout_gp_closed_loop``);
         otherwise one learner call per time step serves the whole batch. Both give
         the same trajectories (to rounding of the feedback product, ~1e-15).
 

@@ -269,7 +269,7 @@ def test_gp_base_learner_meets_r1_r3_r4():
     res = scenarios.run_adaptation(_gp_study())
     model = res.config["model"]
     assert model["learner"] == "gp-lwpr" and model["fast_inputs"] == ["q1", "q2"]
-    assert model["gp_points"] == 4000 and len(model["gp_hyperparameters"]["length_scales"]) == 10
+    assert model["gp_points"] == 2000 and len(model["gp_hyperparameters"]["length_scales"]) == 10
     assert res.config["babble"]["n_samples"] == 20000 and res.config["loop"]["trust_weight"] == 0.0
     # the babbled GP's derivatives along the optimal reach, against the plant's
     quality = res.config["babble"]["model_quality_null_plan"]

@@ -135,7 +135,7 @@ def test_unfitted_and_bad_settings():
         GaussianProcess(3, 2, n_hyper=2.5)
     gp = GaussianProcess(3, 2)
     assert gp.num_rfs == [0, 0] and gp.rf_centres(1).shape == (0, 3)
-    assert gp.get_params() == {"max_points": 4000, "n_hyper": 400, "n_restarts": 3,
+    assert gp.get_params() == {"max_points": 2000, "n_hyper": 400, "n_restarts": 3,
                                "max_iter": 200, "seed": 0}
 
 
