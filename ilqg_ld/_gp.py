@@ -91,9 +91,9 @@ class GaussianProcess:
     n_hyper : int, default=400
         Rows (a seeded random subset) on which the hyperparameters are fitted.
     n_restarts : int, default=3
-        Starts of the hyperparameter search: length scales 0.5, 1 and 2 times
-        each input's standard deviation, and so on (more than 3 repeat them
-        scaled by powers of 2); the highest evidence wins.
+        Starts of the hyperparameter search, with length scales 1, 2, 1/2, 4,
+        1/4, ... times each input's standard deviation (signal std 1, noise
+        std 0.05 on the scaled outputs); the highest evidence wins.
     max_iter : int, default=200
         L-BFGS-B iterations per start.
     seed : int, default=0
@@ -152,7 +152,9 @@ class GaussianProcess:
         Parameters
         ----------
         X : array_like, shape (n, n_in)
+            Inputs, raw units (for an arm: q [rad], qdot [rad/s], u).
         Y : array_like, shape (n, n_out)
+            Targets, raw units (for an arm: qddot [rad/s^2]).
 
         Returns
         -------
@@ -171,8 +173,6 @@ class GaussianProcess:
         if X.shape[0] != Y.shape[0]:
             raise ValueError(f"X and Y must have the same number of rows, got {X.shape[0]} "
                              f"and {Y.shape[0]}")
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
-            raise ValueError("X and Y must be finite")
         Xa, Ya = np.vstack([self._X, X]), np.vstack([self._Y, Y])
         if Xa.shape[0] < 2:
             raise ValueError(f"a GaussianProcess needs at least 2 rows, got {Xa.shape[0]}")
