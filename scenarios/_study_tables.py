@@ -398,7 +398,7 @@ class LearnerSettings:
         used are reported in the results' ``config["model"]``.
     fast_lwpr : mapping, default={}
         Overrides of ``ilqg_ld._learned.default_fast_lwpr_options`` for the
-        fast model of ``"two-rate-lwpr"`` / ``"prior-lwpr"`` (must be empty for
+        fast model of ``"two-rate-lwpr"`` / ``"prior-lwpr"`` / ``"gp-lwpr"`` (must be empty for
         ``"lwpr"``; for a subset of inputs, vectors such as ``init_D`` are
         given for all inputs and sliced).
     gp : mapping, default={}
@@ -410,8 +410,8 @@ class LearnerSettings:
         all of (q, qdot, u|a), the joint angles only (a constant hand field's
         torque J(q)^T F depends on q alone) or angles and velocities (also
         velocity fields such as curl fields). ``"auto"``: ``"all"`` for
-        ``"two-rate-lwpr"``, ``"q"`` for ``"prior-lwpr"`` and ``"gp-lwpr"``. Must be ``"auto"`` or
-        ``"all"`` for ``"lwpr"``.
+        ``"two-rate-lwpr"``, ``"q"`` for ``"prior-lwpr"`` and ``"gp-lwpr"``.
+        Must be ``"auto"`` or ``"all"`` for ``"lwpr"``.
     babble : BabbleSettings
         Babbling box, episode length and command distribution
         (TOML table ``[learner.babble]``).
@@ -444,8 +444,8 @@ class LearnerSettings:
         _set(self, "lwpr", _freeze_mapping(self.lwpr, "learner.lwpr"))
         _set(self, "fast_lwpr", _freeze_mapping(self.fast_lwpr, "learner.fast_lwpr"))
         if self.fast_lwpr and self.kind == "lwpr":
-            raise ValueError(f"learner.fast_lwpr is only used with kind='two-rate-lwpr' or "
-                             f"'prior-lwpr', got kind='lwpr' and fast_lwpr keys "
+            raise ValueError(f"learner.fast_lwpr is only used with kind='two-rate-lwpr', "
+                             f"'prior-lwpr' or 'gp-lwpr', got kind='lwpr' and fast_lwpr keys "
                              f"{sorted(self.fast_lwpr)}")
         if self.lwpr and self.kind == "prior-lwpr":
             raise ValueError(f"learner.lwpr is not used with kind='prior-lwpr' (its slow model is "
@@ -572,8 +572,9 @@ class LoopSettings:
         its derivatives from the plant's analytic model with the field of the
         previous trial (the plant the model was last trained on, so that a
         field's derivative arrives with its data), while every rollout, the
-        line search and the feedback plan stay on the learned model's values. It separates what the learner's values
-        and what its derivatives contribute; it is not a learner.
+        line search and the feedback plan stay on the learned model's values.
+        It separates what the learner's values and what its derivatives
+        contribute; it is not a learner.
     """
 
     passes: int = 8

@@ -457,7 +457,7 @@ def test_learner_kind_and_fast_lwpr_round_trip(tmp_path):
     assert scenarios.load_study(p) == s
     one = Study.default().replace(learner={"kind": "lwpr"})
     assert Study.from_dict(one.to_dict()).learner.kind == "lwpr"
-    with pytest.raises(ValueError, match="learner.fast_lwpr is only used with kind='two-rate-lwpr' or"):
+    with pytest.raises(ValueError, match="learner.fast_lwpr is only used with kind='two-rate-lwpr', "):
         Study.default().replace(learner={"kind": "lwpr", "fast_lwpr": {"w_gen": 0.3}})
     with pytest.raises(TypeError, match="learner.fast_lwpr must be a table"):
         LearnerSettings(fast_lwpr=[1, 2])
