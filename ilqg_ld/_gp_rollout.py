@@ -1,6 +1,6 @@
 """Compiled kernels of :class:`ilqg_ld.GaussianProcess`: predictions and line-search rollouts.
 
-A GP prediction costs O(n_points * n_in) per query row and output. From NumPy
+A GP prediction costs O(n_points * n_in) per query row (all outputs). From NumPy
 each call also pays a fixed dispatch cost that dominates the T = 50 one-row
 predictions of a line-search rollout, so, as for LWPR
 (:mod:`ilqg_ld._lwpr_rollout`), the whole closed-loop rollout of a
