@@ -64,3 +64,31 @@ def test_practice_trials_use_the_study_loop_settings():
     assert sum(res.config["babble"]["num_rfs_slow"]) > 0
     assert res.trajectories["fast_rf_centers_0"].shape[1] == 10
     assert len(res.trajectories["fast_rf_centers_0"]) > 0
+
+
+def test_derivative_ablation_reaches_the_practice_trials(monkeypatch):
+    # loop.derivatives = "plant": every learned plan of a reaching study (exploration and
+    # practice) linearises with the plant's null-field model, built once per target
+    from scenarios import _setup as S
+
+    real, built, used = S.planning_linearizer, [], []
+
+    def counting(task, loop, field=None):
+        lin = real(task, loop, field)
+        built.append(field)
+
+        def linearize(X, U):
+            used.append(1)
+            return lin(X, U)
+        return linearize
+
+    monkeypatch.setattr(S, "planning_linearizer", counting)
+    base = Study.default("reaching", "kawato").to_dict()
+    study = Study.from_dict({**base, "kind": "reaching", "n_baseline": 2,
+                             "targets_deg": [[80.0, 40.0], [60.0, 90.0]],
+                             "learner": {**base["learner"], "n_babble": 1500},
+                             "loop": {**base["loop"], "derivatives": "plant",
+                                      "explore_trials": 1}})
+    res = scenarios.run_reaching(study)
+    assert built == [None, None] and len(used) >= 2 * 3  # >= one linearisation per plan
+    assert res.config["loop"]["derivatives"] == "plant"

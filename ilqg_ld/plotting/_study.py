@@ -522,7 +522,11 @@ def plot_receptive_fields(result, *, fig=None):
                     label="target" if j == 0 else None)
         name = (out_names[int(k)] if isinstance(out_names, (list, tuple)) and k.isdigit()
                 and int(k) < len(out_names) else f"output {k}")
-        ax.set_title(f"{name}: {c.shape[0]} RFs" + (f" + {cf.shape[0]} fast" if cf.size else ""))
+        model = result.config.get("model") or {}
+        base = {"gp-lwpr": f"GP base ({model.get('gp_points', '?')} points)",
+                "prior-lwpr": "the plant's own model"}.get(model.get("learner"))
+        head = base if base is not None else f"{c.shape[0]} RFs"
+        ax.set_title(f"{name}: {head}" + (f" + {cf.shape[0]} fast RFs" if cf.size else ""))
         ax.set_xlabel("shoulder q1 [deg]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best", framealpha=0.85)
