@@ -25,6 +25,14 @@ import numpy as np
 from ._validation import as_float_array, check_int, check_trailing_dim
 
 _JITTER = 1e-8  # added to the noise variance: keeps K's Cholesky factor well defined
+FORMAT = "ilqg_ld.GaussianProcess"
+VERSION = 1
+# fitted state kept in a file: (attribute, shape as a function of (N, Nh, n_in, n_out))
+_STATE = {"_X": lambda N, Nh, d, m, R: (R, d), "_Y": lambda N, Nh, d, m, R: (R, m),
+          "_Z": lambda N, Nh, d, m, R: (N, d), "_Zh": lambda N, Nh, d, m, R: (Nh, d),
+          "_mean": lambda N, Nh, d, m, R: (m,), "_scale": lambda N, Nh, d, m, R: (m,),
+          "_alpha": lambda N, Nh, d, m, R: (N, m), "_chol_sub": lambda N, Nh, d, m, R: (Nh, Nh),
+          "_ell": lambda N, Nh, d, m, R: (d,)}
 
 
 def _kernel(A, B, ell, sf):
@@ -115,6 +123,9 @@ class GaussianProcess:
 
     Notes
     -----
+    :meth:`save` and :meth:`load` keep every row seen and the fitted posterior
+    in an atomic, versioned ``.npz`` file.
+
     ``predict_conf`` reports the posterior standard deviation of the GP
     conditioned on the ``n_hyper`` subset only, which bounds the full model's
     from above (more data never increases a GP's posterior variance) at a
@@ -295,6 +306,82 @@ class GaussianProcess:
         w = np.repeat((Ks.max(1) / self._sf**2)[:, None], self.n_out, axis=1)
         out = (Y, conf, w) if return_w_max else (Y, conf)
         return tuple(a[0] for a in out) if single else out
+
+    # ------------------------------------------------------------ persistence
+    def save(self, path):
+        """Write the model (settings, every row seen, the fitted posterior) to ``path``.
+
+        The file (``.npz``) is written to a temporary file in the same folder and
+        then moved into place, so an interrupted save never leaves a partial
+        file; it carries a format name and version that :meth:`load` checks.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            Destination file (``.npz`` recommended); replaced atomically.
+        """
+        from . import _lwpr_io
+
+        header = {"format": FORMAT, "version": VERSION, "n_in": self.n_in, "n_out": self.n_out,
+                  "params": self.get_params(), "n_points": self.n_points,
+                  "hyperparameters": self.hyperparameters,
+                  "signal_std_scaled": float(self._sf) if self.n_points else None}
+        arrays = {"_X": self._X, "_Y": self._Y}
+        if self.n_points:
+            arrays.update({k: getattr(self, k) for k in _STATE})
+        _lwpr_io.write_npz_atomic(path, header, arrays, prefix=".gp-")
+
+    @classmethod
+    def load(cls, path):
+        """Read a model written by :meth:`save` (no refit: the same predictions).
+
+        Raises
+        ------
+        FileNotFoundError
+            If there is no file at ``path``.
+        ValueError
+            If the file is corrupt, foreign, of another version, or its arrays
+            do not fit its header.
+        """
+        import os
+
+        from . import _lwpr_io
+
+        path = os.fspath(path)
+        what = "ilqg_ld GaussianProcess"
+        header, arrays = _lwpr_io.read_npz(path, what=what)
+        if header.get("format") != FORMAT:
+            raise ValueError(f"{path!r} is not an {what} file (format {header.get('format')!r})")
+        if header.get("version") != VERSION:
+            raise ValueError(f"{path!r} has GaussianProcess file version "
+                             f"{header.get('version')!r}; this ilqg_ld reads version {VERSION}")
+        try:
+            gp = cls(header["n_in"], header["n_out"], **header["params"])
+            n_points = int(header["n_points"])
+            X, Y = arrays["_X"], arrays["_Y"]
+            if n_points:
+                d, m, R = gp.n_in, gp.n_out, X.shape[0]
+                Nh = arrays["_Zh"].shape[0]
+                for key, shape in _STATE.items():
+                    want = shape(n_points, Nh, d, m, R)
+                    if arrays[key].shape != want or not np.all(np.isfinite(arrays[key])):
+                        raise ValueError(f"array {key} has shape {arrays[key].shape}, expected "
+                                         f"{want} and finite values")
+                sf = float(header["signal_std_scaled"])
+                if not (np.isfinite(sf) and sf > 0):
+                    raise ValueError(f"signal std {sf!r} is not a positive number")
+            elif X.shape != (0, gp.n_in) or Y.shape != (0, gp.n_out):
+                raise ValueError("an unfitted model must hold no rows")
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ValueError(f"{path!r}: corrupt GaussianProcess file ({exc})") from None
+        gp._X, gp._Y = np.array(X, dtype=np.float64), np.array(Y, dtype=np.float64)
+        if n_points:
+            for key in _STATE:
+                setattr(gp, key, np.array(arrays[key], dtype=np.float64))
+            gp._sf = sf
+            gp.hyperparameters = dict(header["hyperparameters"])
+            gp.n_points = n_points
+        return gp
 
     def rf_centres(self, output=0):
         """No receptive fields: an empty (0, n_in) array."""

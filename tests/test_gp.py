@@ -175,3 +175,38 @@ def test_compiled_rollout_equals_the_stepwise_rollout():
         np.testing.assert_allclose(Xc, Xp, rtol=0, atol=1e-9)
         np.testing.assert_allclose(Uc, Up, rtol=0, atol=1e-12)
     assert sum(fast.num_rfs) > 0
+
+
+def test_save_and_load_round_trip_atomic_and_checked(tmp_path, fitted):
+    gp, X, Y = fitted
+    path = tmp_path / "gp.npz"
+    gp.save(path)
+    assert [p.name for p in tmp_path.iterdir()] == ["gp.npz"]  # no temporary file left
+    back = GaussianProcess.load(path)
+    Zq = X[:7] + 0.01
+    np.testing.assert_array_equal(back.predict(Zq), gp.predict(Zq))
+    np.testing.assert_array_equal(back.predict_jacobian(Zq)[1], gp.predict_jacobian(Zq)[1])
+    np.testing.assert_array_equal(back.predict_conf(Zq)[1], gp.predict_conf(Zq)[1])
+    assert back.hyperparameters == gp.hyperparameters and back.get_params() == gp.get_params()
+    # an unfitted model round-trips too
+    GaussianProcess(3, 2).save(tmp_path / "empty.npz")
+    assert GaussianProcess.load(tmp_path / "empty.npz").n_points == 0
+    # foreign, corrupt and mismatched files fail clearly
+    ilqg_ld.LWPR(3, 2).save(tmp_path / "lwpr.npz")
+    with pytest.raises(ValueError, match="is not an ilqg_ld GaussianProcess file"):
+        GaussianProcess.load(tmp_path / "lwpr.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not an npz archive"):
+        GaussianProcess.load(tmp_path / "junk.npz")
+    from ilqg_ld import _lwpr_io
+
+    header, arrays = _lwpr_io.read_npz(path)
+    arrays["_alpha"] = arrays["_alpha"][:-1]
+    _lwpr_io.write_npz_atomic(tmp_path / "bad.npz", header, arrays)
+    with pytest.raises(ValueError, match="corrupt GaussianProcess file.*_alpha"):
+        GaussianProcess.load(tmp_path / "bad.npz")
+    _lwpr_io.write_npz_atomic(tmp_path / "v9.npz", {**header, "version": 9}, arrays)
+    with pytest.raises(ValueError, match="version 9"):
+        GaussianProcess.load(tmp_path / "v9.npz")
+    with pytest.raises(FileNotFoundError):
+        GaussianProcess.load(tmp_path / "missing.npz")
