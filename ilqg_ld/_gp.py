@@ -335,6 +335,15 @@ class GaussianProcess:
     def load(cls, path):
         """Read a model written by :meth:`save` (no refit: the same predictions).
 
+        Parameters
+        ----------
+        path : str or os.PathLike
+            File written by ``GaussianProcess.save``.
+
+        Returns
+        -------
+        GaussianProcess
+
         Raises
         ------
         FileNotFoundError
