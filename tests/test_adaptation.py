@@ -279,7 +279,7 @@ def test_gp_base_learner_meets_r1_r3_r4():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed, force", [(1, 2.0), (2, 2.0), (0, 1.5), (0, 3.0)])
+@pytest.mark.parametrize("seed, force", [(1, 2.0), (2, 2.0), (0, 1.5), (0, 3.0), (0, -1.5)])
 def test_gp_base_learner_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force):
     _assert_all_claims(scenarios.run_adaptation(_gp_study(seed=seed, field=f"constant:{force}")))
 
