@@ -92,8 +92,9 @@ class PlantPrior:
     def predict_jacobian(self, X):
         """Unperturbed qddot and its derivative, by central differences.
 
-        One batched plant call serves all 2 n_in perturbations; commands at
-        their bounds are differenced one-sided.
+        One batched plant call serves all 2 n_in perturbations; commands and
+        activations at their bounds are differenced one-sided (the plant clips
+        them, so a central difference there would halve the derivative).
 
         Parameters
         ----------
@@ -115,11 +116,11 @@ class PlantPrior:
         E[np.arange(m), :, np.arange(m)] = h.T
         Zp = (Z[None] + E).reshape(-1, m)
         Zm = (Z[None] - E).reshape(-1, m)
-        if not self.n_act:
-            # keep commands inside [u_min, u_max]: the plant would clip or reject them
-            lo = np.r_[np.full(4, -np.inf), np.asarray(self.plant.u_min, dtype=np.float64)]
-            hi = np.r_[np.full(4, np.inf), np.asarray(self.plant.u_max, dtype=np.float64)]
-            Zp, Zm = np.minimum(Zp, hi), np.maximum(Zm, lo)
+        # keep commands (activations) inside [u_min, u_max]: the plant clips or rejects them
+        n_c = m - 4
+        lo = np.r_[np.full(4, -np.inf), np.broadcast_to(self.plant.u_min, (n_c,))]
+        hi = np.r_[np.full(4, np.inf), np.broadcast_to(self.plant.u_max, (n_c,))]
+        Zp, Zm = np.minimum(Zp, hi), np.maximum(Zm, lo)
         Yp = self._qdd(Zp).reshape(m, n, 2)
         Ym = self._qdd(Zm).reshape(m, n, 2)
         width = (Zp - Zm).reshape(m, n, m)[np.arange(m), :, np.arange(m)]  # (m, n)

@@ -300,8 +300,9 @@ def model_quality(model, plant, X, U, *, eps: float = 1e-6) -> dict:
     U : array_like, shape (T, n_u)
         Its controls.
     eps : float, default=1e-6
-        Central-difference step on the learner inputs (one-sided for a command
-        or activation at its bound, where the plant clips it).
+        Relative central-difference step on the learner inputs
+        (``ilqg_ld.PlantPrior``'s ``fd_step``: one-sided for a command or
+        activation at its bound, where the plant clips it).
 
     Returns
     -------
@@ -316,28 +317,11 @@ def model_quality(model, plant, X, U, *, eps: float = 1e-6) -> dict:
     if X.shape[0] != U.shape[0]:
         raise ValueError(f"X must have at least {U.shape[0]} rows to match U, got {X.shape[0]}")
     Z = np.asarray(model.inputs(X, U), dtype=np.float64)
-    n_in = Z.shape[1]
-    zero_u = np.zeros_like(U)
+    # the reference: the unperturbed plant at the learner inputs, differenced one-sided
+    # where a command or activation is at a bound (the plant clips it there)
+    from ilqg_ld import PlantPrior
 
-    def true_qdd(Zb):
-        # the learner's inputs rebuilt into the plant's state and command
-        if model.n_act:
-            return np.asarray(plant.dynamics(Zb, zero_u))[:, 2:4]
-        return np.asarray(plant.dynamics(Zb[:, :4], Zb[:, 4:]))[:, 2:4]
-
-    y_true = true_qdd(Z)
-    J_true = np.empty((Z.shape[0], 2, n_in))
-    # commands (activations) are clipped to [u_min, u_max] by the plant: at a bound a central
-    # difference would halve the derivative, so the stencil stays inside the box there
-    n_c = n_in - 4
-    lo = np.concatenate([np.full(4, -np.inf), np.broadcast_to(plant.u_min, (n_c,))])
-    hi = np.concatenate([np.full(4, np.inf), np.broadcast_to(plant.u_max, (n_c,))])
-    for i in range(n_in):
-        up = np.minimum(Z[:, i] + eps, hi[i])
-        down = np.maximum(Z[:, i] - eps, lo[i])
-        Zu, Zd = Z.copy(), Z.copy()
-        Zu[:, i], Zd[:, i] = up, down
-        J_true[:, :, i] = (true_qdd(Zu) - true_qdd(Zd)) / (up - down)[:, None]
+    y_true, J_true = PlantPrior(plant, fd_step=eps).predict_jacobian(Z)
     y_hat, J_hat = model.learner.predict_jacobian(Z)
     y_hat = np.asarray(y_hat, dtype=np.float64).reshape(y_true.shape)
     J_hat = np.asarray(J_hat, dtype=np.float64).reshape(J_true.shape)

@@ -56,6 +56,30 @@ def test_plant_prior_of_an_activation_plant_and_at_the_command_bounds():
     assert np.all(np.isfinite(Jb))
 
 
+def test_plant_prior_differences_activations_one_sided_at_their_bounds():
+    # MuJoCo clips activations to [0, 1] and its muscle force is linear in them: at a silent
+    # (a = 0) or saturated (a = 1) muscle the derivative is the one-sided one from inside the
+    # box (a central difference would average it with the flat clipped side and halve it)
+    arm = arm_models.MujocoArm()
+    rng = np.random.default_rng(4)
+    Z = np.c_[np.radians([50.0, 60.0]) + 0.2 * rng.standard_normal((3, 2)),
+              rng.standard_normal((3, 2)), rng.uniform(0.2, 0.8, (3, 6))]
+    Z[:, [4, 7]] = 0.0
+    Z[:, 9] = 1.0
+    _, J = ilqg_ld.PlantPrior(arm).predict_jacobian(Z)
+
+    def qdd(Zb):
+        return np.asarray(arm.dynamics(Zb, np.zeros((len(Zb), 6))))[:, 2:4]
+
+    h = 1e-6
+    for i, side in ((4, 1.0), (7, 1.0), (9, -1.0)):
+        e = np.zeros(10)
+        e[i] = side * h
+        inside = (qdd(Z + e) - qdd(Z)) / (side * h)
+        assert np.abs(inside).max() > 1e-3  # the muscle matters
+        np.testing.assert_allclose(J[:, :, i], inside, rtol=1e-4, atol=1e-7)
+
+
 def test_plant_prior_rejects_learning_and_bad_input():
     prior = ilqg_ld.PlantPrior(arm_models.KawatoArm())
     with pytest.raises(TypeError, match="PlantPrior does not learn"):
