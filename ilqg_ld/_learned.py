@@ -752,6 +752,31 @@ class LearnedDynamics:
             Y = Y + self.sensor_noise * self._rng.standard_normal(Y.shape)
         return Y
 
+    def exact_qddot(self, X, U, field=None, t=0.0) -> np.ndarray:
+        """The plant's exact qddot [rad/s^2] where the learner sees the step, (..., 2).
+
+        The ``target="exact"`` training target: ``plant.dynamics`` at the state
+        with the activations replaced by the learner's activation input
+        (``plant.force_activation``, see :meth:`inputs`); for plants without
+        activation state the state itself.
+
+        Parameters
+        ----------
+        X : array_like, shape (..., n_x)
+            States x_k.
+        U : array_like, shape (..., n_u)
+            Commands u_k (clipped to the bounds).
+        field : arm_models.Field, optional
+            The force field acting on the arm.
+        t : float or array_like, default=0.0
+            Times [s] (for time-dependent fields).
+        """
+        X = np.array(X, dtype=np.float64)
+        U = np.clip(np.asarray(U, dtype=np.float64), self.u_min, self.u_max)
+        if self.n_act and self._force_activation:
+            X[..., 4:] = self._mean_activation(X[..., 4:], U)
+        return np.asarray(self.plant.dynamics(X, U, field, t), dtype=np.float64)[..., 2:4]
+
     def learn(self, X, U, X_next, qddot=None) -> int:
         """Stream executed transitions into the learner, in order.
 

@@ -348,16 +348,6 @@ class TrialOutcome:
     extras: dict = dc_field(default_factory=dict)
 
 
-def _exact_qddot(plant, X, U, field, dt):
-    t = np.arange(U.shape[0]) * dt
-    Xs = X[:-1]
-    if plant.n_act and callable(getattr(plant, "force_activation", None)):
-        # at the activation the learned model is fed (LearnedDynamics.inputs)
-        Xs = Xs.copy()
-        Xs[:, 4:] = plant.force_activation(Xs[:, 4:], U, dt)
-    return np.asarray(plant.dynamics(Xs, U, field, t))[:, 2:4]
-
-
 def run_trial(model, plant, problem, x0, U0, *, field=None, options=None,
               update_mode: str = "after_trial", learn: bool = True, passes: int = 1,
               noise_rng=None, command_offsets=None) -> TrialOutcome:
@@ -408,7 +398,8 @@ def run_trial(model, plant, problem, x0, U0, *, field=None, options=None,
     X, U = execute(plant, result, x0, dt, field, noise_rng=noise_rng,
                    command_offsets=command_offsets)
     t_exec = time.perf_counter() - t0
-    qdd = _exact_qddot(plant, X, U, field, dt) if model.target == "exact" else None
+    qdd = (model.exact_qddot(X[:-1], U, field, np.arange(U.shape[0]) * dt)
+           if model.target == "exact" else None)
     t0 = time.perf_counter()
     n_learned = 0
     if update_mode == "online" and learn:

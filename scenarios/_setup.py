@@ -235,9 +235,7 @@ def build_model(study, plant):
         data = babble(plant, ls.n_babble, seed=study.seed, **kw)
         data_config = data.config()
         t_babble = time.perf_counter() - t0
-        qdd = None
-        if ls.target == "exact":
-            qdd = np.asarray(plant.dynamics(data.X, data.U))[:, 2:4]
+        qdd = model.exact_qddot(data.X, data.U) if ls.target == "exact" else None
         t0 = time.perf_counter()
         model.learn(data.X, data.U, data.X_next, qdd)
         t_learn = time.perf_counter() - t0

@@ -294,3 +294,28 @@ def test_two_rate_learner_linearize_config_and_defaults(kawato_model):
     import json
     json.dumps(cfg)
     assert ilqg_ld.LearnedDynamics(arm, DT).config()["learner"] == "lwpr"
+
+
+def test_exact_target_is_the_plant_at_the_learner_inputs():
+    # target="exact" learns plant.dynamics where the learner sees the step: at the force
+    # activation abar on MuJoCo (not at a_k), at the state itself on the Kawato arm; the
+    # babbling (scenarios._setup.build_model) and the trials (run_trial) share this method
+    rng = np.random.default_rng(11)
+    mj = arm_models.MujocoArm()
+    X, U = _interior_trajectory(mj, rng, T=12)
+    model = ilqg_ld.LearnedDynamics(mj, DT, learner=ilqg_ld.PlantPrior(mj), target="exact")
+    Xa = X[:-1].copy()
+    Xa[:, 4:] = mj.force_activation(Xa[:, 4:], U, DT)
+    np.testing.assert_allclose(model.exact_qddot(X[:-1], U),
+                               np.asarray(mj.dynamics(Xa, U))[:, 2:4], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(model.exact_qddot(X[:-1], U), model.acceleration(X[:-1], U),
+                               rtol=0, atol=1e-12)
+    assert np.abs(model.exact_qddot(X[:-1], U)
+                  - np.asarray(mj.dynamics(X[:-1], U))[:, 2:4]).max() > 1e-3
+    kaw = arm_models.KawatoArm()
+    Uk = rng.uniform(0, 1, (8, 6))
+    Xk = kaw.rollout(kaw.default_state(), Uk, DT)[:-1]
+    field = arm_models.ConstantField(2.0, [1.0, -0.5])
+    np.testing.assert_array_equal(
+        ilqg_ld.LearnedDynamics(kaw, DT, target="exact").exact_qddot(Xk, Uk, field),
+        np.asarray(kaw.dynamics(Xk, Uk, field))[:, 2:4])
