@@ -359,11 +359,7 @@ class GaussianProcess:
         path = os.fspath(path)
         what = "ilqg_ld GaussianProcess"
         header, arrays = _lwpr_io.read_npz(path, what=what)
-        if header.get("format") != FORMAT:
-            raise ValueError(f"{path!r} is not an {what} file (format {header.get('format')!r})")
-        if header.get("version") != VERSION:
-            raise ValueError(f"{path!r} has GaussianProcess file version "
-                             f"{header.get('version')!r}; this ilqg_ld reads version {VERSION}")
+        _lwpr_io.check_format(path, header, FORMAT, VERSION, what, "GaussianProcess")
         try:
             gp = cls(header["n_in"], header["n_out"], **header["params"])
             n_points = int(header["n_points"])

@@ -140,6 +140,19 @@ def read_npz(path, what="LWPR model"):
     return header, arrays
 
 
+def check_format(path, header, fmt, version, what, kind):
+    """ValueError unless ``header`` names format ``fmt`` at ``version``.
+
+    ``what`` names the file in the foreign-file message ("is not an <what> file"),
+    ``kind`` in the version message ("has <kind> file version ...").
+    """
+    if header.get("format") != fmt:
+        raise ValueError(f"{path!r} is not an {what} file (format {header.get('format')!r})")
+    if header.get("version") != version:
+        raise ValueError(f"{path!r} has {kind} file version {header.get('version')!r}; this "
+                         f"ilqg_ld reads version {version}")
+
+
 def load(cls, path):
     """Read a model written by ``save``; raise ValueError on bad files."""
     path = os.fspath(path)
@@ -150,11 +163,7 @@ def load(cls, path):
 def from_members(cls, path, header, arrays):
     """Rebuild a model from a header and state arrays (as returned by :func:`members`);
     ``path`` is only used in error messages."""
-    if header.get("format") != FORMAT:
-        raise ValueError(f"{path!r} is not an LWPR model file (format {header.get('format')!r})")
-    if header.get("version") != VERSION:
-        raise ValueError(f"{path!r} has LWPR file version {header.get('version')!r}; this "
-                         f"ilqg_ld reads version {VERSION}")
+    check_format(path, header, FORMAT, VERSION, "LWPR model", "LWPR")
     try:
         params = {k: _decode(v) for k, v in header["params"].items()}
         model = cls(**params)

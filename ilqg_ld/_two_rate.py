@@ -418,11 +418,7 @@ class TwoRateLearner:
         path = os.fspath(path)
         what = "ilqg_ld TwoRateLearner"
         header, arrays = _lwpr_io.read_npz(path, what=what)
-        if header.get("format") != FORMAT:
-            raise ValueError(f"{path!r} is not an {what} file (format {header.get('format')!r})")
-        if header.get("version") != VERSION:
-            raise ValueError(f"{path!r} has TwoRateLearner file version "
-                             f"{header.get('version')!r}; this ilqg_ld reads version {VERSION}")
+        _lwpr_io.check_format(path, header, FORMAT, VERSION, what, "TwoRateLearner")
         learn_slow = header.get("learn_slow")
         if not isinstance(learn_slow, bool):
             raise ValueError(f"{path!r}: corrupt TwoRateLearner header (learn_slow "
