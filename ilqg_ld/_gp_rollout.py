@@ -18,7 +18,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._lwpr_rollout import _predict_step
+from ._lwpr_rollout import _closed_loop_input, _euler_update, _predict_step
+
+
+@njit(cache=True, error_model="numpy")
+def _kernel_row(zs, Zs, i):
+    """exp(-1/2 |zs - Zs_i|^2): the kernel of scaled query zs and training row i."""
+    d2 = 0.0
+    for j in range(zs.shape[0]):
+        d = zs[j] - Zs[i, j]
+        d2 += d * d
+    return np.exp(-0.5 * d2)
 
 
 @njit(cache=True, error_model="numpy")
@@ -32,11 +42,7 @@ def _gp_point(z, Zs, inv_ell, w, mean, out):
     for k in range(nout):
         out[k] = 0.0
     for i in range(N):
-        d2 = 0.0
-        for j in range(n):
-            d = zs[j] - Zs[i, j]
-            d2 += d * d
-        e = np.exp(-0.5 * d2)
+        e = _kernel_row(zs, Zs, i)
         for k in range(nout):
             out[k] += w[k, i] * e
     for k in range(nout):
@@ -68,11 +74,7 @@ def gp_predict_jacobian(X, Zs, inv_ell, w, mean, Y, J):
         for j in range(n):
             zs[j] = X[p, j] * inv_ell[j]
         for i in range(N):
-            d2 = 0.0
-            for j in range(n):
-                d = zs[j] - Zs[i, j]
-                d2 += d * d
-            e = np.exp(-0.5 * d2)
+            e = _kernel_row(zs, Zs, i)
             for k in range(nout):
                 we = w[k, i] * e
                 y[k] += we
@@ -113,7 +115,6 @@ def rollout_gp_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
         dx = np.empty(nf)
         Dd = np.empty(nf)
         x = np.empty(nx)
-        u = np.empty(nu)
         qdd = np.empty(nout)
         qdd2 = np.empty(nout)
         alpha = alphas[p]
@@ -121,21 +122,7 @@ def rollout_gp_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
             x[j] = x0[j]
             X[p, 0, j] = x0[j]
         for t in range(T):
-            for j in range(nu):
-                fb = 0.0
-                for m in range(nx):
-                    fb += K[t, j, m] * (x[m] - Xbar[t, m])
-                v = (Ubar[t, j] + alpha * kff[t, j]) + fb
-                if v < u_min[j]:
-                    v = u_min[j]
-                if v > u_max[j]:
-                    v = u_max[j]
-                u[j] = v
-                U[p, t, j] = v
-            for j in range(nx):
-                z[j] = x[j]
-            for j in range(nu):
-                z[nx + j] = u[j]
+            _closed_loop_input(t, alpha, x, Xbar, Ubar, kff, K, u_min, u_max, z, U[p, t])
             _gp_point(z, Zs, inv_ell, w, mean, qdd)
             if has_fast:
                 for j in range(nf):
@@ -144,9 +131,4 @@ def rollout_gp_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
                               CT2, DT2, MT2, GT2, shared2, xn, dx, Dd, qv, yv, wv, qdd2)
                 for j in range(nout):
                     qdd[j] = qdd[j] + qdd2[j]
-            for j in range(nout):
-                qn = x[j] + dt * x[nout + j]
-                x[nout + j] = x[nout + j] + dt * qdd[j]
-                x[j] = qn
-            for j in range(nx):
-                X[p, t + 1, j] = x[j]
+            _euler_update(x, qdd, dt, X[p, t + 1])

@@ -111,6 +111,39 @@ def _predict_step(z, F, Q, cnt, par, norm_in, norm_out, MX, G, B0, Tr, CT, DT, M
         out[k] = (sy / sw if sw > 0.0 else 0.0) * norm_out[k]
 
 
+@njit(cache=True, error_model="numpy")
+def _closed_loop_input(t, alpha, x, Xbar, Ubar, kff, K, u_min, u_max, z, u_out):
+    """z = (x, u) with u = clip(Ubar_t + alpha kff_t + K_t (x - Xbar_t), u_min, u_max) (NaN
+    propagates as in ``np.clip``); u is also written to u_out (n_u,)."""
+    nx = x.shape[0]
+    nu = Ubar.shape[1]
+    for j in range(nu):
+        fb = 0.0
+        for m in range(nx):
+            fb += K[t, j, m] * (x[m] - Xbar[t, m])
+        v = (Ubar[t, j] + alpha * kff[t, j]) + fb
+        if v < u_min[j]:
+            v = u_min[j]
+        if v > u_max[j]:
+            v = u_max[j]
+        z[nx + j] = v
+        u_out[j] = v
+    for j in range(nx):
+        z[j] = x[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _euler_update(x, qdd, dt, x_out):
+    """x = (q, qdot) <- (q + dt qdot, qdot + dt qdd) in place; also written to x_out."""
+    nout = qdd.shape[0]
+    for j in range(nout):
+        qn = x[j] + dt * x[nout + j]
+        x[nout + j] = x[nout + j] + dt * qdd[j]
+        x[j] = qn
+    for j in range(x.shape[0]):
+        x_out[j] = x[j]
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
                               F, Q, cnt, par, norm_in, norm_out, tabs,
@@ -145,7 +178,6 @@ def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
         dx = np.empty(n)
         Dd = np.empty(n)
         x = np.empty(nx)
-        u = np.empty(nu)
         qdd = np.empty(nout)
         qdd2 = np.empty(nout)
         alpha = alphas[p]
@@ -153,21 +185,7 @@ def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
             x[j] = x0[j]
             X[p, 0, j] = x0[j]
         for t in range(T):
-            for j in range(nu):
-                fb = 0.0
-                for m in range(nx):
-                    fb += K[t, j, m] * (x[m] - Xbar[t, m])
-                v = (Ubar[t, j] + alpha * kff[t, j]) + fb
-                if v < u_min[j]:
-                    v = u_min[j]
-                if v > u_max[j]:
-                    v = u_max[j]
-                u[j] = v
-                U[p, t, j] = v
-            for j in range(nx):
-                z[j] = x[j]
-            for j in range(nu):
-                z[nx + j] = u[j]
+            _closed_loop_input(t, alpha, x, Xbar, Ubar, kff, K, u_min, u_max, z, U[p, t])
             _predict_step(z, F, Q, cnt, par, norm_in, norm_out, MX, G, B0, Tr, CT, DT, MT, GT,
                           shared, xn, dx, Dd, qv, yv, wv, qdd)
             if two:
@@ -175,12 +193,7 @@ def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
                               CT2, DT2, MT2, GT2, shared2, xn, dx, Dd, qv, yv, wv, qdd2)
                 for j in range(nout):
                     qdd[j] = qdd[j] + qdd2[j]
-            for j in range(nout):
-                qn = x[j] + dt * x[nout + j]
-                x[nout + j] = x[nout + j] + dt * qdd[j]
-                x[j] = qn
-            for j in range(nx):
-                X[p, t + 1, j] = x[j]
+            _euler_update(x, qdd, dt, X[p, t + 1])
 
 
 def _f64(arr):
