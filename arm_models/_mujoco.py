@@ -574,13 +574,14 @@ class MujocoArm(PlantBase):
         ndarray, shape (..., 6)
             Activations after the step.
         """
-        a = self._check_activations(a)
-        u = self._check_controls(u, "u")
-        return self._activation_walk(a, u, check_real(dt, "dt", low=0.0, low_open=True))[0]
+        return self._activation_walk(a, u, dt)[0]
 
     def _activation_walk(self, a, u, dt):
-        """(activations after the step, mean of the substeps' start activations), (..., 6)."""
-        n, h = self._n_sub(dt)
+        """(activations after the step, mean of the substeps' start activations), (..., 6);
+        checks a, u and dt first."""
+        a = self._check_activations(a)
+        u = self._check_controls(u, "u")
+        n, h = self._n_sub(check_real(dt, "dt", low=0.0, low_open=True))
         a = np.clip(a, 0.0, 1.0)
         total = np.zeros(np.broadcast_shapes(a.shape, u.shape))
         for _ in range(n):
@@ -615,9 +616,7 @@ class MujocoArm(PlantBase):
         ndarray, shape (..., 6)
             The mean activation [0, 1].
         """
-        a = self._check_activations(a)
-        u = self._check_controls(u, "u")
-        return self._activation_walk(a, u, check_real(dt, "dt", low=0.0, low_open=True))[1]
+        return self._activation_walk(a, u, dt)[1]
 
     def position_weight(self, dt) -> float:
         """Weight c of the acceleration in one step's position increment.

@@ -477,14 +477,14 @@ class TodorovLiArm(AnalyticArm):
         ndarray, shape (..., 6)
             Activations at the end of the step.
         """
-        a = self._check_activations(a)
-        u = self._check_controls(u, "u")
-        dt = check_real(dt, "dt", low=0.0, low_open=True)
         return self._check_finite_result(self._activation_walk(a, u, dt)[0], "activation_step")
 
     def _activation_walk(self, a, u, dt):
         """(activations after the step, integrator-weighted mean of the activations at which
-        the substeps evaluate forces), both (..., 6)."""
+        the substeps evaluate forces), both (..., 6); checks a, u and dt first."""
+        a = self._check_activations(a)
+        u = self._check_controls(u, "u")
+        dt = check_real(dt, "dt", low=0.0, low_open=True)
         h = dt / self.substeps
         total = np.zeros(np.broadcast_shapes(a.shape, u.shape))
         for _ in range(self.substeps):
@@ -527,9 +527,6 @@ class TodorovLiArm(AnalyticArm):
         ndarray, shape (..., 6)
             The mean activation, in [0, 1] up to the integrator's overshoot.
         """
-        a = self._check_activations(a)
-        u = self._check_controls(u, "u")
-        dt = check_real(dt, "dt", low=0.0, low_open=True)
         return self._check_finite_result(self._activation_walk(a, u, dt)[1], "force_activation")
 
     def mechanical_energy(self, X) -> np.ndarray:

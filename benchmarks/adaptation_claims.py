@@ -85,10 +85,10 @@ def main(argv=None):
 
     pairs = [(s, args.forces[0]) for s in args.seeds]
     pairs += [(args.seeds[0], f) for f in args.forces[1:]]
+    base = (Study.default("adaptation", "kawato") if args.study is None
+            else scenarios.load_study(_study_path(Path(args.study))))
     runs = []
     for seed, force in pairs:
-        base = (Study.default("adaptation", "kawato") if args.study is None
-                else scenarios.load_study(_study_path(Path(args.study))))
         study = base.replace(seed=seed, field=FieldSpec("constant", force))
         if args.learner is not None:
             study = study.replace(learner={"kind": args.learner})

@@ -246,18 +246,26 @@ def _compiled_models(learner):
     return None
 
 
+def _fast_parts(learner):
+    """(the fast model of a TwoRateLearner, the input indices it sees), unwrapping an
+    InputSubset (all inputs otherwise)."""
+    from ._priors import InputSubset
+
+    fast = learner.fast
+    if isinstance(fast, InputSubset):
+        return fast.learner, tuple(fast.indices)
+    return fast, tuple(range(learner.n_in))
+
+
 def _compiled_gp(learner):
     """(gp, fast LWPR or None, fast input indices) for a TwoRateLearner of a GaussianProcess
     and an LWPR (optionally behind an InputSubset), for the compiled rollout; else None."""
     from ._gp import GaussianProcess
-    from ._priors import InputSubset
     from ._two_rate import TwoRateLearner
 
     if not (isinstance(learner, TwoRateLearner) and isinstance(learner.slow, GaussianProcess)):
         return None
-    fast, idx = learner.fast, tuple(range(learner.n_in))
-    if isinstance(fast, InputSubset):
-        fast, idx = fast.learner, fast.indices
+    fast, idx = _fast_parts(learner)
     if not isinstance(fast, LWPR):
         return None
     return learner.slow, (None if learner._fast_is_empty() else fast), idx
@@ -869,12 +877,10 @@ class LearnedDynamics:
             if options is None:
                 options = _lwpr_params(learner)
         elif isinstance(learner, TwoRateLearner):
-            from ._priors import InputSubset, PlantPrior
-
-            fast, fast_inputs = learner.fast, list(range(self.n_in))
-            if isinstance(fast, InputSubset):
-                fast, fast_inputs = fast.learner, list(fast.indices)
             from ._gp import GaussianProcess
+            from ._priors import PlantPrior
+
+            fast, fast_inputs = _fast_parts(learner)
 
             slow = learner.slow
             slow_kind = ("lwpr" if isinstance(slow, LWPR)

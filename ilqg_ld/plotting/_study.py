@@ -497,6 +497,10 @@ def plot_receptive_fields(result, *, fig=None):
     out_names = result.config.get("rf_output_names")
     fig = _figure(fig, (5.2 * len(keys), 5.0))
     axes = fig.subplots(1, len(keys), sharex=True, sharey=True, squeeze=False)[0]
+    model = result.config.get("model") or {}
+    # a base model without receptive fields is named instead of counted
+    base = {"gp-lwpr": f"GP base ({model.get('gp_points', '?')} points)",
+            "prior-lwpr": "the plant's own model"}.get(model.get("learner"))
     for ax, key in zip(axes, keys):
         k = key.rsplit("_", 1)[1]
         c = np.asarray(result.trajectories[key], dtype=float)
@@ -522,9 +526,6 @@ def plot_receptive_fields(result, *, fig=None):
                     label="target" if j == 0 else None)
         name = (out_names[int(k)] if isinstance(out_names, (list, tuple)) and k.isdigit()
                 and int(k) < len(out_names) else f"output {k}")
-        model = result.config.get("model") or {}
-        base = {"gp-lwpr": f"GP base ({model.get('gp_points', '?')} points)",
-                "prior-lwpr": "the plant's own model"}.get(model.get("learner"))
         head = base if base is not None else f"{c.shape[0]} RFs"
         ax.set_title(f"{name}: {head}" + (f" + {cf.shape[0]} fast RFs" if cf.size else ""))
         ax.set_xlabel("shoulder q1 [deg]")
