@@ -27,12 +27,8 @@ from ._validation import as_float_array, check_int, check_trailing_dim
 _JITTER = 1e-8  # added to the noise variance: keeps K's Cholesky factor well defined
 FORMAT = "ilqg_ld.GaussianProcess"
 VERSION = 1
-# fitted state kept in a file: (attribute, shape as a function of (N, Nh, n_in, n_out))
-_STATE = {"_X": lambda N, Nh, d, m, R: (R, d), "_Y": lambda N, Nh, d, m, R: (R, m),
-          "_Z": lambda N, Nh, d, m, R: (N, d), "_Zh": lambda N, Nh, d, m, R: (Nh, d),
-          "_mean": lambda N, Nh, d, m, R: (m,), "_scale": lambda N, Nh, d, m, R: (m,),
-          "_alpha": lambda N, Nh, d, m, R: (N, m), "_chol_sub": lambda N, Nh, d, m, R: (Nh, Nh),
-          "_ell": lambda N, Nh, d, m, R: (d,)}
+# the fitted posterior as saved by GaussianProcess.save (with _X, _Y, every row seen)
+_STATE = ("_Z", "_Zh", "_mean", "_scale", "_alpha", "_chol_sub", "_ell")
 
 
 def _kernel(A, B, ell, sf):
@@ -365,10 +361,10 @@ class GaussianProcess:
             n_points = int(header["n_points"])
             X, Y = arrays["_X"], arrays["_Y"]
             if n_points:
-                d, m, R = gp.n_in, gp.n_out, X.shape[0]
-                Nh = arrays["_Zh"].shape[0]
-                for key, shape in _STATE.items():
-                    want = shape(n_points, Nh, d, m, R)
+                d, m, R, N, Nh = gp.n_in, gp.n_out, X.shape[0], n_points, arrays["_Zh"].shape[0]
+                shapes = {"_X": (R, d), "_Y": (R, m), "_Z": (N, d), "_Zh": (Nh, d), "_mean": (m,),
+                          "_scale": (m,), "_alpha": (N, m), "_chol_sub": (Nh, Nh), "_ell": (d,)}
+                for key, want in shapes.items():
                     if arrays[key].shape != want or not np.all(np.isfinite(arrays[key])):
                         raise ValueError(f"array {key} has shape {arrays[key].shape}, expected "
                                          f"{want} and finite values")
