@@ -223,9 +223,14 @@ def test_r4_aftereffect_decays(default_run):
 
 
 # The known-arm learner ("prior-lwpr", studies/prior_adaptation.toml): every claim holds.
+def _shipped(name, **changes):
+    """A shipped study file (scenarios/studies/<name>.toml) with changes."""
+    return scenarios.load_study(Path(scenarios.__file__).parent / "studies"
+                                / f"{name}.toml").replace(**changes)
+
+
 def _prior_study(**changes):
-    path = Path(scenarios.__file__).parent / "studies" / "prior_adaptation.toml"
-    return scenarios.load_study(path).replace(**changes)
+    return _shipped("prior_adaptation", **changes)
 
 
 def _assert_all_claims(res):
@@ -261,8 +266,7 @@ def test_known_arm_learner_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force)
 # The Gaussian-process base model ("gp-lwpr", studies/gp_adaptation.toml): every claim holds
 # with a model learned from babbling and from the reaches alone.
 def _gp_study(**changes):
-    path = Path(scenarios.__file__).parent / "studies" / "gp_adaptation.toml"
-    return scenarios.load_study(path).replace(**changes)
+    return _shipped("gp_adaptation", **changes)
 
 
 def test_gp_base_learner_meets_r1_r3_r4():
@@ -287,8 +291,7 @@ def test_gp_base_learner_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force):
 # The derivative ablation (loop.derivatives = "plant", studies/plant_derivatives.toml): the
 # default babbled learner's values with the plant's derivatives meet every claim.
 def _ablation_study(**changes):
-    path = Path(scenarios.__file__).parent / "studies" / "plant_derivatives.toml"
-    return scenarios.load_study(path).replace(**changes)
+    return _shipped("plant_derivatives", **changes)
 
 
 def test_learned_values_with_plant_derivatives_meet_r1_r3_r4():
