@@ -1,7 +1,7 @@
 """The iLQG-LD reproduction claims R1, R3, R4 (``experiments.md`` §7) over seeds and field sizes.
 
-Runs the default adaptation study (Kawato arm, constant perpendicular field)
-for several (seed, field magnitude) pairs and prints one JSON object with,
+Runs the default adaptation study (Kawato arm, constant perpendicular field,
+the ``gp-lwpr`` learner) for several (seed, field magnitude) pairs and prints one JSON object with,
 per run, the figures the claims are judged on and whether each criterion
 holds, plus the range of every figure over the runs:
 
@@ -18,10 +18,12 @@ This is a measurement, not a timing: it takes about 10-20 s per run on one
 core. The slow tests in ``tests/test_adaptation.py`` assert the same criteria.
 
 Usage: ``python benchmarks/adaptation_claims.py [--seeds 0 1 2] [--forces 2 1.5 3]
-[--learner KIND | --study prior_adaptation | gp_adaptation | plant_derivatives]``
+[--learner KIND | --study lwpr_adaptation | prior_adaptation | plant_derivatives]``
 (every seed at the first force, then
 seed ``seeds[0]`` at the other forces; ``--study`` starts from a study file or
-shipped study instead of the default).
+shipped study instead of the default, e.g. ``lwpr_adaptation``, the papers'
+LWPR-only learner with its trust region; ``--learner`` only swaps
+``learner.kind`` and keeps the study's loop settings).
 """
 from __future__ import annotations
 

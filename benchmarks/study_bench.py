@@ -3,14 +3,15 @@
 Prints one JSON object:
 
 - ``default_study``: wall time of ``scenarios.run_adaptation`` on the default
-  study (Kawato arm, constant 2 N field), with its babbling and trial counts;
+  study (Kawato arm, constant 2 N field, ``gp-lwpr`` learner), with its
+  babbling and trial counts;
 - ``replan``: median / max solve time of the warm-started replans (trials >= 2)
   and of the cold first plan, from the study's own records; and, as a baseline
   run in this process, the same study with the solver's own stopping rule and
   parallel line search (``warm_tol_fun`` 1e-7, ``warm_line_search`` "parallel")
   on one numba thread, with the ratio of the medians;
 - ``linearize`` (the R2 claim): per call over a whole trajectory (T = 50) of
-  the default task, the learned model's one batched LWPR Jacobian call
+  the default task, the learned model's one batched Jacobian call (GP + fast LWPR by default)
   versus central finite differences of the analytic plant -- both the batched
   form (one vectorised call of 2 (n_x + n_u) T perturbed steps) and the
   per-step form (2 (n_x + n_u) = 20 separate plant calls per time step, as a
@@ -18,8 +19,8 @@ Prints one JSON object:
   this process.
 
 Usage: ``python benchmarks/study_bench.py [--repeats 30] [--study NAME_OR_FILE]``
-(``--study``: time a study file or shipped study, e.g. ``gp_adaptation``, instead of the
-default; its learner is the one linearised).
+(``--study``: time a study file or shipped study, e.g. ``lwpr_adaptation``, instead of
+the default; its learner is the one linearised).
 """
 from __future__ import annotations
 

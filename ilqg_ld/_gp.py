@@ -4,16 +4,20 @@ Independent GPs per output sharing one ARD squared-exponential kernel
 k(z, z') = s_f^2 exp(-1/2 sum_j (z_j - z'_j)^2 / l_j^2) and Gaussian noise s_n^2
 (Rasmussen & Williams 2006, ch. 2 and 5). Hyperparameters are type-II maximum
 likelihood (L-BFGS-B with the analytic gradient of the log marginal likelihood,
-several seeded starts, the best kept) on a subset of the data; the posterior
-mean then uses up to ``max_points`` rows. Values, Jacobians dy/dz and predictive
-standard deviations are analytic.
+several seeded starts, the best kept) on a subset of the data. The posterior mean
+is a weighted sum of kernels on up to ``max_points`` rows (its centres); with more
+rows seen, the weights are fitted to up to ``n_fit`` rows by the projected-process
+(DTC / subset-of-regressors) mean (Seeger, Williams & Lawrence 2003;
+Quinonero-Candela & Rasmussen 2005), which is the exact posterior mean when every
+row is a centre. Values, Jacobians dy/dz and predictive standard deviations are
+analytic.
 
 Why it is here: the arm's forward map (q, qdot, u) -> qddot is smooth over
 the whole task region (fitted length scales of radians in q2 and far longer in
 the other inputs), and iLQG's fixed point depends on the model's derivatives.
 LWPR's local linear models, narrow enough to follow the map's curvature, get
-those derivatives wrong by 20-40 % along the reach; a GP fitted to 2,000
-babbling samples gets them to about 1-2 % (README, section ld). It is a batch
+those derivatives wrong by 20-40 % along the reach; a GP with 1,000 centres fitted to
+20,000 babbling samples gets them to under 1 % (README, section ld). It is a batch
 learner: every ``partial_fit`` refits on all rows seen, so use it as the
 consolidated slow model of a :class:`ilqg_ld.TwoRateLearner` whose fast LWPR
 learns online.
@@ -26,7 +30,9 @@ from ._validation import as_float_array, check_int, check_trailing_dim
 
 _JITTER = 1e-8  # added to the noise variance: keeps K's Cholesky factor well defined
 FORMAT = "ilqg_ld.GaussianProcess"
-VERSION = 1
+VERSION = 2
+# version 1 (before n_fit): an exact posterior on max_points rows, read as n_fit = max_points
+_READS = (1, 2)
 # the fitted posterior as saved by GaussianProcess.save (with _X, _Y, every row seen)
 _STATE = ("_Z", "_Zh", "_mean", "_scale", "_alpha", "_chol_sub", "_ell")
 
@@ -49,6 +55,28 @@ def _cholesky(K, sf2):
             continue
     raise ValueError("the Gaussian-process kernel matrix is not positive definite even with "
                      "jitter 1e-4 s_f^2: the data may hold (near-)duplicate rows")
+
+
+def _projected_weights(Z, X, Y, ell, sf, sn2, chunk=2000):
+    """Weights (N, m) of the projected-process posterior mean sum_i w_i k(z, Z_i).
+
+    Centres Z (N, d), fitted rows X (n, d) with scaled targets Y (n, m):
+    w = (sn2 K_ZZ + K_ZX K_XZ)^-1 K_ZX Y, solved in the stable form
+    L^-T (sn2 I + V V^T)^-1 V Y with K_ZZ = L L^T and V = L^-1 K_ZX, whose rows
+    are accumulated in chunks of ``chunk`` fitted rows (memory O(N^2 + N chunk)).
+    """
+    from scipy.linalg import cho_solve, solve_triangular
+
+    L, _ = _cholesky(_kernel(Z, Z, ell, sf), sf**2)
+    A = sn2 * np.eye(Z.shape[0])
+    b = np.zeros((Z.shape[0], Y.shape[1]))
+    for start in range(0, X.shape[0], chunk):
+        V = solve_triangular(L, _kernel(Z, X[start:start + chunk], ell, sf), lower=True,
+                             check_finite=False)
+        A += V @ V.T
+        b += V @ Y[start:start + chunk]
+    beta = cho_solve((np.linalg.cholesky(A), True), b, check_finite=False)
+    return solve_triangular(L.T, beta, lower=False, check_finite=False)
 
 
 def _neg_log_evidence(p, Z, Y):
@@ -88,10 +116,14 @@ class GaussianProcess:
     ----------
     n_in, n_out : int
         Input and output dimensions (>= 1).
-    max_points : int, default=2000
-        Rows of the posterior mean; with more rows seen, a seeded random subset
-        of this size is used (memory and time grow as max_points^2 and ^3 at
-        fit time, predictions as max_points).
+    max_points : int, default=1000
+        Centres of the posterior mean (a seeded random subset of the rows seen
+        when there are more); every prediction costs O(max_points * n_in).
+    n_fit : int, default=20000
+        Rows (a seeded random subset when there are more) whose targets fit the
+        weights of the centres: the exact posterior on the centres when
+        n_fit <= max_points, else the projected-process mean. Fit time grows as
+        n_fit * max_points^2, memory as max_points^2 (rows are taken in chunks).
     n_hyper : int, default=400
         Rows (a seeded random subset) on which the hyperparameters are fitted.
     n_restarts : int, default=3
@@ -115,7 +147,9 @@ class GaussianProcess:
         ``neg_log_evidence`` (summed over outputs) on the ``hyper_points``
         rows of the hyperparameter subset.
     n_points : int
-        Rows in the posterior mean (0 before fitting).
+        Centres of the posterior mean (0 before fitting).
+    n_fitted : int
+        Rows the centres' weights were fitted to (0 before fitting).
 
     Notes
     -----
@@ -128,11 +162,12 @@ class GaussianProcess:
     fraction of the memory (no max_points^2 factor is kept).
     """
 
-    def __init__(self, n_in: int, n_out: int, *, max_points: int = 2000, n_hyper: int = 400,
-                 n_restarts: int = 3, max_iter: int = 200, seed: int = 0):
+    def __init__(self, n_in: int, n_out: int, *, max_points: int = 1000, n_fit: int = 20000,
+                 n_hyper: int = 400, n_restarts: int = 3, max_iter: int = 200, seed: int = 0):
         self.n_in = check_int(n_in, "n_in", low=1)
         self.n_out = check_int(n_out, "n_out", low=1)
         self.max_points = check_int(max_points, "max_points", low=2)
+        self.n_fit = check_int(n_fit, "n_fit", low=2)
         self.n_hyper = check_int(n_hyper, "n_hyper", low=2)
         self.n_restarts = check_int(n_restarts, "n_restarts", low=1)
         self.max_iter = check_int(max_iter, "max_iter", low=1)
@@ -142,14 +177,15 @@ class GaussianProcess:
         self._Y = np.empty((0, self.n_out))
         self.hyperparameters: dict = {}
         self.n_points = 0
+        self.n_fitted = 0
 
     def __repr__(self):
         return (f"GaussianProcess(n_in={self.n_in}, n_out={self.n_out}, "
-                f"max_points={self.max_points}, n_points={self.n_points})")
+                f"max_points={self.max_points}, n_fit={self.n_fit}, n_points={self.n_points})")
 
     def get_params(self) -> dict:
         """Constructor settings (JSON-able)."""
-        return {"max_points": self.max_points, "n_hyper": self.n_hyper,
+        return {"max_points": self.max_points, "n_fit": self.n_fit, "n_hyper": self.n_hyper,
                 "n_restarts": self.n_restarts, "max_iter": self.max_iter, "seed": self.seed}
 
     # ------------------------------------------------------------- learning
@@ -223,15 +259,22 @@ class GaussianProcess:
         d = self.n_in
         ell, sf = np.exp(best.x[:d]), float(np.exp(best.x[d]))
         sn2 = float(np.exp(2.0 * best.x[d + 1])) + _JITTER
-        L, _ = _cholesky(_kernel(Z, Z, ell, sf) + sn2 * np.eye(Z.shape[0]), sf**2)
-        alpha = np.linalg.solve(L.T, np.linalg.solve(L, (Y[rows] - mean) / scale))  # (N, m)
+        Ys = (Y - mean) / scale
+        fit_rows = np.arange(n) if n <= self.n_fit else \
+            np.sort(rng.choice(n, self.n_fit, replace=False))
+        if fit_rows.size <= rows.size:
+            fit_rows = rows  # every fitted row is a centre: the exact posterior mean
+            L, _ = _cholesky(_kernel(Z, Z, ell, sf) + sn2 * np.eye(Z.shape[0]), sf**2)
+            alpha = np.linalg.solve(L.T, np.linalg.solve(L, Ys[rows]))  # (N, m)
+        else:
+            alpha = _projected_weights(Z, X[fit_rows], Ys[fit_rows], ell, sf, sn2)
         Ls, _ = _cholesky(_kernel(Zh, Zh, ell, sf) + sn2 * np.eye(Zh.shape[0]), sf**2)
         hyper = {"length_scales": ell.tolist(), "signal_std": (sf * scale).tolist(),
                  "noise_std": (np.sqrt(sn2) * scale).tolist(),
                  "neg_log_evidence": float(best.fun), "hyper_points": int(Zh.shape[0])}
         return {"_Z": Z, "_Zh": Zh, "_mean": mean, "_scale": scale, "_alpha": alpha,
                 "_chol_sub": Ls, "_ell": ell, "_sf": sf, "hyperparameters": hyper,
-                "n_points": int(Z.shape[0])}
+                "n_points": int(Z.shape[0]), "n_fitted": int(fit_rows.size)}
 
     # ------------------------------------------------------------ prediction
     def _query(self, X):
@@ -256,21 +299,25 @@ class GaussianProcess:
 
     def predict(self, X):
         """Posterior mean, shape (n, n_out) (or (n_out,) for one row X (n_in,))."""
-        from ._gp_rollout import gp_predict
+        from . import _gp_rollout as R
 
         X, single = self._query(X)
         Y = np.empty((X.shape[0], self.n_out))
-        gp_predict(X, *self._tables(), Y)
+        kernel = (R.gp_predict if X.shape[0] * self.n_points >= R.PARALLEL_MIN_WORK
+                  else R.gp_predict_serial)
+        kernel(X, *self._tables(), Y)
         return Y[0] if single else Y
 
     def predict_jacobian(self, X):
         """Posterior mean Y (n, n_out) and its Jacobian J (n, n_out, n_in), J[t, k, j] = dY[t, k]/dX[t, j]."""
-        from ._gp_rollout import gp_predict_jacobian
+        from . import _gp_rollout as R
 
         X, single = self._query(X)
         Y = np.empty((X.shape[0], self.n_out))
         J = np.empty((X.shape[0], self.n_out, self.n_in))
-        gp_predict_jacobian(X, *self._tables(), Y, J)
+        kernel = (R.gp_predict_jacobian if X.shape[0] * self.n_points >= R.PARALLEL_MIN_WORK
+                  else R.gp_predict_jacobian_serial)
+        kernel(X, *self._tables(), Y, J)
         return (Y[0], J[0]) if single else (Y, J)
 
     def predict_conf(self, X, *, return_w_max=False):
@@ -320,6 +367,7 @@ class GaussianProcess:
 
         header = {"format": FORMAT, "version": VERSION, "n_in": self.n_in, "n_out": self.n_out,
                   "params": self.get_params(), "n_points": self.n_points,
+                  "n_fitted": self.n_fitted,
                   "hyperparameters": self.hyperparameters,
                   "signal_std_scaled": float(self._sf) if self.n_points else None}
         arrays = {"_X": self._X, "_Y": self._Y}
@@ -355,10 +403,14 @@ class GaussianProcess:
         path = os.fspath(path)
         what = "ilqg_ld GaussianProcess"
         header, arrays = _lwpr_io.read_npz(path, what=what)
-        _lwpr_io.check_format(path, header, FORMAT, VERSION, what, "GaussianProcess")
+        _lwpr_io.check_format(path, header, FORMAT, _READS, what, "GaussianProcess")
         try:
-            gp = cls(header["n_in"], header["n_out"], **header["params"])
+            params = dict(header["params"])
+            if header["version"] == 1:  # an exact posterior on its max_points rows
+                params.setdefault("n_fit", params["max_points"])
+            gp = cls(header["n_in"], header["n_out"], **params)
             n_points = int(header["n_points"])
+            n_fitted = int(header.get("n_fitted", n_points))
             X, Y = arrays["_X"], arrays["_Y"]
             if n_points:
                 d, m, R, N, Nh = gp.n_in, gp.n_out, X.shape[0], n_points, arrays["_Zh"].shape[0]
@@ -381,7 +433,7 @@ class GaussianProcess:
                 setattr(gp, key, np.array(arrays[key], dtype=np.float64))
             gp._sf = sf
             gp.hyperparameters = dict(header["hyperparameters"])
-            gp.n_points = n_points
+            gp.n_points, gp.n_fitted = n_points, n_fitted
         return gp
 
     def rf_centres(self, output=0):

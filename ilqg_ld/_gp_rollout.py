@@ -49,41 +49,117 @@ def _gp_point(z, Zs, inv_ell, w, mean, out):
         out[k] += mean[k]
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def gp_predict(X, Zs, inv_ell, w, mean, Y):
-    """Y (n, n_out) = GP posterior means at the rows of X (n, n_in), rows in parallel threads."""
-    for p in prange(X.shape[0]):
-        out = np.empty(Y.shape[1])
-        _gp_point(X[p], Zs, inv_ell, w, mean, out)
-        for k in range(Y.shape[1]):
-            Y[p, k] = out[k]
+@njit(cache=True, error_model="numpy")
+def _predict_row(p, X, Zs, inv_ell, w, mean, Y):
+    """Y[p] = GP posterior means at row p of X."""
+    out = np.empty(Y.shape[1])
+    _gp_point(X[p], Zs, inv_ell, w, mean, out)
+    for k in range(Y.shape[1]):
+        Y[p, k] = out[k]
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def gp_predict_jacobian(X, Zs, inv_ell, w, mean, Y, J):
-    """Y (n, n_out) and J (n, n_out, n_in) = dY/dX at the rows of X (n, n_in).
+@njit(cache=True, error_model="numpy")
+def _jacobian_row(p, X, Zs, inv_ell, w, mean, Y, J):
+    """Y[p] and J[p] = dY/dX at row p of X.
 
     dk(z, z_i)/dz_j = -k(z, z_i) (z_j - z_ij) / l_j^2 = -k (zs_j - Zs_ij) / l_j.
     """
     N, n = Zs.shape
     nout = w.shape[0]
-    for p in prange(X.shape[0]):
-        zs = np.empty(n)
-        acc = np.zeros((nout, n))
-        y = np.zeros(nout)
-        for j in range(n):
-            zs[j] = X[p, j] * inv_ell[j]
-        for i in range(N):
-            e = _kernel_row(zs, Zs, i)
-            for k in range(nout):
-                we = w[k, i] * e
-                y[k] += we
-                for j in range(n):
-                    acc[k, j] += we * (zs[j] - Zs[i, j])
+    zs = np.empty(n)
+    acc = np.zeros((nout, n))
+    y = np.zeros(nout)
+    for j in range(n):
+        zs[j] = X[p, j] * inv_ell[j]
+    for i in range(N):
+        e = _kernel_row(zs, Zs, i)
         for k in range(nout):
-            Y[p, k] = mean[k] + y[k]
+            we = w[k, i] * e
+            y[k] += we
             for j in range(n):
-                J[p, k, j] = -acc[k, j] * inv_ell[j]
+                acc[k, j] += we * (zs[j] - Zs[i, j])
+    for k in range(nout):
+        Y[p, k] = mean[k] + y[k]
+        for j in range(n):
+            J[p, k, j] = -acc[k, j] * inv_ell[j]
+
+
+# Each kernel in two builds: rows (or line-search step sizes) split over numba's threads, and
+# one thread. Rows are independent, so both give the same numbers; the threaded build only
+# pays when every thread gets milliseconds of work (PARALLEL_MIN_WORK): a replan's 50-row
+# Jacobian or one-alpha rollout otherwise waits at the threads' barrier, which on a busy
+# machine costs more than the work (measured: warm replans 15 ms median with two threads,
+# 4 ms with one, on two shared cores).
+PARALLEL_MIN_WORK = 200_000  # rows x training points (x steps for rollouts)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def gp_predict(X, Zs, inv_ell, w, mean, Y):
+    """Y (n, n_out) = GP posterior means at the rows of X (n, n_in), rows in parallel threads."""
+    for p in prange(X.shape[0]):
+        _predict_row(p, X, Zs, inv_ell, w, mean, Y)
+
+
+@njit(cache=True, error_model="numpy")
+def gp_predict_serial(X, Zs, inv_ell, w, mean, Y):
+    """:func:`gp_predict` on one thread."""
+    for p in range(X.shape[0]):
+        _predict_row(p, X, Zs, inv_ell, w, mean, Y)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def gp_predict_jacobian(X, Zs, inv_ell, w, mean, Y, J):
+    """Y (n, n_out) and J (n, n_out, n_in) = dY/dX at the rows of X (n, n_in), rows in
+    parallel threads."""
+    for p in prange(X.shape[0]):
+        _jacobian_row(p, X, Zs, inv_ell, w, mean, Y, J)
+
+
+@njit(cache=True, error_model="numpy")
+def gp_predict_jacobian_serial(X, Zs, inv_ell, w, mean, Y, J):
+    """:func:`gp_predict_jacobian` on one thread."""
+    for p in range(X.shape[0]):
+        _jacobian_row(p, X, Zs, inv_ell, w, mean, Y, J)
+
+
+@njit(cache=True, error_model="numpy")
+def _rollout_one(p, x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt, Zs, inv_ell, w, mean,
+                 has_fast, fast_idx, F2, Q2, cnt2, par2, norm_in2, norm_out2, tabs2, X, U):
+    """The closed-loop Euler rollout for step size alphas[p] (see rollout_gp_closed_loop)."""
+    T = Ubar.shape[0]
+    nu = Ubar.shape[1]
+    nout = w.shape[0]
+    nx = 2 * nout
+    n = nx + nu
+    nf = fast_idx.shape[0]
+    MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = tabs2
+    kmax = CT2.shape[2]
+    qv = np.empty(kmax)
+    yv = np.empty(kmax)
+    wv = np.empty(kmax)
+    z = np.empty(n)
+    zf = np.empty(nf)
+    xn = np.empty(nf)
+    dx = np.empty(nf)
+    Dd = np.empty(nf)
+    x = np.empty(nx)
+    qdd = np.empty(nout)
+    qdd2 = np.empty(nout)
+    alpha = alphas[p]
+    for j in range(nx):
+        x[j] = x0[j]
+        X[p, 0, j] = x0[j]
+    for t in range(T):
+        _closed_loop_input(t, alpha, x, Xbar, Ubar, kff, K, u_min, u_max, z, U[p, t])
+        _gp_point(z, Zs, inv_ell, w, mean, qdd)
+        if has_fast:
+            for j in range(nf):
+                zf[j] = z[fast_idx[j]]
+            _predict_step(zf, F2, Q2, cnt2, par2, norm_in2, norm_out2, MX2, G2, B02, Tr2,
+                          CT2, DT2, MT2, GT2, shared2, xn, dx, Dd, qv, yv, wv, qdd2)
+            for j in range(nout):
+                qdd[j] = qdd[j] + qdd2[j]
+        _euler_update(x, qdd, dt, X[p, t + 1])
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
@@ -91,44 +167,20 @@ def rollout_gp_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
                            Zs, inv_ell, w, mean,
                            has_fast, fast_idx, F2, Q2, cnt2, par2, norm_in2, norm_out2, tabs2,
                            X, U):
-    """Closed-loop Euler rollouts for every alpha with qddot = GP(z) [+ LWPR(z[fast_idx])].
+    """Closed-loop Euler rollouts for every alpha with qddot = GP(z) [+ LWPR(z[fast_idx])],
+    step sizes in parallel threads.
 
     Fills X (n_alpha, T+1, 2 n_q) and U (n_alpha, T, n_u), as
     :func:`ilqg_ld._lwpr_rollout.rollout_euler_closed_loop` does for LWPR models.
+    (numba's threaded loops take no star-arguments holding tuples, hence the list.)
     """
-    T = Ubar.shape[0]
-    nu = Ubar.shape[1]
-    nout = w.shape[0]
-    nx = 2 * nout
-    n = nx + nu
-    nf = fast_idx.shape[0]
-    na = alphas.shape[0]
-    MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = tabs2
-    kmax = CT2.shape[2]
-    for p in prange(na):
-        qv = np.empty(kmax)
-        yv = np.empty(kmax)
-        wv = np.empty(kmax)
-        z = np.empty(n)
-        zf = np.empty(nf)
-        xn = np.empty(nf)
-        dx = np.empty(nf)
-        Dd = np.empty(nf)
-        x = np.empty(nx)
-        qdd = np.empty(nout)
-        qdd2 = np.empty(nout)
-        alpha = alphas[p]
-        for j in range(nx):
-            x[j] = x0[j]
-            X[p, 0, j] = x0[j]
-        for t in range(T):
-            _closed_loop_input(t, alpha, x, Xbar, Ubar, kff, K, u_min, u_max, z, U[p, t])
-            _gp_point(z, Zs, inv_ell, w, mean, qdd)
-            if has_fast:
-                for j in range(nf):
-                    zf[j] = z[fast_idx[j]]
-                _predict_step(zf, F2, Q2, cnt2, par2, norm_in2, norm_out2, MX2, G2, B02, Tr2,
-                              CT2, DT2, MT2, GT2, shared2, xn, dx, Dd, qv, yv, wv, qdd2)
-                for j in range(nout):
-                    qdd[j] = qdd[j] + qdd2[j]
-            _euler_update(x, qdd, dt, X[p, t + 1])
+    for p in prange(alphas.shape[0]):
+        _rollout_one(p, x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt, Zs, inv_ell, w, mean,
+                     has_fast, fast_idx, F2, Q2, cnt2, par2, norm_in2, norm_out2, tabs2, X, U)
+
+
+@njit(cache=True, error_model="numpy")
+def rollout_gp_closed_loop_serial(*args):
+    """:func:`rollout_gp_closed_loop` (same arguments) on one thread."""
+    for p in range(args[5].shape[0]):
+        _rollout_one(p, *args)

@@ -287,7 +287,7 @@ def _placeholder_lwpr(n_in: int, n_out: int):
 
 def _rollout_gp(gp_parts, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
     """The compiled closed-loop rollout of a GP (+ LWPR) model (see ``rollout_closed_loop``)."""
-    from ._gp_rollout import rollout_gp_closed_loop
+    from . import _gp_rollout as R
     from ._lwpr_rollout import _f64
 
     gp, fast, idx = gp_parts
@@ -299,11 +299,13 @@ def _rollout_gp(gp_parts, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
     U = np.empty((alphas.size, T, nu))
     model = fast if fast is not None else _placeholder_lwpr(len(idx), gp.n_out)
     p, st = model._require_state()
-    rollout_gp_closed_loop(_f64(x0), _f64(Xbar), Ubar, _f64(k), _f64(K), alphas,
-                           _f64(np.broadcast_to(u_min, (nu,))), _f64(np.broadcast_to(u_max, (nu,))),
-                           float(dt), *gp._tables(), fast is not None,
-                           np.asarray(idx, dtype=np.int64), st["F"], st["Q"], st["cnt"], p["par"],
-                           p["norm_in"], p["norm_out"], model._tables("step"), X, U)
+    threaded = alphas.size > 1 and alphas.size * T * gp.n_points >= R.PARALLEL_MIN_WORK
+    kernel = R.rollout_gp_closed_loop if threaded else R.rollout_gp_closed_loop_serial
+    kernel(_f64(x0), _f64(Xbar), Ubar, _f64(k), _f64(K), alphas,
+           _f64(np.broadcast_to(u_min, (nu,))), _f64(np.broadcast_to(u_max, (nu,))),
+           float(dt), *gp._tables(), fast is not None,
+           np.asarray(idx, dtype=np.int64), st["F"], st["Q"], st["cnt"], p["par"],
+           p["norm_in"], p["norm_out"], model._tables("step"), X, U)
     return X, U
 
 
@@ -863,7 +865,7 @@ class LearnedDynamics:
         sees), ``"prior-lwpr"`` for one whose slow model is an
         :class:`ilqg_ld.PlantPrior` (``lwpr_options`` None), ``"gp-lwpr"`` for one
         whose slow model is an :class:`ilqg_ld.GaussianProcess` (``gp_options``,
-        ``gp_hyperparameters``, ``gp_points``), else the learner's
+        ``gp_hyperparameters``, ``gp_points`` (centres), ``gp_fitted_rows``), else the learner's
         class name.
         """
         from ._two_rate import TwoRateLearner
@@ -896,6 +898,7 @@ class LearnedDynamics:
                     extra["gp_options"] = slow.get_params()
                     extra["gp_hyperparameters"] = dict(slow.hyperparameters)
                     extra["gp_points"] = int(slow.n_points)
+                    extra["gp_fitted_rows"] = int(slow.n_fitted)
         return {
             "learner": kind,
             "inputs": list(self.input_names),

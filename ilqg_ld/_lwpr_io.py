@@ -141,16 +141,19 @@ def read_npz(path, what="LWPR model"):
 
 
 def check_format(path, header, fmt, version, what, kind):
-    """ValueError unless ``header`` names format ``fmt`` at ``version``.
+    """ValueError unless ``header`` names format ``fmt`` at ``version`` (an int, or a
+    tuple of the versions this code reads).
 
     ``what`` names the file in the foreign-file message ("is not an <what> file"),
     ``kind`` in the version message ("has <kind> file version ...").
     """
     if header.get("format") != fmt:
         raise ValueError(f"{path!r} is not an {what} file (format {header.get('format')!r})")
-    if header.get("version") != version:
+    versions = version if isinstance(version, tuple) else (version,)
+    if header.get("version") not in versions or isinstance(header.get("version"), bool):
+        reads = " or ".join(str(v) for v in versions)
         raise ValueError(f"{path!r} has {kind} file version {header.get('version')!r}; this "
-                         f"ilqg_ld reads version {version}")
+                         f"ilqg_ld reads version {reads}")
 
 
 def load(cls, path):

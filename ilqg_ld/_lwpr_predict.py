@@ -165,6 +165,10 @@ def predict_batch(X, F, V, S, I, Q, cnt, par, norm_in, norm_out, cutoff, want_co
 # from this many rows on, a diagonal-metric Jacobian batch runs RF-major with the
 # rows innermost (vectorised over rows); below it the per-row loop is faster
 JAC_BATCH_ROWS = 16
+# rows x receptive fields from which a Jacobian batch is split over threads: below it the
+# threads' barrier costs more than the work on a busy machine (a fast model of ~30 fields
+# took 5 ms per 50-row batch with two threads against 0.02 ms on one)
+PARALLEL_MIN_WORK = 20_000
 
 
 @njit(cache=True, error_model="numpy")
@@ -348,12 +352,15 @@ def predict_jacobian_batch(X, F, Q, cnt, par, tables, norm_in, norm_out, cutoff,
 
 
 def predict_jacobian(X, F, Q, cnt, par, tables, norm_in, norm_out, cutoff, Y, J):
-    """``predict_jacobian_batch``, with large diagonal-metric batches split over threads.
+    """``predict_jacobian_batch``, with large diagonal-metric batches (``JAC_BATCH_ROWS`` rows
+    per thread, ``PARALLEL_MIN_WORK`` rows x receptive fields) split over threads.
 
     Rows are independent, so the result does not depend on the thread count
     (numba's, ``NUMBA_NUM_THREADS``).
     """
     n_chunks = min(get_num_threads(), X.shape[0] // JAC_BATCH_ROWS)
+    if X.shape[0] * int(cnt[:, 0].max(initial=0)) < PARALLEL_MIN_WORK:
+        n_chunks = 1
     if par[P_DIAG_D] != 0.0 and n_chunks > 1:
         C, Dg, MX, G, B0, T = tables
         _jacobian_diag_rows_parallel(X, C, Dg, MX, G, B0, T, cnt, int(par[P_KERNEL]), norm_in,

@@ -134,8 +134,9 @@ def babble_box(study, plant):
     return np.maximum(lo, qmin), np.minimum(hi, qmax)
 
 
-def make_learner(learner, plant, seed: int = 0):
-    """The untrained learner of ``learner.kind`` (``learner``: LearnerSettings).
+def make_learner(learner, plant, seed: int = 0, field_kind: str = "none"):
+    """The untrained learner of ``learner.kind`` (``learner``: LearnerSettings;
+    ``field_kind``: the study's field kind, which resolves ``fast_inputs = "auto"``).
 
     ``"lwpr"``: an ``ilqg_ld.LWPR`` with ``default_lwpr_options`` updated by
     ``learner.lwpr``. ``"two-rate-lwpr"``: an ``ilqg_ld.TwoRateLearner`` of
@@ -161,7 +162,7 @@ def make_learner(learner, plant, seed: int = 0):
     if learner.kind == "lwpr":
         return slow
     fast_opts = {**default_fast_lwpr_options(plant), **_thaw(learner.fast_lwpr)}
-    idx = fast_input_indices(learner, n_in)
+    idx = fast_input_indices(learner, n_in, field_kind)
     if len(idx) == n_in:
         fast = LWPR(n_in, 2, **fast_opts)
     else:
@@ -174,11 +175,15 @@ def make_learner(learner, plant, seed: int = 0):
     return TwoRateLearner(slow, fast, learn_slow=learner.kind != "prior-lwpr")
 
 
-def fast_input_indices(learner, n_in: int) -> tuple[int, ...]:
-    """Learner-input indices the fast model sees (``learner.fast_inputs`` resolved)."""
+def fast_input_indices(learner, n_in: int, field_kind: str = "none") -> tuple[int, ...]:
+    """Learner-input indices the fast model sees (``learner.fast_inputs`` resolved; for
+    ``"auto"`` the field kind matters: a curl field's force depends on the velocities)."""
     choice = learner.fast_inputs
     if choice == "auto":
-        choice = "q" if learner.kind in ("prior-lwpr", "gp-lwpr") else "all"
+        if learner.kind in ("prior-lwpr", "gp-lwpr"):
+            choice = "q_qdot" if field_kind == "curl" else "q"
+        else:
+            choice = "all"
     return {"all": tuple(range(n_in)), "q": (0, 1), "q_qdot": (0, 1, 2, 3)}[choice]
 
 
@@ -203,10 +208,11 @@ def build_model(study, plant):
     """Babble on the unperturbed plant and learn the initial LearnedDynamics.
 
     Babbling follows ``study.learner`` (``n_babble``, ``babble_hold_s``, ``babble``).
-    For ``learner.kind = "two-rate-lwpr"`` the babbling data train the slow model,
-    which is then consolidated (``TwoRateLearner.consolidate``): the trials train
-    the fast model only. ``"prior-lwpr"`` does not babble (its slow model is the
-    plant's own ``PlantPrior``); the held-out check still runs.
+    For the two-rate kinds (``"gp-lwpr"``, ``"two-rate-lwpr"``) the babbling data
+    train the slow model, which is then consolidated
+    (``TwoRateLearner.consolidate``): the trials train the fast model only.
+    ``"prior-lwpr"`` does not babble (its slow model is the plant's own
+    ``PlantPrior``); the held-out check still runs.
 
     Returns
     -------
@@ -219,7 +225,8 @@ def build_model(study, plant):
     from ilqg_ld._babble import babble
 
     ls = study.learner
-    model = LearnedDynamics(plant, study.dt, make_learner(ls, plant, study.seed), target=ls.target,
+    learner = make_learner(ls, plant, study.seed, field_kind=study.field.kind)
+    model = LearnedDynamics(plant, study.dt, learner, target=ls.target,
                             sensor_noise=ls.sensor_noise, seed=study.seed)
     bs = ls.babble
     lo, hi = babble_box(study, plant)

@@ -73,18 +73,20 @@ PHASES = ("baseline", "field", "washout")
 
 
 # --------------------------------------------------------------------------- Study
+_LD_WEIGHTS = {"w_p": 1000.0, "w_v": 1.0, "w_e": 1.0}
 # Per-plant adjustments of the defaults, applied by Study.default() and by
 # Study.from_dict()/load_study() for keys a study file leaves out. Values are
 # partial study dicts (nested like the TOML file). Filled in by the iLQG-LD
 # core after tuning; an empty table means the class defaults are used.
 PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
-    # iLQG-LD core tuning: README "ld". Babbling may exceed the Kawato joint limits
-    # (metadata marked TODO in arm_models; the analytic optimum itself flexes the
-    # elbow to 90.6 deg): the babbling box is start/targets +- margin_deg.
-    "kawato": {"weights": {"w_p": 1000.0, "w_v": 1.0, "w_e": 1.0},
-               "learner": {"babble": {"clip_to_limits": False}}},
-    "todorov-li": {},
-    "mujoco": {},
+    # iLQG-LD core tuning: README "ld". The cost weights (w_p, w_v, w_e) = (1e3, 1, 1) of
+    # every plant: their analytic plans end within 0.1 mm, and with the protocol's suggested
+    # (1e4, 1e2, 0.1) a millimetre of learned-model residual already costs several times the
+    # optimum. Babbling may exceed the Kawato joint limits (metadata; the analytic optimum
+    # itself flexes the elbow to 90.6 deg): the babbling box is start/targets +- margin_deg.
+    "kawato": {"weights": _LD_WEIGHTS, "learner": {"babble": {"clip_to_limits": False}}},
+    "todorov-li": {"weights": _LD_WEIGHTS},
+    "mujoco": {"weights": _LD_WEIGHTS},
 }
 
 # Per-kind adjustments applied by Study.default() before PLANT_DEFAULTS: reaching

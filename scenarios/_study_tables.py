@@ -24,7 +24,7 @@ __all__ = ["FieldSpec", "CostWeights", "BabbleSettings", "LearnerSettings", "Loo
 
 FIELD_KINDS = ("none", "constant", "curl", "custom")
 LEARNERS = ("lwpr", "two-rate-lwpr", "prior-lwpr", "gp-lwpr")
-GP_KEYS = {"max_points": 2, "n_hyper": 2, "n_restarts": 1, "max_iter": 1}  # key -> lowest value
+GP_KEYS = {"max_points": 2, "n_fit": 2, "n_hyper": 2, "n_restarts": 1, "max_iter": 1}  # key -> lowest value
 FAST_INPUTS = ("auto", "all", "q", "q_qdot")
 UPDATE_MODES = ("after_trial", "online")
 TRAINING_TARGETS = ("finite_difference", "exact")
@@ -361,21 +361,23 @@ class LearnerSettings:
 
     Parameters
     ----------
-    kind : {"lwpr", "two-rate-lwpr", "prior-lwpr"}, default="two-rate-lwpr"
-        The online learner. ``"lwpr"``: one LWPR model learns the babbling data
-        and every executed sample. ``"two-rate-lwpr"``: an
-        ``ilqg_ld.TwoRateLearner``, a slow LWPR learned from babbling and then
-        frozen plus a fast LWPR (with forgetting) of the residual of every
-        executed sample; it keeps the babbled model's Jacobian along the
-        repeated reaching path, which a single LWPR degrades trial by trial.
-        ``"prior-lwpr"``: the *known-arm* case, no babbling: the slow model is
-        ``ilqg_ld.PlantPrior`` (the plant's own unperturbed accelerations) and
-        the fast LWPR learns only the perturbation. Use it with
-        ``loop.trust_weight = 0`` (``studies/prior_adaptation.toml``).
-        ``"gp-lwpr"``: the slow model is an ``ilqg_ld.GaussianProcess`` fitted
-        to the babbling data (smooth, with accurate derivatives), then frozen,
-        plus the fast LWPR of every executed sample's residual. Use it with
-        ``loop.trust_weight = 0`` (``studies/gp_adaptation.toml``).
+    kind : {"gp-lwpr", "two-rate-lwpr", "lwpr", "prior-lwpr"}, default="gp-lwpr"
+        The online learner. ``"gp-lwpr"`` (the default): an
+        ``ilqg_ld.TwoRateLearner`` whose slow model is an
+        ``ilqg_ld.GaussianProcess`` fitted to the babbling data (smooth, with
+        derivatives within about 1 % of the arm's along the reach), then frozen,
+        plus a fast LWPR (with forgetting) that learns the residual of every
+        executed sample (the force field); its plans need no trust region
+        (``loop.trust_weight = 0``). ``"two-rate-lwpr"``: the same with a slow
+        LWPR learned from babbling -- the papers' LWPR-only iLQG-LD, whose
+        derivatives are 20-40 % off along the reach; use it with
+        ``loop.trust_weight = 300`` (``studies/lwpr_adaptation.toml``).
+        ``"lwpr"``: one LWPR model learns the babbling data and every executed
+        sample (it degrades the babbled Jacobian along the repeated path;
+        also with ``trust_weight = 300``). ``"prior-lwpr"``: the *known-arm*
+        case, no babbling: the slow model is ``ilqg_ld.PlantPrior`` (the
+        plant's own unperturbed accelerations) and the fast LWPR learns only
+        the perturbation (``studies/prior_adaptation.toml``).
     n_babble : int, default=20000
         Motor-babbling samples (one per time step ``dt``) used to build the
         initial model on the unperturbed plant. Must be >= 1.
@@ -403,21 +405,22 @@ class LearnerSettings:
         given for all inputs and sliced).
     gp : mapping, default={}
         Overrides of the ``ilqg_ld.GaussianProcess`` settings of ``"gp-lwpr"``
-        (``max_points``, ``n_hyper``, ``n_restarts``, ``max_iter``; integers);
+        (``max_points``, ``n_fit``, ``n_hyper``, ``n_restarts``, ``max_iter``; integers);
         its seed is the study's. Must be empty for the other kinds.
     fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
         Which learner inputs the fast model sees (``ilqg_ld.InputSubset``):
         all of (q, qdot, u|a), the joint angles only (a constant hand field's
         torque J(q)^T F depends on q alone) or angles and velocities (also
         velocity fields such as curl fields). ``"auto"``: ``"all"`` for
-        ``"two-rate-lwpr"``, ``"q"`` for ``"prior-lwpr"`` and ``"gp-lwpr"``.
+        ``"two-rate-lwpr"``; for ``"prior-lwpr"`` and ``"gp-lwpr"`` ``"q"``, or
+        ``"q_qdot"`` when the study's field is a curl field.
         Must be ``"auto"`` or ``"all"`` for ``"lwpr"``.
     babble : BabbleSettings
         Babbling box, episode length and command distribution
         (TOML table ``[learner.babble]``).
     """
 
-    kind: str = "two-rate-lwpr"
+    kind: str = "gp-lwpr"
     n_babble: int = 20000
     babble_hold_s: tuple[float, float] = (0.05, 0.2)
     update_mode: str = "after_trial"
@@ -530,10 +533,12 @@ class LoopSettings:
     warm_max_iter : int, default=20
         Iteration limit of warm-started replans (>= 1); the cold first plan
         and the analytic references use ``study.solver``.
-    trust_weight : float, default=300.0
+    trust_weight : float, default=0.0
         Weight of the trust-region term ``trust_weight * dt * |u - u_prev|^2``
         added to warm-started replans (``ilqg_ld._trial.ProximalCost``) [1/s];
-        0 disables it. Must be >= 0.
+        0 disables it. Must be >= 0. Off for learners with accurate
+        derivatives (``gp-lwpr``, ``prior-lwpr``); the LWPR base models need
+        about 300, or the plans exploit their derivative errors and drift.
     first_warm_start : {"null_plan", "u_init"}, default="null_plan"
         Trial 1 starts from the analytic null-field plan's controls and is
         treated like a warm replan (``"null_plan"``), or cold from
@@ -557,7 +562,7 @@ class LoopSettings:
         in reaching studies): plan on the learned model (warm-started and held
         near the previous plan like a replan), execute on the unperturbed plant
         with smooth random command offsets, learn the samples (the fast model
-        of ``"two-rate-lwpr"``). They show the model the neighbourhood of the
+        of the two-rate kinds). They show the model the neighbourhood of the
         task's path, which babbling covers only coarsely. Not recorded as
         trials. Must be >= 0 (0: none).
     explore_noise : float, default=0.15
@@ -579,7 +584,7 @@ class LoopSettings:
 
     passes: int = 8
     warm_max_iter: int = 20
-    trust_weight: float = 300.0
+    trust_weight: float = 0.0
     first_warm_start: str = "null_plan"
     warm_alphas: tuple[float, ...] | None = (1.0, 0.3, 0.1, 0.01)
     warm_line_search: str = "serial"

@@ -22,7 +22,10 @@ TIMING_KEYS = {"solve_time_s", "wall_time_s", "babble_time_s", "learn_time_s"}
 
 def _study(plant="kawato", **changes):
     base = Study.default("adaptation", plant).to_dict()
-    learner = {**base["learner"], "n_babble": changes.pop("n_babble", 5000)}
+    learner = {**base["learner"], "n_babble": changes.pop("n_babble", 5000),
+               "kind": changes.pop("learner_kind", base["learner"]["kind"])}
+    if learner["kind"] == "two-rate-lwpr":  # the LWPR base needs its trust region
+        changes["loop"] = {**base["loop"], "trust_weight": 300.0, **changes.get("loop", {})}
     return Study.from_dict({**base, "learner": learner, **changes})
 
 
@@ -97,31 +100,57 @@ def test_r5_commands_in_bounds_and_coactivation_reported(short_run):
 
 
 def test_internal_model_learns_the_plant_and_the_field(short_run):
-    """Real learning in the loop: the exploratory reaches cut the babbled model's error
-    along the optimal reach, the model's error on each executed reach (measured before
-    learning from it) falls again while the field stays on (the field's acceleration is
-    being absorbed), and the executed reaches end near the target. Checked on seeds 0-2
-    when tuned (README section ld).
+    """Real learning in the loop: the GP fitted to 5,000 babbling samples predicts the
+    optimal reach's accelerations to about 1 % (derivatives to a few per cent), the
+    model's error on each executed reach (measured before learning from it) falls again
+    while the field stays on (the field's acceleration is being absorbed by the fast
+    model), and the executed reaches end near the target.
     """
     _, res, _ = short_run
-    babbled = res.config["babble"]["model_quality_null_plan"]["value_rel_rmse"]
-    explored = res.config["explore"]["model_quality_null_plan"]["value_rel_rmse"]
-    assert explored < 0.6 * babbled
+    babbled = res.config["babble"]["model_quality_null_plan"]
+    assert babbled["value_rel_rmse"] < 0.02
+    assert max(babbled["jacobian_rel_error_state"], babbled["jacobian_rel_error_command"]) < 0.1
     field = [r["model_error"] for r in res.records if r["phase"] == "field"]
     assert min(field[-2:]) < 0.7 * field[0]
     field_end = [r["endpoint_error_m"] for r in res.records if r["phase"] == "field"]
     assert field_end[-1] < 0.01 and field_end[-1] < 0.5 * max(field_end)
 
 
-def test_two_rate_learner_is_consolidated_after_babbling(short_run):
-    """Default learner: babbling trains the slow model only, the trials the fast one;
-    config records both option sets and the trajectories both RF sets."""
+def test_default_learner_is_consolidated_after_babbling(short_run):
+    """Default learner: babbling fits the GP only, the exploratory reaches and trials the
+    fast LWPR of the joint angles; config records the GP's and the fast model's settings."""
     study, res, _ = short_run
+    model = res.config["model"]
+    assert model["learner"] == "gp-lwpr" and model["learn_slow"] is False
+    assert model["fast_inputs"] == ["q1", "q2"] and model["lwpr_options"] is None
+    assert model["gp_points"] == 1000 and model["gp_fitted_rows"] == 5000
+    assert model["gp_options"] == {"max_points": 1000, "n_fit": 20000, "n_hyper": 400,
+                                   "n_restarts": 3, "max_iter": 200, "seed": study.seed}
+    assert model["fast_lwpr_options"]["init_D"] == [30.0, 30.0]
+    assert res.config["babble"]["num_rfs"] == [0, 0]  # the fast model is empty after babbling
+    fast = [len(res.trajectories[f"fast_rf_centers_{k}"]) for k in range(2)]
+    assert min(fast) > 0 and res.records[-1]["num_rfs"] == fast
+
+
+@pytest.fixture(scope="module")
+def short_lwpr_run():
+    return scenarios.run_adaptation(_study(n_baseline=2, n_field=2, n_washout=1,
+                                           learner_kind="two-rate-lwpr"))
+
+
+def test_two_rate_lwpr_learner_is_consolidated_and_explores(short_lwpr_run):
+    """The LWPR-only learner: babbling trains the slow model only, the exploratory reaches
+    cut its error along the optimal reach, the trials train the fast model; config records
+    both option sets and the trajectories both RF sets."""
+    res = short_lwpr_run
     model = res.config["model"]
     assert model["learner"] == "two-rate-lwpr" and model["learn_slow"] is False
     assert model["lwpr_options"]["init_D"] == [10.0, 10.0, 4.0, 4.0] + [10.0] * 6
     assert model["fast_lwpr_options"]["init_D"] == [30.0, 30.0, 4.0, 4.0] + [10.0] * 6
     assert model["fast_lwpr_options"]["norm_out"] == [5.0, 5.0]
+    babbled = res.config["babble"]["model_quality_null_plan"]["value_rel_rmse"]
+    explored = res.config["explore"]["model_quality_null_plan"]["value_rel_rmse"]
+    assert explored < 0.6 * babbled
     slow = res.config["babble"]["num_rfs_slow"]
     assert res.config["babble"]["num_rfs"] == slow  # the fast model is empty after babbling
     tr = res.trajectories
@@ -147,7 +176,8 @@ def test_same_seed_same_results_other_seed_differs():
 
 @pytest.mark.parametrize("plant", ["todorov-li", "mujoco"])
 def test_activation_plants_run_end_to_end(plant):
-    study = _study(plant, n_baseline=1, n_field=1, n_washout=1, n_babble=1500)
+    study = _study(plant, n_baseline=1, n_field=1, n_washout=1, n_babble=1500,
+                   loop={"explore_trials": 2})
     res = scenarios.run_adaptation(study)
     assert len(res.records) == 3
     X = res.trajectories["X"]
@@ -164,73 +194,15 @@ def test_bad_input_names_the_problem():
         Study.from_dict({"n_field": -1})
 
 
-# --------------------------------------------------------------------- claims (slow)
-@pytest.fixture(scope="module")
-def default_run():
-    return scenarios.run_adaptation(Study.default("adaptation", "kawato"))
-
-
+# --------------------------------------------------------------------- claims
 def _phase(res, phase):
     return [r for r in res.records if r["phase"] == phase]
 
 
-# Claims that hold on every measured run are asserted on seeds 0-2; those that do not
-# are strict xfails on the default study (README section ld, benchmarks/adaptation_claims.py).
-@pytest.fixture(scope="module", params=[0, 1, 2], ids=lambda s: f"seed{s}")
-def seed_run(request):
-    return scenarios.run_adaptation(Study.default("adaptation", "kawato").replace(seed=request.param))
-
-
-@pytest.mark.slow
-def test_r1_learned_planner_matches_analytic_after_babbling_and_baseline(seed_run):
-    last = _phase(seed_run, "baseline")[-1]
-    assert last["endpoint_error_m"] <= 0.01
-    assert last["cost"] <= 1.05 * seed_run.reference["null"]["cost"]
-
-
-@pytest.mark.slow
-def test_r3_unadapted_miss_and_adapted_endpoint(seed_run):
-    field = _phase(seed_run, "field")
-    base = _phase(seed_run, "baseline")[-1]
-    assert field[0]["oracle_gap_m"] >= 0.01
-    assert field[0]["endpoint_error_m"] >= 3 * base["endpoint_error_m"]
-    assert field[-1]["endpoint_error_m"] <= 0.005
-
-
-@pytest.mark.slow
-def test_r3_adapted_cost_and_r4_aftereffect_opposite_to_the_field(seed_run):
-    field = _phase(seed_run, "field")
-    assert field[-1]["cost"] <= 1.1 * field[-1]["oracle_cost"]
-    f1 = field[0]["deviation_m"]
-    w1 = _phase(seed_run, "washout")[0]["deviation_m"]
-    assert np.sign(w1) == -np.sign(f1) and abs(w1) >= 0.01
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: the oracle gap plateaus at 28-42 % of field "
-                   "trial 1's (about 10 mm beside the oracle); README 'ld'")
-def test_r3_convergence_to_the_oracle(default_run):
-    field = _phase(default_run, "field")
-    assert field[-1]["oracle_gap_m"] <= 0.25 * field[0]["oracle_gap_m"]
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: the washout path settles 10-22 mm off the null "
-                   "path (decay to 26-80 %, met in 1 of 5 claim runs); README 'ld'")
-def test_r4_aftereffect_decays(default_run):
-    wash = [r["deviation_m"] for r in _phase(default_run, "washout")]
-    assert abs(wash[-1]) <= 0.3 * abs(wash[0])
-
-
-# The known-arm learner ("prior-lwpr", studies/prior_adaptation.toml): every claim holds.
 def _shipped(name, **changes):
     """A shipped study file (scenarios/studies/<name>.toml) with changes."""
     return scenarios.load_study(Path(scenarios.__file__).parent / "studies"
                                 / f"{name}.toml").replace(**changes)
-
-
-def _prior_study(**changes):
-    return _shipped("prior_adaptation", **changes)
 
 
 def _assert_all_claims(res):
@@ -245,6 +217,90 @@ def _assert_all_claims(res):
     w = [r["deviation_m"] for r in wash]
     assert np.sign(w[0]) == -np.sign(field[0]["deviation_m"]) and abs(w[0]) >= 0.01
     assert abs(w[-1]) <= 0.3 * abs(w[0])
+
+
+# The default study (Kawato arm, constant 2 N field, the "gp-lwpr" learner): every claim
+# holds, with a model learned from babbling and from the reaches alone.
+def test_default_study_meets_r1_r3_r4():
+    res = scenarios.run_adaptation(Study.default("adaptation", "kawato"))
+    model = res.config["model"]
+    assert model["learner"] == "gp-lwpr" and model["fast_inputs"] == ["q1", "q2"]
+    assert model["gp_points"] == 1000 and model["gp_fitted_rows"] == 20000
+    assert len(model["gp_hyperparameters"]["length_scales"]) == 10
+    assert res.config["babble"]["n_samples"] == 20000 and res.config["loop"]["trust_weight"] == 0.0
+    # the babbled GP's derivatives along the optimal reach, against the plant's
+    quality = res.config["babble"]["model_quality_null_plan"]
+    assert quality["jacobian_rel_error_state"] < 0.02
+    assert quality["jacobian_rel_error_command"] < 0.02
+    _assert_all_claims(res)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, force", [(1, 2.0), (2, 2.0), (0, 1.5), (0, 3.0), (0, -1.5)])
+def test_default_study_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force):
+    study = Study.default("adaptation", "kawato").replace(seed=seed, field=f"constant:{force}")
+    _assert_all_claims(scenarios.run_adaptation(study))
+
+
+# The papers' LWPR-only learner ("two-rate-lwpr", studies/lwpr_adaptation.toml): the claims
+# that hold on every measured run are asserted on seeds 0-2; R3's last gap and R4's decay
+# do not hold and are strict xfails (README section ld, benchmarks/adaptation_claims.py
+# --study lwpr_adaptation).
+@pytest.fixture(scope="module")
+def lwpr_run():
+    return scenarios.run_adaptation(_shipped("lwpr_adaptation"))
+
+
+@pytest.fixture(scope="module", params=[0, 1, 2], ids=lambda s: f"seed{s}")
+def lwpr_seed_run(request):
+    return scenarios.run_adaptation(_shipped("lwpr_adaptation", seed=request.param))
+
+
+@pytest.mark.slow
+def test_lwpr_r1_learned_planner_matches_analytic_after_babbling_and_baseline(lwpr_seed_run):
+    assert lwpr_seed_run.config["model"]["learner"] == "two-rate-lwpr"
+    last = _phase(lwpr_seed_run, "baseline")[-1]
+    assert last["endpoint_error_m"] <= 0.01
+    assert last["cost"] <= 1.05 * lwpr_seed_run.reference["null"]["cost"]
+
+
+@pytest.mark.slow
+def test_lwpr_r3_unadapted_miss_and_adapted_endpoint(lwpr_seed_run):
+    field = _phase(lwpr_seed_run, "field")
+    base = _phase(lwpr_seed_run, "baseline")[-1]
+    assert field[0]["oracle_gap_m"] >= 0.01
+    assert field[0]["endpoint_error_m"] >= 3 * base["endpoint_error_m"]
+    assert field[-1]["endpoint_error_m"] <= 0.005
+
+
+@pytest.mark.slow
+def test_lwpr_r3_adapted_cost_and_r4_aftereffect_opposite_to_the_field(lwpr_seed_run):
+    field = _phase(lwpr_seed_run, "field")
+    assert field[-1]["cost"] <= 1.1 * field[-1]["oracle_cost"]
+    f1 = field[0]["deviation_m"]
+    w1 = _phase(lwpr_seed_run, "washout")[0]["deviation_m"]
+    assert np.sign(w1) == -np.sign(f1) and abs(w1) >= 0.01
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="known gap of the LWPR-only learner: the oracle gap "
+                   "plateaus at 28-42 % of field trial 1's (about 10 mm); README 'ld'")
+def test_lwpr_r3_convergence_to_the_oracle(lwpr_run):
+    field = _phase(lwpr_run, "field")
+    assert field[-1]["oracle_gap_m"] <= 0.25 * field[0]["oracle_gap_m"]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="known gap of the LWPR-only learner: the washout path "
+                   "settles 10-22 mm off the null path (decay to 26-80 %); README 'ld'")
+def test_lwpr_r4_aftereffect_decays(lwpr_run):
+    wash = [r["deviation_m"] for r in _phase(lwpr_run, "washout")]
+    assert abs(wash[-1]) <= 0.3 * abs(wash[0])
+
+
+# The known-arm learner ("prior-lwpr", studies/prior_adaptation.toml): every claim holds.
+def _prior_study(**changes):
+    return _shipped("prior_adaptation", **changes)
 
 
 def test_known_arm_learner_meets_r1_r3_r4():
@@ -263,33 +319,8 @@ def test_known_arm_learner_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force)
                                                              field=f"constant:{force}")))
 
 
-# The Gaussian-process base model ("gp-lwpr", studies/gp_adaptation.toml): every claim holds
-# with a model learned from babbling and from the reaches alone.
-def _gp_study(**changes):
-    return _shipped("gp_adaptation", **changes)
-
-
-def test_gp_base_learner_meets_r1_r3_r4():
-    res = scenarios.run_adaptation(_gp_study())
-    model = res.config["model"]
-    assert model["learner"] == "gp-lwpr" and model["fast_inputs"] == ["q1", "q2"]
-    assert model["gp_points"] == 2000 and len(model["gp_hyperparameters"]["length_scales"]) == 10
-    assert res.config["babble"]["n_samples"] == 20000 and res.config["loop"]["trust_weight"] == 0.0
-    # the babbled GP's derivatives along the optimal reach, against the plant's
-    quality = res.config["babble"]["model_quality_null_plan"]
-    assert quality["jacobian_rel_error_state"] < 0.05
-    assert quality["jacobian_rel_error_command"] < 0.05
-    _assert_all_claims(res)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("seed, force", [(1, 2.0), (2, 2.0), (0, 1.5), (0, 3.0), (0, -1.5)])
-def test_gp_base_learner_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force):
-    _assert_all_claims(scenarios.run_adaptation(_gp_study(seed=seed, field=f"constant:{force}")))
-
-
 # The derivative ablation (loop.derivatives = "plant", studies/plant_derivatives.toml): the
-# default babbled learner's values with the plant's derivatives meet every claim.
+# LWPR-only learner's values with the plant's derivatives meet every claim.
 def _ablation_study(**changes):
     return _shipped("plant_derivatives", **changes)
 

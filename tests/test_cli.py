@@ -40,11 +40,12 @@ def test_options_map_to_study_keys(capsys):
                   "--field-trials", "7", "--washout", "3", "--babble", "500", "--target", "70,50",
                   "--start", "40,80", "--seed", "4", "--dt", "0.02", "--horizon", "0.6",
                   "--set", "weights.w_e=0.2", "--set", "learner.update_mode=online",
+                  "--set", "learner.kind=two-rate-lwpr",
                   "--set", "learner.lwpr.init_D=[1.0, 2.0]"], capsys)
     assert s.plant == "todorov-li" and s.field == scenarios.FieldSpec("curl", 0.3)
     assert (s.n_baseline, s.n_field, s.n_washout) == (2, 7, 3)
     assert s.learner.n_babble == 500 and s.learner.update_mode == "online"
-    assert s.learner.lwpr["init_D"] == (1.0, 2.0)
+    assert s.learner.kind == "two-rate-lwpr" and s.learner.lwpr["init_D"] == (1.0, 2.0)
     assert s.targets_deg == ((70.0, 50.0),) and s.start_deg == (40.0, 80.0)
     assert (s.seed, s.dt, s.horizon_s, s.n_steps) == (4, 0.02, 0.6, 30)
     assert s.weights.w_e == 0.2

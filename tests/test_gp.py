@@ -37,8 +37,9 @@ def test_values_and_jacobians_match_the_function(fitted):
     np.testing.assert_allclose(gp.predict(Zq), Y, rtol=0, atol=1e-9)
     assert np.abs(Y - Y_true).max() < 1e-3
     assert np.abs(J - J_true).max() < 1e-2 * np.abs(J_true).max()
-    # the analytic Jacobian is the derivative of the posterior mean itself
-    h = 1e-4
+    # the analytic Jacobian is the derivative of the posterior mean itself (a step well above
+    # the rounding of the mean's large, cancelling kernel terms along the long length scales)
+    h = 1e-3
     J_fd = np.stack([(gp.predict(Zq + h * e) - gp.predict(Zq - h * e)) / (2 * h)
                      for e in np.eye(3)], axis=-1)
     np.testing.assert_allclose(J, J_fd, rtol=0, atol=1e-3 * np.abs(J).max())
@@ -46,6 +47,49 @@ def test_values_and_jacobians_match_the_function(fitted):
     y1, j1 = gp.predict_jacobian(Zq[0])
     assert y1.shape == (2,) and j1.shape == (2, 3)
     np.testing.assert_allclose(y1, Y[0], atol=1e-12)
+
+
+def test_projected_process_mean_is_its_formula_and_uses_every_fitted_row(fitted):
+    from ilqg_ld._gp import _projected_weights
+
+    gp, X, Y = fitted  # 500 centres, weights fitted to all 600 rows
+    assert gp.n_points == 500 and gp.n_fitted == 600
+    # the weights against the direct (unstabilised) formula, noise large enough to be
+    # well conditioned: w = (sn2 K_ZZ + K_ZX K_XZ)^-1 K_ZX Y
+    rng = np.random.default_rng(11)
+    Z, Xf, Yf = X[:40], X[:200], rng.standard_normal((200, 2))
+    ell, sf, sn2 = np.array([0.7, 1.3, 0.9]), 1.2, 0.05
+    Kzx = _kernel(Z, Xf, ell, sf)
+    direct = np.linalg.solve(sn2 * _kernel(Z, Z, ell, sf) + Kzx @ Kzx.T, Kzx @ Yf)
+    np.testing.assert_allclose(_projected_weights(Z, Xf, Yf, ell, sf, sn2, chunk=64), direct,
+                               rtol=1e-5, atol=1e-7)
+    # centres = fitted rows: the exact posterior mean K_q (K + sn2 I)^-1 Y (compared as means:
+    # the weights on a noise-free, ill-conditioned K_ZZ are not unique to rounding)
+    exact = np.linalg.solve(_kernel(Xf, Xf, ell, sf) + sn2 * np.eye(200), Yf)
+    w = _projected_weights(Xf, Xf, Yf, ell, sf, sn2)
+    Kq = _kernel(rng.uniform(-1, 1, (30, 3)), Xf, ell, sf)
+    np.testing.assert_allclose(Kq @ w, Kq @ exact, rtol=0, atol=1e-6 * np.abs(Kq @ exact).max())
+
+
+def test_fitting_more_rows_than_centres_is_more_accurate():
+    # same 300 centres (same seed), weights fitted to the centres only (the exact GP on them)
+    # or to all 1500 rows: the projected-process mean follows the function more closely
+    rng = np.random.default_rng(12)
+    X = rng.uniform(-1.0, 1.0, (1500, 3))
+    Y, _ = _smooth(X)
+    on_centres = GaussianProcess(3, 2, max_points=300, n_fit=300, n_hyper=150).partial_fit(X, Y)
+    on_all = GaussianProcess(3, 2, max_points=300, n_hyper=150).partial_fit(X, Y)
+    assert (on_centres.n_fitted, on_all.n_fitted) == (300, 1500)
+    np.testing.assert_array_equal(on_centres._Z, on_all._Z)
+    sub = GaussianProcess(3, 2, max_points=300, n_fit=800, n_hyper=150).partial_fit(X, Y)
+    assert sub.n_fitted == 800
+    Zq = np.random.default_rng(13).uniform(-0.8, 0.8, (200, 3))
+    Y_true, J_true = _smooth(Zq)
+    err = {}
+    for name, gp in (("centres", on_centres), ("all", on_all)):
+        Yp, J = gp.predict_jacobian(Zq)
+        err[name] = (np.abs(Yp - Y_true).max(), np.abs(J - J_true).max())
+    assert err["all"][0] < 0.5 * err["centres"][0] and err["all"][1] < 0.5 * err["centres"][1]
 
 
 def test_posterior_mean_is_the_kernel_formula(fitted):
@@ -135,8 +179,10 @@ def test_unfitted_and_bad_settings():
         GaussianProcess(3, 2, n_hyper=2.5)
     gp = GaussianProcess(3, 2)
     assert gp.num_rfs == [0, 0] and gp.rf_centres(1).shape == (0, 3)
-    assert gp.get_params() == {"max_points": 2000, "n_hyper": 400, "n_restarts": 3,
-                               "max_iter": 200, "seed": 0}
+    assert gp.get_params() == {"max_points": 1000, "n_fit": 20000, "n_hyper": 400,
+                               "n_restarts": 3, "max_iter": 200, "seed": 0}
+    with pytest.raises(ValueError, match="n_fit must be >= 2"):
+        GaussianProcess(3, 2, n_fit=0)
 
 
 def test_compiled_rollout_equals_the_stepwise_rollout():
@@ -163,6 +209,18 @@ def test_compiled_rollout_equals_the_stepwise_rollout():
     K = 0.01 * rng.standard_normal((T, 6, 4))
     Xbar = plant.rollout(x0, Ubar, dt)
     alphas = np.array([1.0, 0.3, 0.0])
+    from ilqg_ld import _gp_rollout as R
+
+    one = R.PARALLEL_MIN_WORK
+    try:  # the threaded build for several step sizes equals the one-thread build
+        R.PARALLEL_MIN_WORK = 0
+        threaded = model.rollout_closed_loop(x0, Xbar, Ubar, k, K, alphas)
+        R.PARALLEL_MIN_WORK = 10**12
+        single = model.rollout_closed_loop(x0, Xbar, Ubar, k, K, alphas)
+    finally:
+        R.PARALLEL_MIN_WORK = one
+    np.testing.assert_array_equal(threaded[0], single[0])
+    np.testing.assert_array_equal(threaded[1], single[1])
     for learned in (False, True):
         if learned:
             model.learn(X[:-1], U, X[1:])  # the fast model now predicts something
@@ -175,6 +233,21 @@ def test_compiled_rollout_equals_the_stepwise_rollout():
         np.testing.assert_allclose(Xc, Xp, rtol=0, atol=1e-9)
         np.testing.assert_allclose(Uc, Up, rtol=0, atol=1e-12)
     assert sum(fast.num_rfs) > 0
+
+
+def test_threaded_and_single_thread_kernels_agree(fitted, monkeypatch):
+    # small batches run on one thread (PARALLEL_MIN_WORK); the numbers must not depend on it
+    from ilqg_ld import _gp_rollout as R
+
+    gp, X, _ = fitted
+    Zq = X[:64] + 0.01
+    monkeypatch.setattr(R, "PARALLEL_MIN_WORK", 10**12)
+    one = gp.predict(Zq), gp.predict_jacobian(Zq)
+    monkeypatch.setattr(R, "PARALLEL_MIN_WORK", 0)
+    many = gp.predict(Zq), gp.predict_jacobian(Zq)
+    np.testing.assert_array_equal(one[0], many[0])
+    np.testing.assert_array_equal(one[1][0], many[1][0])
+    np.testing.assert_array_equal(one[1][1], many[1][1])
 
 
 def test_save_and_load_round_trip_atomic_and_checked(tmp_path, fitted):
@@ -205,8 +278,16 @@ def test_save_and_load_round_trip_atomic_and_checked(tmp_path, fitted):
     _lwpr_io.write_npz_atomic(tmp_path / "bad.npz", header, arrays)
     with pytest.raises(ValueError, match="corrupt GaussianProcess file.*_alpha"):
         GaussianProcess.load(tmp_path / "bad.npz")
+    # a version-1 file (no n_fit: an exact posterior on its max_points rows) still loads
+    params_v1 = {k: v for k, v in header["params"].items() if k != "n_fit"}
+    v1 = {k: v for k, v in header.items() if k != "n_fitted"}
+    _lwpr_io.write_npz_atomic(tmp_path / "v1.npz", {**v1, "version": 1, "params": params_v1},
+                              _lwpr_io.read_npz(path)[1])
+    old = GaussianProcess.load(tmp_path / "v1.npz")
+    assert old.n_fit == old.max_points and old.n_fitted == old.n_points
+    np.testing.assert_array_equal(old.predict(Zq), gp.predict(Zq))
     _lwpr_io.write_npz_atomic(tmp_path / "v9.npz", {**header, "version": 9}, arrays)
-    with pytest.raises(ValueError, match="version 9"):
+    with pytest.raises(ValueError, match="version 9; this ilqg_ld reads version 1 or 2"):
         GaussianProcess.load(tmp_path / "v9.npz")
     with pytest.raises(FileNotFoundError):
         GaussianProcess.load(tmp_path / "missing.npz")

@@ -116,10 +116,13 @@ def test_compiled_rollout_shapes_are_checked(kawato_model):
 
 
 def test_adaptation_records_match_the_python_loop(monkeypatch):
-    """A short study gives the same records through the compiled rollout as through the
-    Python loop (the only difference is the rounding of the feedback product)."""
+    """A short LWPR study gives the same records through the compiled rollout as through the
+    Python loop (the only difference is the rounding of the feedback product). The GP
+    learner's compiled rollout is checked against its stepwise rollout in test_gp.py."""
     base = Study.default("adaptation", "kawato").to_dict()
-    study = Study.from_dict({**base, "learner": {**base["learner"], "n_babble": 1500},
+    study = Study.from_dict({**base, "learner": {**base["learner"], "kind": "two-rate-lwpr",
+                                                 "n_babble": 1500},
+                             "loop": {**base["loop"], "trust_weight": 300.0},
                              "n_baseline": 1, "n_field": 2, "n_washout": 1})
     fast = scenarios.run_adaptation(study)
     monkeypatch.setattr(ilqg_ld.LearnedDynamics, "_compiled_rollout", False)

@@ -152,12 +152,12 @@ def test_receptive_field_titles_name_the_base_model(fake):
     assert [ax.get_title() for ax in fig.axes[:2]] == ["qdd1: 12 RFs", "qdd2: 9 RFs"]
     gp = copy.copy(fake)
     object.__setattr__(gp, "config", {**fake.config,
-                                      "model": {"learner": "gp-lwpr", "gp_points": 2000}})
+                                      "model": {"learner": "gp-lwpr", "gp_points": 1000}})
     object.__setattr__(gp, "trajectories", {**fake.trajectories,
                                             "rf_centers_0": np.empty((0, 10)),
                                             "rf_centers_1": np.empty((0, 10)),
                                             "fast_rf_centers_0": np.zeros((3, 10)),
                                             "fast_rf_centers_1": np.zeros((4, 10))})
     titles = [ax.get_title() for ax in plotting.plot_receptive_fields(gp).axes[:2]]
-    assert titles == ["qdd1: GP base (2000 points) + 3 fast RFs",
-                      "qdd2: GP base (2000 points) + 4 fast RFs"]
+    assert titles == ["qdd1: GP base (1000 centres) + 3 fast RFs",
+                      "qdd2: GP base (1000 centres) + 4 fast RFs"]

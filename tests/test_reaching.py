@@ -59,9 +59,11 @@ def test_practice_trials_use_the_study_loop_settings():
     assert res.config["explore"][0]["n_updates"] == n_explore
     assert learned[0]["n_updates"] == 1500 + n_explore + 2 * study.n_steps
     assert res.config["babble"]["clip_to_limits"] is False  # Kawato PLANT_DEFAULTS
-    # the default two-rate learner: slow RFs from babbling, fast RFs from the practice trial
-    assert res.config["model"]["learner"] == "two-rate-lwpr"
-    assert sum(res.config["babble"]["num_rfs_slow"]) > 0
+    # the default learner: a GP fitted to the babbling (no receptive fields), fast RFs of the
+    # joint angles from the exploratory reaches and the practice trial
+    assert res.config["model"]["learner"] == "gp-lwpr"
+    assert res.config["model"]["gp_fitted_rows"] == 1500
+    assert res.config["babble"]["num_rfs_slow"] == [0, 0]
     assert res.trajectories["fast_rf_centers_0"].shape[1] == 10
     assert len(res.trajectories["fast_rf_centers_0"]) > 0
 

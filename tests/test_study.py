@@ -30,13 +30,14 @@ def test_defaults_match_the_protocol():
     assert s.learner.update_mode == "after_trial"
     assert s.learner.target == "finite_difference"
     # package choices of the trial loop and of babbling (README section ld)
-    assert s.learner.kind == "two-rate-lwpr" and dict(s.learner.fast_lwpr) == {}
+    assert s.learner.kind == "gp-lwpr" and dict(s.learner.fast_lwpr) == {}
+    assert dict(s.learner.gp) == {} and s.learner.fast_inputs == "auto"
     assert s.learner.babble == BabbleSettings(margin_deg=25.0, episode_s=1.0, u_exponent=2.0,
                                               p_silent=0.5, clip_to_limits=True)
     # Kawato babbling is not clipped to the metadata joint limits (PLANT_DEFAULTS)
     assert Study.default("adaptation", "kawato").learner.babble.clip_to_limits is False
     assert Study.default("adaptation", "todorov-li").learner.babble.clip_to_limits is True
-    assert s.loop == LoopSettings(passes=8, warm_max_iter=20, trust_weight=300.0,
+    assert s.loop == LoopSettings(passes=8, warm_max_iter=20, trust_weight=0.0,
                                   first_warm_start="null_plan", warm_alphas=(1.0, 0.3, 0.1, 0.01),
                                   warm_line_search="serial", warm_tol_fun=1e-4,
                                   explore_trials=40, explore_noise=0.15, explore_hold_s=0.1,
@@ -62,7 +63,7 @@ def test_plant_name_is_normalised():
 
 def test_frozen_and_mappings_read_only():
     s = Study(plant_options={"l2": 0.3},
-              learner=LearnerSettings(lwpr={"init_D": [1.0, 2.0]}))
+              learner=LearnerSettings(kind="two-rate-lwpr", lwpr={"init_D": [1.0, 2.0]}))
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.dt = 0.02
     with pytest.raises(TypeError):
@@ -73,7 +74,8 @@ def test_frozen_and_mappings_read_only():
 
 def test_to_dict_is_json_and_round_trips():
     s = Study(name="x", plant_options={"l2": 0.35}, targets_deg=[(80, 40), (60, 50)],
-              field=FieldSpec("curl", 0.3), learner=LearnerSettings(n_babble=500, lwpr={"w_gen": 0.2}),
+              field=FieldSpec("curl", 0.3), learner=LearnerSettings(kind="two-rate-lwpr", n_babble=500,
+                                                                lwpr={"w_gen": 0.2}),
               seed=7)
     d = json.loads(json.dumps(s.to_dict()))
     assert Study.from_dict(d) == s
@@ -85,7 +87,8 @@ def test_toml_round_trip(tmp_path):
               plant_options={"frame_skip": 2, "flag": True, "name": "a"},
               targets_deg=[(70, 50), (60, 80)], dt=0.02, horizon_s=0.6,
               weights=CostWeights(2e4, 50, 1e-3), field=FieldSpec.parse("constant:-1.5"),
-              learner=LearnerSettings(n_babble=123, babble_hold_s=(0.1, 0.1), update_mode="online",
+              learner=LearnerSettings(kind="lwpr", n_babble=123, babble_hold_s=(0.1, 0.1),
+                                      update_mode="online",
                                       target="exact", sensor_noise=0.5,
                                       lwpr={"init_D": [[1, 2], [3, 4]], "meta": False}),
               seed=3)
@@ -137,10 +140,10 @@ def test_plant_defaults_may_set_babble_and_loop(monkeypatch):
                         {"loop": {"passes": 3}, "learner": {"babble": {"margin_deg": 10.0}}})
     s = Study.default("adaptation", "todorov-li")
     assert s.loop.passes == 3 and s.learner.babble.margin_deg == 10.0
-    assert s.loop.trust_weight == 300.0 and s.learner.n_babble == 20000
-    f = Study.from_dict({"plant": "todorov-li", "loop": {"trust_weight": 0.0},
+    assert s.loop.trust_weight == 0.0 and s.learner.n_babble == 20000
+    f = Study.from_dict({"plant": "todorov-li", "loop": {"trust_weight": 300.0},
                          "learner": {"babble": {"p_silent": 0.5}}})
-    assert (f.loop.passes, f.loop.trust_weight) == (3, 0.0)
+    assert (f.loop.passes, f.loop.trust_weight) == (3, 300.0)
     assert (f.learner.babble.margin_deg, f.learner.babble.p_silent) == (10.0, 0.5)
     assert Study.default("adaptation", "kawato").loop.passes == 8
 
@@ -163,7 +166,7 @@ def test_babble_box_honours_clip_to_limits():
 
 
 @pytest.mark.parametrize("name", ["default_adaptation", "curl_adaptation", "centre_out_reaching",
-                                  "prior_adaptation", "plant_derivatives", "gp_adaptation"])
+                                  "prior_adaptation", "plant_derivatives", "lwpr_adaptation"])
 def test_shipped_study_files_load(name):
     s = scenarios.load_study(STUDIES / f"{name}.toml")
     assert s.n_steps == 50
@@ -336,8 +339,9 @@ BAD = [
     ({"loop": {"explore_noise": -0.1}}, ValueError, "loop.explore_noise must be >= 0"),
     ({"loop": {"explore_hold_s": 0.0}}, ValueError, "loop.explore_hold_s must be > 0"),
     ({"loop": {"derivatives": "exact"}}, ValueError, "loop.derivatives must be one of"),
-    ({"learner": {"gp": {"max_points": 100}}}, ValueError,
+    ({"learner": {"kind": "two-rate-lwpr", "gp": {"max_points": 100}}}, ValueError,
      "learner.gp is only used with kind='gp-lwpr'"),
+    ({"learner": {"gp": {"n_fit": 1}}}, ValueError, "learner.gp.n_fit must be >= 2"),
     ({"learner": {"kind": "gp-lwpr", "gp": {"max_pts": 100}}}, ValueError,
      r"unknown key 'learner.gp.max_pts'"),
     ({"learner": {"kind": "gp-lwpr", "gp": {"max_points": 1}}}, ValueError,
@@ -446,7 +450,7 @@ def test_reaching_study_rejects_a_field_it_would_ignore():
 
 def test_learner_kind_and_fast_lwpr_round_trip(tmp_path):
     s = Study.default().replace(learner={"fast_lwpr": {"init_D": [2.0] * 10, "w_gen": 0.3}})
-    assert s.learner.kind == "two-rate-lwpr"
+    assert s.learner.kind == "gp-lwpr"
     d = s.to_dict()
     assert d["learner"]["fast_lwpr"] == {"init_D": [2.0] * 10, "w_gen": 0.3}
     assert Study.from_dict(d) == s
@@ -473,3 +477,18 @@ def test_learner_kind_and_fast_lwpr_round_trip(tmp_path):
         LearnerSettings(fast_lwpr={"w_gen": float("nan")})
     with pytest.raises(ValueError, match="learner.kind must be one of"):
         LearnerSettings(kind="gp")
+
+
+def test_auto_fast_inputs_follow_the_learner_and_the_field():
+    # auto: the GP and known-arm fast models see q (a constant field's torque J(q)^T F), or
+    # (q, qdot) in a curl field (F = B v); the LWPR-only learner's fast model sees all inputs
+    from scenarios._setup import fast_input_indices
+
+    gp, prior = LearnerSettings(kind="gp-lwpr"), LearnerSettings(kind="prior-lwpr")
+    lwpr2 = LearnerSettings(kind="two-rate-lwpr")
+    assert fast_input_indices(gp, 10, "constant") == (0, 1) == fast_input_indices(gp, 10)
+    assert fast_input_indices(gp, 10, "curl") == (0, 1, 2, 3)
+    assert fast_input_indices(prior, 10, "curl") == (0, 1, 2, 3)
+    assert fast_input_indices(lwpr2, 10, "curl") == tuple(range(10))
+    pinned = LearnerSettings(kind="gp-lwpr", fast_inputs="q")
+    assert fast_input_indices(pinned, 10, "curl") == (0, 1)  # an explicit choice is kept

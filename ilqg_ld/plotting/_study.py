@@ -499,7 +499,7 @@ def plot_receptive_fields(result, *, fig=None):
     axes = fig.subplots(1, len(keys), sharex=True, sharey=True, squeeze=False)[0]
     model = result.config.get("model") or {}
     # a base model without receptive fields is named instead of counted
-    base = {"gp-lwpr": f"GP base ({model.get('gp_points', '?')} points)",
+    base = {"gp-lwpr": f"GP base ({model.get('gp_points', '?')} centres)",
             "prior-lwpr": "the plant's own model"}.get(model.get("learner"))
     for ax, key in zip(axes, keys):
         k = key.rsplit("_", 1)[1]
