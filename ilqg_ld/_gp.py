@@ -365,6 +365,10 @@ class GaussianProcess:
         """
         from . import _lwpr_io
 
+        _lwpr_io.write_npz_atomic(path, *self._members(), prefix=".gp-")
+
+    def _members(self):
+        """(JSON-able header, dict of arrays) of the file format (also a TwoRateLearner's part)."""
         header = {"format": FORMAT, "version": VERSION, "n_in": self.n_in, "n_out": self.n_out,
                   "params": self.get_params(), "n_points": self.n_points,
                   "n_fitted": self.n_fitted,
@@ -373,7 +377,7 @@ class GaussianProcess:
         arrays = {"_X": self._X, "_Y": self._Y}
         if self.n_points:
             arrays.update({k: getattr(self, k) for k in _STATE})
-        _lwpr_io.write_npz_atomic(path, header, arrays, prefix=".gp-")
+        return header, arrays
 
     @classmethod
     def load(cls, path):
@@ -401,9 +405,16 @@ class GaussianProcess:
         from . import _lwpr_io
 
         path = os.fspath(path)
-        what = "ilqg_ld GaussianProcess"
-        header, arrays = _lwpr_io.read_npz(path, what=what)
-        _lwpr_io.check_format(path, header, FORMAT, _READS, what, "GaussianProcess")
+        header, arrays = _lwpr_io.read_npz(path, what="ilqg_ld GaussianProcess")
+        return cls._from_members(path, header, arrays)
+
+    @classmethod
+    def _from_members(cls, path, header, arrays):
+        """The model of a header and arrays from :meth:`_members`; ValueError naming ``path``."""
+        from . import _lwpr_io
+
+        _lwpr_io.check_format(path, header, FORMAT, _READS, "ilqg_ld GaussianProcess",
+                              "GaussianProcess")
         try:
             params = dict(header["params"])
             if header["version"] == 1:  # an exact posterior on its max_points rows

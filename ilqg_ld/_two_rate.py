@@ -16,15 +16,22 @@ separates the two roles, like the two-state model of motor adaptation
 
 The prediction is slow(z) + fast(z). Any pair of objects implementing
 :class:`ilqg_ld.Learner` with equal ``n_in``/``n_out`` works; ``save``/``load``
-need two :class:`ilqg_ld.LWPR` models.
+take a slow :class:`ilqg_ld.LWPR` or :class:`ilqg_ld.GaussianProcess` and a fast
+:class:`ilqg_ld.LWPR`, optionally behind an :class:`ilqg_ld.InputSubset` (every
+learner the studies build except the known arm's ``PlantPrior``, which holds a
+plant).
 
-File format of :meth:`TwoRateLearner.save` (version 1)
+File format of :meth:`TwoRateLearner.save` (version 2)
 ------------------------------------------------------
 One ``.npz`` archive (``allow_pickle=False``), written atomically: member
-``header`` is JSON ``{"format": "ilqg_ld.TwoRateLearner", "version": 1,
-"learn_slow": bool, "slow": <LWPR header>, "fast": <LWPR header>}`` and the
-state arrays of the two models are members ``slow.<name>`` and ``fast.<name>``
-with the names, shapes and dtypes of the LWPR format (``ilqg_ld._lwpr_io``).
+``header`` is JSON ``{"format": "ilqg_ld.TwoRateLearner", "version": 2,
+"learn_slow": bool, "slow": <part>, "fast": <part>}`` with a part
+``{"kind": "lwpr" | "gp" | "input_subset", "model": <header of the model's own
+format>}`` (``input_subset`` also has ``indices`` and ``n_in``; its model is an
+LWPR), and the state arrays of the two models are members ``slow.<name>`` and
+``fast.<name>`` with the names, shapes and dtypes of the models' own formats
+(``ilqg_ld._lwpr_io``, ``ilqg_ld._gp``). Version 1 (two LWPR models, the parts
+being their headers) is still read.
 """
 from __future__ import annotations
 
@@ -35,7 +42,8 @@ import numpy as np
 from ._validation import as_float_array
 
 FORMAT = "ilqg_ld.TwoRateLearner"
-VERSION = 1
+VERSION = 2
+_READS = (1, 2)
 _METHODS = ("update", "partial_fit", "predict", "predict_jacobian")
 
 
@@ -377,18 +385,17 @@ class TwoRateLearner:
         Raises
         ------
         TypeError
-            If ``slow`` or ``fast`` is not an :class:`ilqg_ld.LWPR`.
+            If ``slow`` is not an :class:`ilqg_ld.LWPR` or
+            :class:`ilqg_ld.GaussianProcess`, or ``fast`` not an
+            :class:`ilqg_ld.LWPR` (optionally behind an :class:`ilqg_ld.InputSubset`);
+            nothing is written then.
         """
         from . import _lwpr_io
-        from ._lwpr import LWPR
 
         header = {"format": FORMAT, "version": VERSION, "learn_slow": self.learn_slow}
         arrays = {}
         for name, model in (("slow", self._slow), ("fast", self._fast)):
-            if not isinstance(model, LWPR):
-                raise TypeError(f"save needs LWPR models; the {name} model is a "
-                                f"{type(model).__name__}")
-            header[name], state = _lwpr_io.members(model, what="TwoRateLearner")
+            header[name], state = _part_members(name, model)
             arrays.update({f"{name}.{k}": v for k, v in state.items()})
         _lwpr_io.write_npz_atomic(path, header, arrays, prefix=".two-rate-")
 
@@ -413,12 +420,11 @@ class TwoRateLearner:
             If the file is corrupt, foreign, or of an unsupported version.
         """
         from . import _lwpr_io
-        from ._lwpr import LWPR
 
         path = os.fspath(path)
         what = "ilqg_ld TwoRateLearner"
         header, arrays = _lwpr_io.read_npz(path, what=what)
-        _lwpr_io.check_format(path, header, FORMAT, VERSION, what, "TwoRateLearner")
+        _lwpr_io.check_format(path, header, FORMAT, _READS, what, "TwoRateLearner")
         learn_slow = header.get("learn_slow")
         if not isinstance(learn_slow, bool):
             raise ValueError(f"{path!r}: corrupt TwoRateLearner header (learn_slow "
@@ -428,10 +434,12 @@ class TwoRateLearner:
             sub = header.get(name)
             if not isinstance(sub, dict):
                 raise ValueError(f"{path!r}: corrupt TwoRateLearner header (no {name} model)")
+            if header["version"] == 1:  # two LWPR models, the parts being their headers
+                sub = {"kind": "lwpr", "model": sub}
             state = {k[len(name) + 1:]: v for k, v in arrays.items()
                      if k.startswith(name + ".")}
             try:
-                models[name] = _lwpr_io.from_members(LWPR, path, sub, state)
+                models[name] = _part_from_members(name, path, sub, state)
             except ValueError as exc:
                 raise ValueError(f"{path!r}: {name} model of the TwoRateLearner: {exc}") \
                     from None
@@ -439,3 +447,47 @@ class TwoRateLearner:
             return cls(models["slow"], models["fast"], learn_slow=learn_slow)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{path!r}: inconsistent TwoRateLearner models ({exc})") from None
+
+
+def _part_members(name, model):
+    """(part header, state arrays) of the slow or fast model for :meth:`TwoRateLearner.save`."""
+    from . import _lwpr_io
+    from ._gp import GaussianProcess
+    from ._lwpr import LWPR
+    from ._priors import InputSubset
+
+    if isinstance(model, LWPR):
+        head, state = _lwpr_io.members(model, what="TwoRateLearner")
+        return {"kind": "lwpr", "model": head}, state
+    if name == "slow" and isinstance(model, GaussianProcess):
+        head, state = model._members()
+        return {"kind": "gp", "model": head}, state
+    if name == "fast" and isinstance(model, InputSubset) and isinstance(model.learner, LWPR):
+        head, state = _lwpr_io.members(model.learner, what="TwoRateLearner")
+        return {"kind": "input_subset", "indices": list(model.indices), "n_in": model.n_in,
+                "model": head}, state
+    wanted = ("an LWPR or a GaussianProcess" if name == "slow"
+              else "an LWPR, optionally behind an InputSubset")
+    raise TypeError(f"save needs {wanted} as the {name} model; got {type(model).__name__}")
+
+
+def _part_from_members(name, path, part, state):
+    """The slow or fast model of a part header and its state arrays; ValueError if corrupt."""
+    from . import _lwpr_io
+    from ._gp import GaussianProcess
+    from ._lwpr import LWPR
+    from ._priors import InputSubset
+
+    kinds = ("lwpr", "gp") if name == "slow" else ("lwpr", "input_subset")
+    kind, head = part.get("kind"), part.get("model")
+    if kind not in kinds or not isinstance(head, dict):
+        raise ValueError(f"corrupt part header (kind {kind!r}, expected one of {list(kinds)})")
+    if kind == "gp":
+        return GaussianProcess._from_members(path, head, state)
+    lwpr = _lwpr_io.from_members(LWPR, path, head, state)
+    if kind == "lwpr":
+        return lwpr
+    try:
+        return InputSubset(lwpr, part["indices"], part["n_in"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"corrupt input subset ({exc})") from None

@@ -246,3 +246,61 @@ class _Plain:
 
     def predict_jacobian(self, X):
         return np.zeros((len(X), 2)), np.zeros((len(X), 2, N_IN))
+
+
+def test_gp_base_and_input_subset_round_trip(tmp_path, data):
+    # the studies' default learner: a GP slow model and a fast LWPR behind an InputSubset
+    X, Y = data
+    gp = ilqg_ld.GaussianProcess(N_IN, 2, max_points=150, n_fit=600, n_hyper=80)
+    fast = ilqg_ld.InputSubset(ilqg_ld.LWPR(2, 2, init_D=4.0, init_lambda=0.995,
+                                            final_lambda=0.995), (0, 2), N_IN)
+    tr = ilqg_ld.TwoRateLearner(gp, fast).partial_fit(X[:800], Y[:800]).consolidate()
+    tr.partial_fit(X[800:1100], Y[800:1100] + _residual(X[800:1100]))
+    path = tmp_path / "gp_two_rate.npz"
+    tr.save(path)
+    assert [p.name for p in tmp_path.iterdir()] == ["gp_two_rate.npz"]
+    back = ilqg_ld.TwoRateLearner.load(path)
+    assert isinstance(back.slow, ilqg_ld.GaussianProcess) and back.fast.indices == (0, 2)
+    assert back.learn_slow is False and back.slow.n_fitted == 600
+    Xq = X[2000:2050]
+    np.testing.assert_array_equal(back.predict(Xq), tr.predict(Xq))
+    np.testing.assert_array_equal(back.predict_jacobian(Xq)[1], tr.predict_jacobian(Xq)[1])
+    a = pickle.loads(pickle.dumps(tr))
+    for m in (a, back):  # both continue learning (the fast model) identically
+        m.partial_fit(X[1100:1300], Y[1100:1300])
+    np.testing.assert_array_equal(back.predict(Xq), a.predict(Xq))
+    # a corrupt GP part and an unknown part kind fail clearly
+    from ilqg_ld import _lwpr_io
+
+    header, arrays = _lwpr_io.read_npz(path)
+    bad = tmp_path / "bad.npz"
+    _lwpr_io.write_npz_atomic(bad, header, {k: v for k, v in arrays.items()
+                                            if k != "slow._alpha"})
+    with pytest.raises(ValueError, match="slow model of the TwoRateLearner.*corrupt "
+                                         "GaussianProcess"):
+        ilqg_ld.TwoRateLearner.load(bad)
+    _lwpr_io.write_npz_atomic(bad, {**header, "fast": {**header["fast"], "kind": "gp"}}, arrays)
+    with pytest.raises(ValueError, match="fast model.*kind 'gp'"):
+        ilqg_ld.TwoRateLearner.load(bad)
+
+
+def test_version_1_files_load_and_unsaveable_models_are_named(tmp_path, babbled):
+    from ilqg_ld import _lwpr_io
+
+    path = tmp_path / "v2.npz"
+    babbled.save(path)
+    header, arrays = _lwpr_io.read_npz(path)
+    assert header["version"] == 2 and header["slow"]["kind"] == "lwpr"
+    v1 = {**header, "version": 1, "slow": header["slow"]["model"],
+          "fast": header["fast"]["model"]}
+    _lwpr_io.write_npz_atomic(tmp_path / "v1.npz", v1, arrays)
+    old = ilqg_ld.TwoRateLearner.load(tmp_path / "v1.npz")
+    Xq = np.random.default_rng(3).uniform(-1, 1, (20, N_IN))
+    np.testing.assert_array_equal(old.predict(Xq), babbled.predict(Xq))
+    import arm_models
+
+    prior = ilqg_ld.TwoRateLearner(ilqg_ld.PlantPrior(arm_models.KawatoArm()),
+                                   ilqg_ld.LWPR(10, 2), learn_slow=False)
+    with pytest.raises(TypeError, match="slow model; got PlantPrior"):
+        prior.save(tmp_path / "prior.npz")
+    assert not (tmp_path / "prior.npz").exists()
