@@ -144,6 +144,46 @@ def _euler_update(x, qdd, dt, x_out):
         x_out[j] = x[j]
 
 
+@njit(cache=True, error_model="numpy")
+def _rollout_one(p, x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
+                 F, Q, cnt, par, norm_in, norm_out, tabs,
+                 F2, Q2, cnt2, par2, norm_in2, norm_out2, tabs2, n_models, X, U):
+    """The closed-loop Euler rollout for step size alphas[p] (see rollout_euler_closed_loop)."""
+    T = Ubar.shape[0]
+    nu = Ubar.shape[1]
+    nout = cnt.shape[0]
+    nx = 2 * nout
+    n = nx + nu
+    MX, G, B0, Tr, CT, DT, MT, GT, shared = tabs
+    MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = tabs2
+    two = n_models == 2
+    kmax = max(CT.shape[2], CT2.shape[2])
+    qv = np.empty(kmax)
+    yv = np.empty(kmax)
+    wv = np.empty(kmax)
+    z = np.empty(n)
+    xn = np.empty(n)
+    dx = np.empty(n)
+    Dd = np.empty(n)
+    x = np.empty(nx)
+    qdd = np.empty(nout)
+    qdd2 = np.empty(nout)
+    alpha = alphas[p]
+    for j in range(nx):
+        x[j] = x0[j]
+        X[p, 0, j] = x0[j]
+    for t in range(T):
+        _closed_loop_input(t, alpha, x, Xbar, Ubar, kff, K, u_min, u_max, z, U[p, t])
+        _predict_step(z, F, Q, cnt, par, norm_in, norm_out, MX, G, B0, Tr, CT, DT, MT, GT,
+                      shared, xn, dx, Dd, qv, yv, wv, qdd)
+        if two:
+            _predict_step(z, F2, Q2, cnt2, par2, norm_in2, norm_out2, MX2, G2, B02, Tr2,
+                          CT2, DT2, MT2, GT2, shared2, xn, dx, Dd, qv, yv, wv, qdd2)
+            for j in range(nout):
+                qdd[j] = qdd[j] + qdd2[j]
+        _euler_update(x, qdd, dt, X[p, t + 1])
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
                               F, Q, cnt, par, norm_in, norm_out, tabs,
@@ -159,41 +199,18 @@ def rollout_euler_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
     parallel line search); each rollout is the same serial computation whatever
     the thread count, so results do not depend on it.
     """
-    T = Ubar.shape[0]
-    nu = Ubar.shape[1]
-    nout = cnt.shape[0]
-    nx = 2 * nout
-    n = nx + nu
-    na = alphas.shape[0]
-    MX, G, B0, Tr, CT, DT, MT, GT, shared = tabs
-    MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = tabs2
-    two = n_models == 2
-    kmax = max(CT.shape[2], CT2.shape[2])
-    for p in prange(na):
-        qv = np.empty(kmax)
-        yv = np.empty(kmax)
-        wv = np.empty(kmax)
-        z = np.empty(n)
-        xn = np.empty(n)
-        dx = np.empty(n)
-        Dd = np.empty(n)
-        x = np.empty(nx)
-        qdd = np.empty(nout)
-        qdd2 = np.empty(nout)
-        alpha = alphas[p]
-        for j in range(nx):
-            x[j] = x0[j]
-            X[p, 0, j] = x0[j]
-        for t in range(T):
-            _closed_loop_input(t, alpha, x, Xbar, Ubar, kff, K, u_min, u_max, z, U[p, t])
-            _predict_step(z, F, Q, cnt, par, norm_in, norm_out, MX, G, B0, Tr, CT, DT, MT, GT,
-                          shared, xn, dx, Dd, qv, yv, wv, qdd)
-            if two:
-                _predict_step(z, F2, Q2, cnt2, par2, norm_in2, norm_out2, MX2, G2, B02, Tr2,
-                              CT2, DT2, MT2, GT2, shared2, xn, dx, Dd, qv, yv, wv, qdd2)
-                for j in range(nout):
-                    qdd[j] = qdd[j] + qdd2[j]
-            _euler_update(x, qdd, dt, X[p, t + 1])
+    for p in prange(alphas.shape[0]):
+        _rollout_one(p, x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
+                     F, Q, cnt, par, norm_in, norm_out, tabs,
+                     F2, Q2, cnt2, par2, norm_in2, norm_out2, tabs2, n_models, X, U)
+
+
+@njit(cache=True, error_model="numpy")
+def rollout_euler_closed_loop_serial(*args):
+    """:func:`rollout_euler_closed_loop` (same arguments) on one thread: a serial line
+    search's one-alpha rollouts would otherwise wait at the threads' barrier."""
+    for p in range(args[5].shape[0]):
+        _rollout_one(p, *args)
 
 
 def _f64(arr):
@@ -290,9 +307,10 @@ def _rollout(models, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
     na = alphas.shape[0]
     X = np.empty((na, T + 1, nx))
     U = np.empty((na, T, nu))
-    rollout_euler_closed_loop(x0, Xbar, Ubar, k, K, alphas, u_min, u_max, float(dt),
-                              st["F"], st["Q"], st["cnt"], p["par"], p["norm_in"], p["norm_out"],
-                              models[0]._tables("step"),
-                              st2["F"], st2["Q"], st2["cnt"], p2["par"], p2["norm_in"],
-                              p2["norm_out"], models[-1]._tables("step"), len(models), X, U)
+    kernel = rollout_euler_closed_loop if na > 1 else rollout_euler_closed_loop_serial
+    kernel(x0, Xbar, Ubar, k, K, alphas, u_min, u_max, float(dt),
+           st["F"], st["Q"], st["cnt"], p["par"], p["norm_in"], p["norm_out"],
+           models[0]._tables("step"),
+           st2["F"], st2["Q"], st2["cnt"], p2["par"], p2["norm_in"],
+           p2["norm_out"], models[-1]._tables("step"), len(models), X, U)
     return X, U

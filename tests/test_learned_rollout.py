@@ -185,6 +185,9 @@ def test_threaded_jacobian_and_line_search_equal_one_thread(kawato_model):
                         (_plan_like(rng, 0.1) for _ in range(3))])  # 90 rows
     X, U, k, K = _plan_like(rng, 0.5)
     alphas = np.array([1.0, 0.3, 0.1, 0.01])
+    from ilqg_ld._lwpr_predict import PARALLEL_MIN_WORK
+
+    assert Z.shape[0] * max(lw.num_rfs) >= PARALLEL_MIN_WORK  # the threaded Jacobian is used
 
     def run():
         return lw.predict_jacobian(Z), model.rollout_closed_loop(X[0], X, U, k, K, alphas)
@@ -195,7 +198,7 @@ def test_threaded_jacobian_and_line_search_equal_one_thread(kawato_model):
         np.testing.assert_array_equal(a, b)
     per_row = np.concatenate([lw.predict_jacobian(Z[i:i + 5])[1] for i in range(0, 90, 5)])
     np.testing.assert_array_equal(J2, per_row)
-    for p in range(4):  # each alpha's rollout is the one-alpha rollout
+    for p in range(4):  # each alpha's rollout is the one-alpha (one-thread) rollout
         Xa, _ = model.rollout_closed_loop(X[0], X, U, k, K, alphas[p:p + 1])
         np.testing.assert_array_equal(Xr2[p], Xa[0])
 
