@@ -167,5 +167,5 @@ def test_prior_plus_subset_model_linearises_like_its_step():
     true = (arm.step(Xt, Ut, DT, field)[:, 2:4] - Xt[:, 2:4]) / DT
     prior_err = np.abs(arm.acceleration(Xt[:, :2], Xt[:, 2:4], Ut) - true).mean()
     assert np.abs(model.acceleration(Xt, Ut) - true).mean() < 0.5 * prior_err
-    with pytest.raises(TypeError, match="save needs LWPR models; the slow model is a PlantPrior"):
+    with pytest.raises(TypeError, match="as the slow model; got PlantPrior"):
         learner.save("unused.npz")
