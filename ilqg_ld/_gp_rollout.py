@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._lwpr_rollout import _closed_loop_input, _euler_update, _predict_step
+from ._lwpr_rollout import _closed_loop_input, _euler_update, _predict_step, _rollout_start
 
 
 @njit(cache=True, error_model="numpy")
@@ -133,22 +133,10 @@ def _rollout_one(p, x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt, Zs, inv_el
     n = nx + nu
     nf = fast_idx.shape[0]
     MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = tabs2
-    kmax = CT2.shape[2]
-    qv = np.empty(kmax)
-    yv = np.empty(kmax)
-    wv = np.empty(kmax)
     z = np.empty(n)
     zf = np.empty(nf)
-    xn = np.empty(nf)
-    dx = np.empty(nf)
-    Dd = np.empty(nf)
-    x = np.empty(nx)
-    qdd = np.empty(nout)
-    qdd2 = np.empty(nout)
+    x, qdd, qdd2, qv, yv, wv, xn, dx, Dd = _rollout_start(p, x0, CT2.shape[2], nf, nout, X)
     alpha = alphas[p]
-    for j in range(nx):
-        x[j] = x0[j]
-        X[p, 0, j] = x0[j]
     for t in range(T):
         _closed_loop_input(t, alpha, x, Xbar, Ubar, kff, K, u_min, u_max, z, U[p, t])
         _gp_point(z, Zs, inv_ell, w, mean, qdd)

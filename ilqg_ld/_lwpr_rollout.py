@@ -145,6 +145,23 @@ def _euler_update(x, qdd, dt, x_out):
 
 
 @njit(cache=True, error_model="numpy")
+def _rollout_start(p, x0, kmax, m, nout, X):
+    """Scratch arrays of one line-search rollout and its start: x = X[p, 0] = x0.
+
+    Returns (x, qdd, qdd2, qv, yv, wv, xn, dx, Dd): the state (2 nout,), two
+    acceleration buffers (nout,), LWPR's per-field buffers (kmax,) and its
+    per-input buffers (m,) for :func:`_predict_step`.
+    """
+    nx = 2 * nout
+    x = np.empty(nx)
+    for j in range(nx):
+        x[j] = x0[j]
+        X[p, 0, j] = x0[j]
+    return (x, np.empty(nout), np.empty(nout), np.empty(kmax), np.empty(kmax), np.empty(kmax),
+            np.empty(m), np.empty(m), np.empty(m))
+
+
+@njit(cache=True, error_model="numpy")
 def _rollout_one(p, x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
                  F, Q, cnt, par, norm_in, norm_out, tabs,
                  F2, Q2, cnt2, par2, norm_in2, norm_out2, tabs2, n_models, X, U):
@@ -158,20 +175,9 @@ def _rollout_one(p, x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
     MX2, G2, B02, Tr2, CT2, DT2, MT2, GT2, shared2 = tabs2
     two = n_models == 2
     kmax = max(CT.shape[2], CT2.shape[2])
-    qv = np.empty(kmax)
-    yv = np.empty(kmax)
-    wv = np.empty(kmax)
     z = np.empty(n)
-    xn = np.empty(n)
-    dx = np.empty(n)
-    Dd = np.empty(n)
-    x = np.empty(nx)
-    qdd = np.empty(nout)
-    qdd2 = np.empty(nout)
+    x, qdd, qdd2, qv, yv, wv, xn, dx, Dd = _rollout_start(p, x0, kmax, n, nout, X)
     alpha = alphas[p]
-    for j in range(nx):
-        x[j] = x0[j]
-        X[p, 0, j] = x0[j]
     for t in range(T):
         _closed_loop_input(t, alpha, x, Xbar, Ubar, kff, K, u_min, u_max, z, U[p, t])
         _predict_step(z, F, Q, cnt, par, norm_in, norm_out, MX, G, B0, Tr, CT, DT, MT, GT,
