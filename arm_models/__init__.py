@@ -7,7 +7,7 @@ position/velocity to a hand force [N], applied as tau = J(q)^T F.
 """
 from __future__ import annotations
 
-from ilqg_ld._lazy import lazy_exports
+from ilqg_ld.lazy import lazy_exports
 
 _EXPORTS = {
     "Plant": "._plant",
@@ -25,6 +25,7 @@ _EXPORTS = {
     "CurlField": "._fields",
     "CustomField": "._fields",
     "SHADMEHR_B": "._fields",
+    "PlantPrior": "._prior",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)

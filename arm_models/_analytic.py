@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ilqg_ld._validation import (
+from ilqg_ld.validation import (
     as_float_array,
     check_choice,
     check_int,

@@ -24,7 +24,7 @@ from typing import Callable
 
 import numpy as np
 
-from ilqg_ld._validation import as_float_array, check_real
+from ilqg_ld.validation import as_float_array, check_real
 
 #: Viscous field of Shadmehr & Mussa-Ivaldi (1994, J. Neurosci. 14:3208, experiment 1),
 #: hand space, F = B v [N s/m]. Symmetric as published (eigenvalues -14.9 and +15.9 N s/m),

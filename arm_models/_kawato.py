@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ilqg_ld._validation import as_float_array
+from ilqg_ld.validation import as_float_array
 
 from ._analytic import AnalyticArm
 from ._params import AnalyticArmParams

@@ -27,7 +27,7 @@ from importlib import resources
 
 import numpy as np
 
-from ilqg_ld._validation import as_float_array, check_choice
+from ilqg_ld.validation import as_float_array, check_choice
 
 from ._kawato import KawatoArm, KawatoParams
 from ._params import ParamsBase

@@ -10,7 +10,7 @@ import dataclasses
 
 import numpy as np
 
-from ilqg_ld._validation import as_float_array, check_real
+from ilqg_ld.validation import as_float_array, check_real
 
 from ._rigid_body import RigidBody2Link
 

@@ -43,7 +43,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ilqg_ld._validation import as_float_array, check_real, check_trailing_dim
+from ilqg_ld.validation import as_float_array, check_real, check_trailing_dim
 
 from ._fields import as_field
 

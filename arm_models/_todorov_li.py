@@ -25,7 +25,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ilqg_ld._validation import as_float_array, check_choice, check_real
+from ilqg_ld.validation import as_float_array, check_choice, check_real
 
 from ._analytic import AnalyticArm
 from ._params import AnalyticArmParams

@@ -82,7 +82,7 @@ def main(argv=None):
     from pathlib import Path
 
     import scenarios
-    from ilqg_ld.cli import _study_path
+    from scenarios.cli import _study_path
     from scenarios._study import FieldSpec, Study
 
     pairs = [(s, args.forces[0]) for s in args.seeds]

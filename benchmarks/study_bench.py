@@ -53,7 +53,7 @@ def main(argv=None):
 
     import scenarios
     from ilqg_ld._derivatives import fd_dynamics_jacobians
-    from ilqg_ld.cli import _study_path
+    from scenarios.cli import _study_path
     from scenarios._study import Study
 
     study = (Study.default("adaptation", "kawato") if args.study is None

@@ -16,7 +16,7 @@ that need them.
 """
 from __future__ import annotations
 
-from ._lazy import lazy_exports
+from .lazy import lazy_exports
 
 __version__ = "0.1.0"
 
@@ -33,14 +33,15 @@ _EXPORTS = {
     "solve": "._ilqg",
     "receding_horizon_step": "._mpc",
     # learners
-    "LWPR": "._lwpr",
-    "GaussianProcess": "._gp",
-    "TwoRateLearner": "._two_rate",
-    "PlantPrior": "._priors",
-    "InputSubset": "._priors",
+    "LWPR": ".learners._lwpr",
+    "GaussianProcess": ".learners._gp",
+    "TwoRateLearner": ".learners._two_rate",
+    "InputSubset": ".learners._subset",
     # learned-model adapter
     "Learner": "._learned",
     "LearnedDynamics": "._learned",
+    "default_lwpr_options": "._learned",
+    "default_fast_lwpr_options": "._learned",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS, ("__version__",))

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ._validation import as_float_array
+from .validation import as_float_array
 
 __all__ = ["QPStatus", "BoxQPResult", "box_qp"]
 

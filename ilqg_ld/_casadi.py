@@ -90,7 +90,7 @@ def build_casadi_problem(cls, dynamics, running_cost, final_cost, horizon, u_min
     import casadi as ca
 
     from ._problem import _bounds
-    from ._validation import check_int
+    from .validation import check_int
 
     if backend not in ("auto", "numba", "casadi"):
         raise ValueError(f"backend must be one of ['auto', 'casadi', 'numba'], got {backend!r}")

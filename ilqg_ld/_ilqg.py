@@ -18,7 +18,7 @@ from ._forward import closed_loop_rollouts, finite_rows
 from ._options import SolverOptions
 from ._problem import Problem
 from ._result import ConvergenceWarning, IterationRecord, Result, Status
-from ._validation import as_float_array
+from .validation import as_float_array
 
 __all__ = ["solve"]
 

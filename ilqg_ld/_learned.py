@@ -45,8 +45,8 @@ from typing import Any, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
-from ._lwpr import LWPR
-from ._validation import as_float_array, check_choice, check_int, check_real, check_trailing_dim
+from .learners._lwpr import LWPR
+from .validation import as_float_array, check_choice, check_int, check_real, check_trailing_dim
 
 TARGETS = ("finite_difference", "exact")
 
@@ -233,7 +233,7 @@ def default_fast_lwpr_options(plant) -> dict:
 def _compiled_models(learner):
     """The LWPR models whose predictions sum to ``learner.predict`` (for the compiled
     rollout), or None if the learner is not made of LWPR models."""
-    from ._two_rate import TwoRateLearner
+    from .learners._two_rate import TwoRateLearner
 
     if isinstance(learner, LWPR):
         return [learner]
@@ -249,7 +249,7 @@ def _compiled_models(learner):
 def _fast_parts(learner):
     """(the fast model of a TwoRateLearner, the input indices it sees), unwrapping an
     InputSubset (all inputs otherwise)."""
-    from ._priors import InputSubset
+    from .learners._subset import InputSubset
 
     fast = learner.fast
     if isinstance(fast, InputSubset):
@@ -260,8 +260,8 @@ def _fast_parts(learner):
 def _compiled_gp(learner):
     """(gp, fast LWPR or None, fast input indices) for a TwoRateLearner of a GaussianProcess
     and an LWPR (optionally behind an InputSubset), for the compiled rollout; else None."""
-    from ._gp import GaussianProcess
-    from ._two_rate import TwoRateLearner
+    from .learners._gp import GaussianProcess
+    from .learners._two_rate import TwoRateLearner
 
     if not (isinstance(learner, TwoRateLearner) and isinstance(learner.slow, GaussianProcess)):
         return None
@@ -287,8 +287,8 @@ def _placeholder_lwpr(n_in: int, n_out: int):
 
 def _rollout_gp(gp_parts, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
     """The compiled closed-loop rollout of a GP (+ LWPR) model (see ``rollout_closed_loop``)."""
-    from . import _gp_rollout as R
-    from ._lwpr_rollout import _f64
+    from .learners import _gp_rollout as R
+    from .learners._lwpr_rollout import _f64
 
     gp, fast, idx = gp_parts
     Ubar = _f64(Ubar)
@@ -584,8 +584,8 @@ class LearnedDynamics:
         (or a :class:`ilqg_ld.TwoRateLearner` of two, or of a
         :class:`ilqg_ld.GaussianProcess` and an LWPR, optionally behind an
         :class:`ilqg_ld.InputSubset`) the whole rollout is one compiled call
-        (``ilqg_ld._lwpr_rollout.rollout_euler_models``,
-        ``ilqg_ld._gp_rollout.rollout_gp_closed_loop``);
+        (``ilqg_ld.learners._lwpr_rollout.rollout_euler_models``,
+        ``ilqg_ld.learners._gp_rollout.rollout_gp_closed_loop``);
         otherwise one learner call per time step serves the whole batch. Both give
         the same trajectories (to rounding of the feedback product, ~1e-15).
 
@@ -617,7 +617,7 @@ class LearnedDynamics:
             compiled = _compiled_models(self.learner)
             if compiled is not None:
                 # the whole line search in one compiled call (same numbers as the loop below)
-                from ._lwpr_rollout import rollout_euler_models
+                from .learners._lwpr_rollout import rollout_euler_models
 
                 return rollout_euler_models(compiled, x0, Xbar, Ubar, k, K, alphas,
                                      self.u_min, self.u_max, self.dt)
@@ -863,12 +863,12 @@ class LearnedDynamics:
         ``lwpr_options`` are the slow model's and ``fast_lwpr_options`` the fast
         model's hyperparameters, ``fast_inputs`` the inputs the fast model
         sees), ``"prior-lwpr"`` for one whose slow model is an
-        :class:`ilqg_ld.PlantPrior` (``lwpr_options`` None), ``"gp-lwpr"`` for one
+        :class:`arm_models.PlantPrior` (``lwpr_options`` None), ``"gp-lwpr"`` for one
         whose slow model is an :class:`ilqg_ld.GaussianProcess` (``gp_options``,
         ``gp_hyperparameters``, ``gp_points`` (centres), ``gp_fitted_rows``), else the learner's
         class name.
         """
-        from ._two_rate import TwoRateLearner
+        from .learners._two_rate import TwoRateLearner
 
         learner = self.learner
         kind = type(learner).__name__
@@ -879,14 +879,13 @@ class LearnedDynamics:
             if options is None:
                 options = _lwpr_params(learner)
         elif isinstance(learner, TwoRateLearner):
-            from ._gp import GaussianProcess
-            from ._priors import PlantPrior
+            from .learners._gp import GaussianProcess
 
             fast, fast_inputs = _fast_parts(learner)
 
             slow = learner.slow
             slow_kind = ("lwpr" if isinstance(slow, LWPR)
-                         else "prior" if isinstance(slow, PlantPrior)
+                         else "prior" if type(slow).__name__ == "PlantPrior"  # FIXME(kernel hook)
                          else "gp" if isinstance(slow, GaussianProcess) else None)
             if slow_kind is not None and isinstance(fast, LWPR):
                 kind = {"lwpr": "two-rate-lwpr", "prior": "prior-lwpr", "gp": "gp-lwpr"}[slow_kind]

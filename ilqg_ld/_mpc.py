@@ -11,7 +11,7 @@ from ._ilqg import solve
 from ._options import SolverOptions
 from ._problem import Problem
 from ._result import Result
-from ._validation import as_float_array, check_int, check_real
+from .validation import as_float_array, check_int, check_real
 
 __all__ = ["receding_horizon_step"]
 

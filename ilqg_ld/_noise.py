@@ -15,7 +15,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ._validation import as_float_array, check_choice, check_real
+from .validation import as_float_array, check_choice, check_real
 
 __all__ = ["NoiseModel"]
 

@@ -10,7 +10,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ._validation import check_choice, check_int, check_real
+from .validation import check_choice, check_int, check_real
 
 __all__ = ["SolverOptions"]
 

@@ -13,7 +13,7 @@ import numpy as np
 from ._derivatives import (Derivatives, fd_cost_derivatives, fd_dynamics_jacobians,
                            fd_final_derivatives)
 from ._noise import NoiseModel
-from ._validation import as_float_array, check_int
+from .validation import as_float_array, check_int
 
 __all__ = ["Problem", "NoiseModel"]
 

@@ -5,7 +5,7 @@ TOML) describes plant, task, cost, field schedule, learner settings and seed.
 """
 from __future__ import annotations
 
-from ilqg_ld._lazy import lazy_exports
+from ilqg_ld.lazy import lazy_exports
 
 _EXPORTS = {
     "Study": "._study",

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ilqg_ld._validation import as_float_array, check_real
+from ilqg_ld.validation import as_float_array, check_real
 
 #: Antagonist pairs (flexor, extensor) in canonical muscle order SF, SE, EF, EE, BF, BE.
 ANTAGONIST_PAIRS = ((0, 1), (2, 3), (4, 5))
@@ -301,7 +301,7 @@ def model_quality(model, plant, X, U, *, eps: float = 1e-6) -> dict:
         Its controls.
     eps : float, default=1e-6
         Relative central-difference step on the learner inputs
-        (``ilqg_ld.PlantPrior``'s ``fd_step``: one-sided for a command or
+        (``arm_models.PlantPrior``'s ``fd_step``: one-sided for a command or
         activation at its bound, where the plant clips it).
 
     Returns
@@ -319,7 +319,7 @@ def model_quality(model, plant, X, U, *, eps: float = 1e-6) -> dict:
     Z = np.asarray(model.inputs(X, U), dtype=np.float64)
     # the reference: the unperturbed plant at the learner inputs, differenced one-sided
     # where a command or activation is at a bound (the plant clips it there)
-    from ilqg_ld import PlantPrior
+    from arm_models import PlantPrior
 
     y_true, J_true = PlantPrior(plant, fd_step=eps).predict_jacobian(Z)
     y_hat, J_hat = model.learner.predict_jacobian(Z)

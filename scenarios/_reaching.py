@@ -84,7 +84,7 @@ def run_reaching(study, *, progress: Callable | None = None) -> ReachingResult:
         If ``study`` is not a Study.
     """
     from ilqg_ld import __version__
-    from ilqg_ld._trial import execute, plan, run_trial
+    from ._trial import execute, plan, run_trial
 
     from ._study import Study
 

@@ -267,7 +267,7 @@ def write_outputs(result, out_dir, *, figures: bool = True,
     if study_text is not None:
         written["study"] = atomic_write_text(out / STUDY_NAME, study_text)
     if figures:
-        from ilqg_ld.plotting import save_study_figures
+        from .plotting import save_study_figures
 
         written.update(save_study_figures(result, out, kind=doc["kind"]))
     doc["trajectories"] = {

@@ -33,7 +33,7 @@ class Task:
         Target joint angles [rad].
     p_start, p_target : ndarray, shape (2,)
         Start and target hand positions [m].
-    cost : ilqg_ld._trial.ReachCost
+    cost : scenarios._trial.ReachCost
     """
 
     plant: Any
@@ -53,7 +53,7 @@ def make_plant(study):
 
 
 def make_task(study, plant, target_index: int = 0) -> Task:
-    from ilqg_ld._trial import ReachCost
+    from ._trial import ReachCost
 
     q0 = np.radians(np.asarray(study.start_deg, dtype=np.float64))
     qt = np.radians(np.asarray(study.targets_deg[target_index], dtype=np.float64))
@@ -98,7 +98,7 @@ def warm_solver_options(options, loop):
 def analytic_problem(task: Task, field=None):
     """The analytic-model planner (casadi when the plant has it, else plant.step + FD)."""
     from ilqg_ld import Problem
-    from ilqg_ld._trial import analytic_problem as casadi_problem
+    from ._trial import analytic_problem as casadi_problem
 
     plant = task.plant
     try:
@@ -143,12 +143,13 @@ def make_learner(learner, plant, seed: int = 0, field_kind: str = "none"):
     that LWPR (slow) and one with ``default_fast_lwpr_options`` updated by
     ``learner.fast_lwpr`` (fast; wrapped in ``ilqg_ld.InputSubset`` if
     ``learner.fast_inputs`` selects a subset). ``"prior-lwpr"``: the same with
-    ``ilqg_ld.PlantPrior(plant)`` as the slow model, already consolidated.
+    ``arm_models.PlantPrior(plant)`` as the slow model, already consolidated.
     ``"gp-lwpr"``: the same with an ``ilqg_ld.GaussianProcess`` (seeded by
     ``seed``, settings ``learner.gp``) as the slow model, fitted to babbling.
     """
-    from ilqg_ld import LWPR, GaussianProcess, InputSubset, PlantPrior, TwoRateLearner
-    from ilqg_ld._learned import default_fast_lwpr_options, default_lwpr_options
+    from arm_models import PlantPrior
+    from ilqg_ld import LWPR, GaussianProcess, InputSubset, TwoRateLearner
+    from ilqg_ld import default_fast_lwpr_options, default_lwpr_options
 
     from ._study_tables import _thaw
 
@@ -222,7 +223,7 @@ def build_model(study, plant):
         timing), JSON-able.
     """
     from ilqg_ld import LearnedDynamics
-    from ilqg_ld._babble import babble
+    from ._babble import babble
 
     ls = study.learner
     learner = make_learner(ls, plant, study.seed, field_kind=study.field.kind)
@@ -274,7 +275,7 @@ def replan_problem(model, task: Task, loop, U_ref, *, cold: bool = False, linear
     """The learned problem of a warm-started replan: held near ``U_ref`` (T, n_u) by the
     trust region ``loop.trust_weight``, or the plain cost for a cold plan or weight 0;
     ``linearize`` (see :func:`planning_linearizer`) replaces the model's derivatives."""
-    from ilqg_ld._trial import learned_problem
+    from ._trial import learned_problem
 
     if loop.trust_weight and not cold:
         return learned_problem(model, task.cost, task.n_steps, U_ref=U_ref,
@@ -300,7 +301,7 @@ def explore(model, plant, task: Task, study, U0, options, *, target_index: int =
     dict
         JSON-able report: settings, updates, #RFs, wall time.
     """
-    from ilqg_ld._trial import run_trial
+    from ._trial import run_trial
 
     loop = study.loop
     T, n_u, x0 = task.n_steps, plant.n_u, task.x0

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from dataclasses import field as _field
 from typing import Any
 
-from ilqg_ld._validation import check_choice, check_int, check_real
+from ilqg_ld.validation import check_choice, check_int, check_real
 
 from ._study_tables import (
     BabbleSettings,
@@ -222,7 +222,7 @@ class Study:
         if not self.solver:
             return
         try:
-            from ilqg_ld._options import SolverOptions
+            from ilqg_ld import SolverOptions
         except ImportError:  # solver not installed yet: the runner reports it
             return
         if not dataclasses.is_dataclass(SolverOptions):

@@ -18,7 +18,7 @@ from dataclasses import field as _field
 from types import MappingProxyType
 from typing import Any
 
-from ilqg_ld._validation import check_choice, check_int, check_real
+from ilqg_ld.validation import check_choice, check_int, check_real
 
 __all__ = ["FieldSpec", "CostWeights", "BabbleSettings", "LearnerSettings", "LoopSettings"]
 
@@ -307,7 +307,7 @@ class BabbleSettings:
         False lets babbling cover task postures beyond the metadata limits.
     n_parallel : int, default=50
         Babbling arms run side by side, their samples streamed interleaved in
-        time order (``ilqg_ld._babble.babble``); 1 records one episode after
+        time order (``scenarios._babble.babble``); 1 records one episode after
         another. Interleaving keeps LWPR (with forgetting) from fitting each
         episode's narrow burst of data. Must be >= 1.
     """
@@ -375,7 +375,7 @@ class LearnerSettings:
         ``"lwpr"``: one LWPR model learns the babbling data and every executed
         sample (it degrades the babbled Jacobian along the repeated path;
         also with ``trust_weight = 300``). ``"prior-lwpr"``: the *known-arm*
-        case, no babbling: the slow model is ``ilqg_ld.PlantPrior`` (the
+        case, no babbling: the slow model is ``arm_models.PlantPrior`` (the
         plant's own unperturbed accelerations) and the fast LWPR learns only
         the perturbation (``studies/prior_adaptation.toml``).
     n_babble : int, default=20000
@@ -535,7 +535,7 @@ class LoopSettings:
         and the analytic references use ``study.solver``.
     trust_weight : float, default=0.0
         Weight of the trust-region term ``trust_weight * dt * |u - u_prev|^2``
-        added to warm-started replans (``ilqg_ld._trial.ProximalCost``) [1/s];
+        added to warm-started replans (``scenarios._trial.ProximalCost``) [1/s];
         0 disables it. Must be >= 0. Off for learners with accurate
         derivatives (``gp-lwpr``, ``prior-lwpr``); the LWPR base models need
         about 300, or the plans exploit their derivative errors and drift.

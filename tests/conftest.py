@@ -33,7 +33,7 @@ def kawato_model():
 
     import arm_models
     import ilqg_ld
-    from ilqg_ld._babble import babble
+    from scenarios._babble import babble
 
     arm = arm_models.KawatoArm()
     lo, hi = np.radians([20.0, 20.0]), np.radians([100.0, 100.0])

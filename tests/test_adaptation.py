@@ -71,7 +71,7 @@ def test_model_oracle_cost_is_the_planning_models_view_of_the_best_plan(short_ru
     # step the null-field plan's controls through it in Python, not the compiled rollout
     from scenarios import _setup as S
 
-    from ilqg_ld._trial import plan
+    from scenarios._trial import plan
 
     study, res, _ = short_run
     plant = S.make_plant(study)
@@ -370,7 +370,7 @@ def test_ablation_derivatives_are_the_previously_executed_plants(monkeypatch):
 
 
 def test_learned_problem_takes_an_other_linearisation_and_keeps_the_models_values():
-    from ilqg_ld._trial import learned_problem
+    from scenarios._trial import learned_problem
     from scenarios import _setup as S
 
     study = _study(n_babble=1500)
@@ -477,14 +477,14 @@ def test_exploratory_reaches_are_learned_before_the_first_trial():
 
 def test_command_offsets_are_added_before_clipping():
     import arm_models
-    from ilqg_ld._trial import execute
+    from scenarios._trial import execute
     from scenarios import _setup as S
 
     study = _study()
     plant = arm_models.KawatoArm()
     task = S.make_task(study, plant, 0)
     T = task.n_steps
-    from ilqg_ld._trial import plan
+    from scenarios._trial import plan
 
     res, _ = plan(S.analytic_problem(task), task.x0, np.full((T, 6), 0.1), S.solver_options(study))
     X0, U0 = execute(plant, res, task.x0, task.dt)

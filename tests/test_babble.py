@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import arm_models
-from ilqg_ld._babble import babble
+from scenarios._babble import babble
 
 LO = np.radians([20.0, 20.0])
 HI = np.radians([100.0, 100.0])

@@ -9,7 +9,7 @@ import pytest
 from _fake_results import fake_adaptation, fake_reaching
 
 import scenarios
-from ilqg_ld import cli
+from scenarios import cli
 
 
 def run(argv, capsys):
@@ -180,7 +180,7 @@ def test_run_failure_is_reported_without_traceback(tmp_path, capsys, monkeypatch
 
 
 def test_failing_figure_is_reported_and_leaves_no_results(tmp_path, capsys, monkeypatch):
-    from ilqg_ld.plotting import _study as plot_study
+    from scenarios.plotting import _study as plot_study
 
     monkeypatch.setitem(vars(scenarios), "run_adaptation", _fake_runner(fake_adaptation(), []))
 

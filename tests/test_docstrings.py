@@ -1,6 +1,6 @@
 """Every public name documents itself, and documents every parameter it takes.
 
-Walks the public namespaces (``__all__`` of ``ilqg_ld``, ``ilqg_ld.plotting``,
+Walks the public namespaces (``__all__`` of ``ilqg_ld``, ``scenarios.plotting``,
 ``arm_models`` and ``scenarios``), resolves each name and, for classes, the
 public members defined in the class or one of its project base classes, then
 checks that
@@ -27,7 +27,7 @@ import re
 
 import pytest
 
-NAMESPACES = ("ilqg_ld", "ilqg_ld.plotting", "arm_models", "scenarios")
+NAMESPACES = ("ilqg_ld", "scenarios.plotting", "arm_models", "scenarios")
 PROJECT_PACKAGES = ("ilqg_ld", "arm_models", "scenarios")
 
 # (qualified name) -> why the Parameters check does not apply. Keep this short;
@@ -226,11 +226,11 @@ def test_walk_finds_the_public_api():
     # checks above would pass vacuously
     names = {q for q, _ in ITEMS}
     assert "ilqg_ld.solve" in names
-    assert "ilqg_ld._lwpr.LWPR.predict_jacobian" in names
-    assert "ilqg_ld._lwpr.LWPR.n_features_in_" in names
+    assert "ilqg_ld.learners._lwpr.LWPR.predict_jacobian" in names
+    assert "ilqg_ld.learners._lwpr.LWPR.n_features_in_" in names
     assert "ilqg_ld._learned.Learner.predict" in names
     assert "arm_models._fields.CurlField.is_null" in names
-    assert "ilqg_ld.plotting.plot_arm" in names
+    assert "scenarios.plotting.plot_arm" in names
     assert "scenarios.run_adaptation" in names
     assert len(names) > 80
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import ilqg_ld
-from ilqg_ld._gp import GaussianProcess, _kernel
+from ilqg_ld.learners._gp import GaussianProcess, _kernel
 
 
 def _smooth(X):
@@ -50,7 +50,7 @@ def test_values_and_jacobians_match_the_function(fitted):
 
 
 def test_projected_process_mean_is_its_formula_and_uses_every_fitted_row(fitted):
-    from ilqg_ld._gp import _projected_weights
+    from ilqg_ld.learners._gp import _projected_weights
 
     gp, X, Y = fitted  # 500 centres, weights fitted to all 600 rows
     assert gp.n_points == 500 and gp.n_fitted == 600
@@ -209,7 +209,7 @@ def test_compiled_rollout_equals_the_stepwise_rollout():
     K = 0.01 * rng.standard_normal((T, 6, 4))
     Xbar = plant.rollout(x0, Ubar, dt)
     alphas = np.array([1.0, 0.3, 0.0])
-    from ilqg_ld import _gp_rollout as R
+    from ilqg_ld.learners import _gp_rollout as R
 
     one = R.PARALLEL_MIN_WORK
     try:  # the threaded build for several step sizes equals the one-thread build
@@ -237,7 +237,7 @@ def test_compiled_rollout_equals_the_stepwise_rollout():
 
 def test_threaded_and_single_thread_kernels_agree(fitted, monkeypatch):
     # small batches run on one thread (PARALLEL_MIN_WORK); the numbers must not depend on it
-    from ilqg_ld import _gp_rollout as R
+    from ilqg_ld.learners import _gp_rollout as R
 
     gp, X, _ = fitted
     Zq = X[:64] + 0.01
@@ -271,7 +271,7 @@ def test_save_and_load_round_trip_atomic_and_checked(tmp_path, fitted):
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(ValueError, match="not an npz archive"):
         GaussianProcess.load(tmp_path / "junk.npz")
-    from ilqg_ld import _lwpr_io
+    from ilqg_ld.learners import _lwpr_io
 
     header, arrays = _lwpr_io.read_npz(path)
     arrays["_alpha"] = arrays["_alpha"][:-1]

@@ -368,7 +368,7 @@ def test_docstring_examples_run():
     import importlib
 
     for name in ("arm_models._kawato", "arm_models._todorov_li", "arm_models._analytic",
-                 "arm_models._fields", "ilqg_ld.plotting._arm"):
+                 "arm_models._fields", "scenarios.plotting._arm"):
         result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
         assert result.failed == 0, name
         assert result.attempted > 0 or name == "arm_models._todorov_li", name

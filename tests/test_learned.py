@@ -6,7 +6,7 @@ import pytest
 
 import arm_models
 import ilqg_ld
-from ilqg_ld._babble import babble
+from scenarios._babble import babble
 
 DT = 0.01
 
@@ -109,8 +109,8 @@ def test_mujoco_model_scheme_reproduces_the_plant_step():
     rng = np.random.default_rng(7)
     X, U = _interior_trajectory(arm, rng, T=40)
     X, U = X[:-1], U
-    model = ilqg_ld.LearnedDynamics(arm, DT, learner=ilqg_ld.PlantPrior(arm))
-    old = ilqg_ld.LearnedDynamics(_SchemeUnaware(arm), DT, learner=ilqg_ld.PlantPrior(arm))
+    model = ilqg_ld.LearnedDynamics(arm, DT, learner=arm_models.PlantPrior(arm))
+    old = ilqg_ld.LearnedDynamics(_SchemeUnaware(arm), DT, learner=arm_models.PlantPrior(arm))
     assert model.position_weight == pytest.approx(0.75) and old.position_weight == 0.0
     assert model.input_names[4] == "abar1" and old.input_names[4] == "a1"
     assert model.config()["activation_input"] == "force_activation"
@@ -260,8 +260,8 @@ def test_custom_learner_plugs_in():
 
 def test_two_rate_learner_linearize_config_and_defaults(kawato_model):
     arm, _, data = kawato_model
-    slow_opts = ilqg_ld._learned.default_lwpr_options(arm)
-    fast_opts = ilqg_ld._learned.default_fast_lwpr_options(arm)
+    slow_opts = ilqg_ld.default_lwpr_options(arm)
+    fast_opts = ilqg_ld.default_fast_lwpr_options(arm)
     assert slow_opts["init_D"] == [10.0, 10.0, 4.0, 4.0] + [10.0] * 6
     assert fast_opts["init_D"] == [30.0, 30.0, 4.0, 4.0] + [10.0] * 6
     assert fast_opts["norm_out"] == [5.0, 5.0]
@@ -303,7 +303,7 @@ def test_exact_target_is_the_plant_at_the_learner_inputs():
     rng = np.random.default_rng(11)
     mj = arm_models.MujocoArm()
     X, U = _interior_trajectory(mj, rng, T=12)
-    model = ilqg_ld.LearnedDynamics(mj, DT, learner=ilqg_ld.PlantPrior(mj), target="exact")
+    model = ilqg_ld.LearnedDynamics(mj, DT, learner=arm_models.PlantPrior(mj), target="exact")
     Xa = X[:-1].copy()
     Xa[:, 4:] = mj.force_activation(Xa[:, 4:], U, DT)
     np.testing.assert_allclose(model.exact_qddot(X[:-1], U),

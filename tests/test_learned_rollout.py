@@ -14,7 +14,7 @@ import pytest
 import arm_models
 import ilqg_ld
 import scenarios
-from ilqg_ld._babble import babble
+from scenarios._babble import babble
 from scenarios._study import Study
 
 DT = 0.01
@@ -185,7 +185,7 @@ def test_threaded_jacobian_and_line_search_equal_one_thread(kawato_model):
                         (_plan_like(rng, 0.1) for _ in range(3))])  # 90 rows
     X, U, k, K = _plan_like(rng, 0.5)
     alphas = np.array([1.0, 0.3, 0.1, 0.01])
-    from ilqg_ld._lwpr_predict import PARALLEL_MIN_WORK
+    from ilqg_ld.learners._lwpr_predict import PARALLEL_MIN_WORK
 
     assert Z.shape[0] * max(lw.num_rfs) >= PARALLEL_MIN_WORK  # the threaded Jacobian is used
 
@@ -245,8 +245,8 @@ def two_rate_model():
     lo, hi = np.radians([20.0, 20.0]), np.radians([100.0, 100.0])
     data = babble(arm, 2000, dt=DT, seed=3, q_low=lo, q_high=hi)
     learner = ilqg_ld.TwoRateLearner(
-        ilqg_ld.LWPR(10, 2, **ilqg_ld._learned.default_lwpr_options(arm)),
-        ilqg_ld.LWPR(10, 2, **ilqg_ld._learned.default_fast_lwpr_options(arm)))
+        ilqg_ld.LWPR(10, 2, **ilqg_ld.default_lwpr_options(arm)),
+        ilqg_ld.LWPR(10, 2, **ilqg_ld.default_fast_lwpr_options(arm)))
     model = ilqg_ld.LearnedDynamics(arm, DT, learner)
     model.learn(data.X, data.U, data.X_next)
     learner.consolidate()

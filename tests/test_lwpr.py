@@ -302,7 +302,7 @@ def test_pruning_removes_wider_rf():
     assert model.num_rfs.tolist() == [2]
     # make RF 1 (centre 3) wide: D = 0.1, so both fire above w_prune at x = 1.0
     st = model._state
-    from ilqg_ld import _lwpr_kernels as K
+    from ilqg_ld.learners import _lwpr_kernels as K
 
     st["F"][0, 1, K.FD] = 0.1
     st["F"][0, 1, K.FM] = np.sqrt(0.1)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import arm_models
-from ilqg_ld import plotting
+from scenarios import plotting
 
 DEG = np.pi / 180.0
 
@@ -94,7 +94,7 @@ def test_bad_input(ax):
 
 
 def test_plotting_is_lazy():
-    code = ("import sys, ilqg_ld.plotting, arm_models;"
+    code = ("import sys, scenarios.plotting, arm_models;"
             "print('matplotlib' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -1,4 +1,4 @@
-"""Tests of the study figures (ilqg_ld.plotting): every figure is drawn and non-empty."""
+"""Tests of the study figures (scenarios.plotting): every figure is drawn and non-empty."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 from _fake_results import fake_adaptation, fake_reaching
 
 import scenarios
-from ilqg_ld import plotting
+from scenarios import plotting
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +138,7 @@ def test_learning_curve_exponential_fits_recover_tau():
 
 def test_writer_knows_every_figure_name():
     # write_outputs removes stale figures by name; a new figure must be added to its list
-    from ilqg_ld.plotting import _study
+    from scenarios.plotting import _study
     from scenarios import _results
 
     names = {n for n, _ in _study.ADAPTATION_FIGURES + _study.REACHING_FIGURES}

@@ -18,7 +18,7 @@ def _kawato_inputs(rng, n):
 
 def test_plant_prior_is_the_unperturbed_acceleration_with_exact_jacobian():
     arm = arm_models.KawatoArm()
-    prior = ilqg_ld.PlantPrior(arm)
+    prior = arm_models.PlantPrior(arm)
     assert isinstance(prior, ilqg_ld.Learner) and prior.n_in == 10 and prior.num_rfs == [0, 0]
     Z = _kawato_inputs(np.random.default_rng(0), 6)
     np.testing.assert_allclose(prior.predict(Z), arm.acceleration(Z[:, :2], Z[:, 2:4], Z[:, 4:]),
@@ -34,7 +34,7 @@ def test_plant_prior_is_the_unperturbed_acceleration_with_exact_jacobian():
 
 def test_plant_prior_of_an_activation_plant_and_at_the_command_bounds():
     arm = arm_models.TodorovLiArm()
-    prior = ilqg_ld.PlantPrior(arm)
+    prior = arm_models.PlantPrior(arm)
     rng = np.random.default_rng(1)
     Z = np.c_[np.radians([50.0, 60.0]) + 0.2 * rng.standard_normal((4, 2)),
               rng.standard_normal((4, 2)), rng.uniform(0.1, 0.9, (4, 6))]
@@ -48,7 +48,7 @@ def test_plant_prior_of_an_activation_plant_and_at_the_command_bounds():
         np.testing.assert_allclose(J[:, :, i], (prior.predict(Z + e) - prior.predict(Z - e)) / (2 * h),
                                    rtol=1e-5, atol=1e-5)
     # commands at the bounds are differenced one-sided (the plant would clip them)
-    kaw = ilqg_ld.PlantPrior(arm_models.KawatoArm(control_bounds="raise"))
+    kaw = arm_models.PlantPrior(arm_models.KawatoArm(control_bounds="raise"))
     Zb = _kawato_inputs(rng, 3)
     Zb[:, 4] = 0.0
     Zb[:, 5] = 1.0
@@ -66,7 +66,7 @@ def test_plant_prior_differences_activations_one_sided_at_their_bounds():
               rng.standard_normal((3, 2)), rng.uniform(0.2, 0.8, (3, 6))]
     Z[:, [4, 7]] = 0.0
     Z[:, 9] = 1.0
-    _, J = ilqg_ld.PlantPrior(arm).predict_jacobian(Z)
+    _, J = arm_models.PlantPrior(arm).predict_jacobian(Z)
 
     def qdd(Zb):
         return np.asarray(arm.dynamics(Zb, np.zeros((len(Zb), 6))))[:, 2:4]
@@ -81,7 +81,7 @@ def test_plant_prior_differences_activations_one_sided_at_their_bounds():
 
 
 def test_plant_prior_rejects_learning_and_bad_input():
-    prior = ilqg_ld.PlantPrior(arm_models.KawatoArm())
+    prior = arm_models.PlantPrior(arm_models.KawatoArm())
     with pytest.raises(TypeError, match="PlantPrior does not learn"):
         prior.update(np.zeros(10), np.zeros(2))
     with pytest.raises(TypeError, match="PlantPrior does not learn"):
@@ -89,9 +89,9 @@ def test_plant_prior_rejects_learning_and_bad_input():
     with pytest.raises(ValueError, match="X"):
         prior.predict(np.zeros((3, 9)))
     with pytest.raises(TypeError, match="plant must be an arm_models plant"):
-        ilqg_ld.PlantPrior(object())
+        arm_models.PlantPrior(object())
     with pytest.raises(ValueError, match="fd_step"):
-        ilqg_ld.PlantPrior(arm_models.KawatoArm(), fd_step=0.0)
+        arm_models.PlantPrior(arm_models.KawatoArm(), fd_step=0.0)
     assert prior.rf_centres(1).shape == (0, 10)
     Y, conf, w = prior.predict_conf(np.zeros((3, 10)) + 0.5, return_w_max=True)
     assert Y.shape == (3, 2) and not conf.any() and np.all(w == 1.0)
@@ -139,7 +139,7 @@ def test_input_subset_rejects_bad_indices():
 def test_prior_plus_subset_model_linearises_like_its_step():
     arm = arm_models.KawatoArm()
     fast = ilqg_ld.InputSubset(ilqg_ld.LWPR(2, 2, init_D=10.0), (0, 1), 10)
-    learner = ilqg_ld.TwoRateLearner(ilqg_ld.PlantPrior(arm), fast, learn_slow=False)
+    learner = ilqg_ld.TwoRateLearner(arm_models.PlantPrior(arm), fast, learn_slow=False)
     model = ilqg_ld.LearnedDynamics(arm, DT, learner=learner)
     rng = np.random.default_rng(3)
     Z = _kawato_inputs(rng, 200)

@@ -270,7 +270,7 @@ def test_gp_base_and_input_subset_round_trip(tmp_path, data):
         m.partial_fit(X[1100:1300], Y[1100:1300])
     np.testing.assert_array_equal(back.predict(Xq), a.predict(Xq))
     # a corrupt GP part and an unknown part kind fail clearly
-    from ilqg_ld import _lwpr_io
+    from ilqg_ld.learners import _lwpr_io
 
     header, arrays = _lwpr_io.read_npz(path)
     bad = tmp_path / "bad.npz"
@@ -285,7 +285,7 @@ def test_gp_base_and_input_subset_round_trip(tmp_path, data):
 
 
 def test_version_1_files_load_and_unsaveable_models_are_named(tmp_path, babbled):
-    from ilqg_ld import _lwpr_io
+    from ilqg_ld.learners import _lwpr_io
 
     path = tmp_path / "v2.npz"
     babbled.save(path)
@@ -299,7 +299,7 @@ def test_version_1_files_load_and_unsaveable_models_are_named(tmp_path, babbled)
     np.testing.assert_array_equal(old.predict(Xq), babbled.predict(Xq))
     import arm_models
 
-    prior = ilqg_ld.TwoRateLearner(ilqg_ld.PlantPrior(arm_models.KawatoArm()),
+    prior = ilqg_ld.TwoRateLearner(arm_models.PlantPrior(arm_models.KawatoArm()),
                                    ilqg_ld.LWPR(10, 2), learn_slow=False)
     with pytest.raises(TypeError, match="slow model; got PlantPrior"):
         prior.save(tmp_path / "prior.npz")

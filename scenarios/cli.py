@@ -25,7 +25,7 @@ from pathlib import Path
 
 __all__ = ["main", "build_parser", "study_from_args"]
 
-log = logging.getLogger("ilqg_ld.cli")
+log = logging.getLogger("scenarios.cli")
 
 DEFAULT_OUT = {"adaptation": "out/adapt", "reaching": "out/reach"}
 COMMAND_KIND = {"adapt": "adaptation", "reach": "reaching"}
@@ -480,7 +480,7 @@ def _run_study(study, args) -> int:
 
 
 def _replot(args) -> int:
-    from ilqg_ld.plotting import save_study_figures
+    from .plotting import save_study_figures
     from scenarios import load_results
 
     try:

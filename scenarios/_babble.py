@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_float_array, check_int, check_real
+from ilqg_ld.validation import as_float_array, check_int, check_real
 
 
 @dataclass(frozen=True)

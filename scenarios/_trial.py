@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_float_array, check_choice, check_int, check_real
+from ilqg_ld.validation import as_float_array, check_choice, check_int, check_real
 
 UPDATE_MODES = ("after_trial", "online")
 
@@ -200,7 +200,7 @@ def learned_problem(model, cost: ReachCost, horizon: int, *, U_ref=None, trust_w
     -------
     ilqg_ld.Problem
     """
-    from ._problem import Problem
+    from ilqg_ld import Problem
 
     rho = check_real(trust_weight, "trust_weight", low=0.0)
     c = cost
@@ -222,7 +222,7 @@ def analytic_problem(plant, cost: ReachCost, horizon: int, dt: float, field=None
     ``field=None`` gives the field-ignoring planner; passing the trial's field
     gives the oracle (``plant.casadi_dynamics(dt, field=field)``).
     """
-    from ._problem import Problem
+    from ilqg_ld import Problem
 
     f = plant.casadi_dynamics(dt, field=field)
     running, final = cost.casadi_functions()
@@ -249,7 +249,7 @@ def plan(problem, x0, U0, options=None):
     seconds : float
         Wall time of the solve [s].
     """
-    from ._ilqg import solve
+    from ilqg_ld import solve
 
     t0 = time.perf_counter()
     result = solve(problem, x0, U0, options=options)

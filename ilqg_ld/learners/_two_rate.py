@@ -30,7 +30,7 @@ One ``.npz`` archive (``allow_pickle=False``), written atomically: member
 format>}`` (``input_subset`` also has ``indices`` and ``n_in``; its model is an
 LWPR), and the state arrays of the two models are members ``slow.<name>`` and
 ``fast.<name>`` with the names, shapes and dtypes of the models' own formats
-(``ilqg_ld._lwpr_io``, ``ilqg_ld._gp``). Version 1 (two LWPR models, the parts
+(``ilqg_ld.learners._lwpr_io``, ``ilqg_ld.learners._gp``). Version 1 (two LWPR models, the parts
 being their headers) is still read.
 """
 from __future__ import annotations
@@ -39,7 +39,7 @@ import os
 
 import numpy as np
 
-from ._validation import as_float_array
+from ..validation import as_float_array
 
 FORMAT = "ilqg_ld.TwoRateLearner"
 VERSION = 2
@@ -454,7 +454,7 @@ def _part_members(name, model):
     from . import _lwpr_io
     from ._gp import GaussianProcess
     from ._lwpr import LWPR
-    from ._priors import InputSubset
+    from ._subset import InputSubset
 
     if isinstance(model, LWPR):
         head, state = _lwpr_io.members(model, what="TwoRateLearner")
@@ -476,7 +476,7 @@ def _part_from_members(name, path, part, state):
     from . import _lwpr_io
     from ._gp import GaussianProcess
     from ._lwpr import LWPR
-    from ._priors import InputSubset
+    from ._subset import InputSubset
 
     kinds = ("lwpr", "gp") if name == "slow" else ("lwpr", "input_subset")
     kind, head = part.get("kind"), part.get("model")

@@ -1,4 +1,4 @@
-"""Learner building blocks for a learned residual on top of a known model.
+"""The plant's own model as a fixed learner.
 
 :class:`PlantPrior` is a fixed :class:`ilqg_ld.Learner`: the unperturbed
 plant's own joint accelerations at the learner inputs z. As the slow part of a
@@ -6,18 +6,12 @@ plant's own joint accelerations at the learner inputs z. As the slow part of a
 only the perturbation (a force field) to learn: the "known arm" case of
 iLQG-LD, in which the planner's base model has exact derivatives and only the
 field is learned from the reaches.
-
-:class:`InputSubset` feeds a learner a subset of the inputs, e.g. only the joint
-angles for the residual of a constant hand force field (tau = J(q)^T F depends
-on q alone); its Jacobian has zero columns for the unused inputs, so the
-learner cannot attribute the residual to commands or velocities that merely
-co-vary with the angles along the repeated reaching path.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ._validation import as_float_array, check_int, check_trailing_dim
+from ilqg_ld.validation import as_float_array, check_int, check_trailing_dim
 
 
 class PlantPrior:
@@ -163,95 +157,3 @@ class PlantPrior:
     def partial_fit(self, X, Y):
         """Not supported: a PlantPrior is fixed (raises TypeError)."""
         self.update(X, Y)
-
-
-class InputSubset:
-    """A learner that sees only some of the inputs.
-
-    Parameters
-    ----------
-    learner : Learner
-        Learner with ``n_in == len(indices)``.
-    indices : sequence of int
-        Which of the ``n_in`` full inputs it sees, in order (distinct, in range).
-    n_in : int
-        Full input dimension.
-
-    Attributes
-    ----------
-    learner : Learner
-        The wrapped learner.
-    indices : tuple of int
-    n_in, n_out : int
-    """
-
-    def __init__(self, learner, indices, n_in):
-        self.n_in = check_int(n_in, "n_in", low=1)
-        idx = tuple(check_int(i, f"indices[{k}]", low=0, high=self.n_in - 1)
-                    for k, i in enumerate(indices))
-        if not idx or len(set(idx)) != len(idx):
-            raise ValueError(f"indices must be distinct input indices, got {list(indices)!r}")
-        inner = getattr(learner, "n_in", None)
-        if inner is not None and int(inner) != len(idx):
-            raise ValueError(f"learner must have n_in = len(indices) = {len(idx)}, got {inner}")
-        self.learner = learner
-        self.indices = idx
-        self.n_out = int(getattr(learner, "n_out", 2))
-
-    def __repr__(self):
-        return f"InputSubset({self.learner!r}, indices={list(self.indices)}, n_in={self.n_in})"
-
-    def _sub(self, X):
-        X = np.atleast_2d(as_float_array(X, "X"))
-        check_trailing_dim(X, self.n_in, "X")
-        return X[:, list(self.indices)]
-
-    @property
-    def num_rfs(self):
-        """The wrapped learner's size measure."""
-        n = self.learner.num_rfs
-        return n() if callable(n) else n
-
-    def update(self, x, y):
-        """Learn one sample x (n_in,) -> y (n_out,) from the selected inputs."""
-        return self.learner.update(self._sub(x)[0], y)
-
-    def partial_fit(self, X, Y):
-        """Learn a batch X (n, n_in) -> Y (n, n_out); returns self."""
-        self.learner.partial_fit(self._sub(X), Y)
-        return self
-
-    def predict(self, X):
-        """Predictions (n, n_out) for X (n, n_in)."""
-        return self.learner.predict(self._sub(X))
-
-    def predict_conf(self, X, *args, **kwargs):
-        """The wrapped learner's ``predict_conf`` on the selected inputs."""
-        return self.learner.predict_conf(self._sub(X), *args, **kwargs)
-
-    def predict_jacobian(self, X):
-        """Predictions and their derivative with respect to all inputs.
-
-        Parameters
-        ----------
-        X : array_like, shape (n, n_in)
-            Full inputs, raw units.
-
-        Returns
-        -------
-        Y : ndarray, shape (n, n_out)
-        J : ndarray, shape (n, n_out, n_in)
-            dY/dX; the columns of the unused inputs are zero.
-        """
-        Y, Js = self.learner.predict_jacobian(self._sub(X))
-        Js = np.asarray(Js, dtype=np.float64).reshape(-1, self.n_out, len(self.indices))
-        J = np.zeros(Js.shape[:2] + (self.n_in,))
-        J[:, :, list(self.indices)] = Js
-        return Y, J
-
-    def rf_centres(self, output=0):
-        """The wrapped learner's RF centres (n_rf, n_in); unused inputs are NaN."""
-        c = np.asarray(self.learner.rf_centres(output), dtype=np.float64)
-        out = np.full((c.shape[0], self.n_in), np.nan)
-        out[:, list(self.indices)] = c
-        return out

@@ -3,7 +3,7 @@
 A GP prediction costs O(n_points * n_in) per query row (all outputs). From NumPy
 each call also pays a fixed dispatch cost that dominates the T = 50 one-row
 predictions of a line-search rollout, so, as for LWPR
-(:mod:`ilqg_ld._lwpr_rollout`), the whole closed-loop rollout of a
+(:mod:`ilqg_ld.learners._lwpr_rollout`), the whole closed-loop rollout of a
 :class:`ilqg_ld.TwoRateLearner` whose slow model is a GP and whose fast model
 is an LWPR (optionally on a subset of the inputs) is one compiled call.
 
@@ -159,7 +159,7 @@ def rollout_gp_closed_loop(x0, Xbar, Ubar, kff, K, alphas, u_min, u_max, dt,
     step sizes in parallel threads.
 
     Fills X (n_alpha, T+1, 2 n_q) and U (n_alpha, T, n_u), as
-    :func:`ilqg_ld._lwpr_rollout.rollout_euler_closed_loop` does for LWPR models.
+    :func:`ilqg_ld.learners._lwpr_rollout.rollout_euler_closed_loop` does for LWPR models.
     (numba's threaded loops take no star-arguments holding tuples, hence the list.)
     """
     for p in prange(alphas.shape[0]):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import as_float_array
+from ilqg_ld.validation import as_float_array
 
 __all__ = ["draw_arm", "draw_hand_path", "plot_arm"]
 
@@ -147,7 +147,7 @@ def plot_arm(plant, postures=None, X=None, *, targets=None, field=None, labels=N
     Examples
     --------
     >>> import arm_models, numpy as np
-    >>> from ilqg_ld.plotting import plot_arm
+    >>> from scenarios.plotting import plot_arm
     >>> arm = arm_models.KawatoArm()
     >>> fig = plot_arm(arm, postures=np.radians([[45, 70], [80, 40]]))
     >>> len(fig.axes)

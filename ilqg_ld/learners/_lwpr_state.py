@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validation import as_float_array
+from ..validation import as_float_array
 
 _KERNELS = {"gaussian": 0, "bisquare": 1}
 _MIN_CAP = 16

@@ -5,7 +5,7 @@ from this package. Functions return ``matplotlib.figure.Figure`` objects.
 """
 from __future__ import annotations
 
-from ilqg_ld._lazy import lazy_exports
+from ilqg_ld.lazy import lazy_exports
 
 # public name -> private module that defines it
 _EXPORTS = {

@@ -63,7 +63,7 @@ def members(model, what="LWPR"):
     """Header dict and state arrays of ``model`` (the members of the format above).
 
     Shared with containers that store several models in one file
-    (``ilqg_ld._two_rate``); ``what`` names the model in error messages.
+    (``ilqg_ld.learners._two_rate``); ``what`` names the model in error messages.
     """
     params = {k: _encode(v) for k, v in model.get_params().items()}
     header = {"format": FORMAT, "version": VERSION, "params": params}

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validation import as_float_array, check_int, check_trailing_dim
+from ..validation import as_float_array, check_int, check_trailing_dim
 
 _JITTER = 1e-8  # added to the noise variance: keeps K's Cholesky factor well defined
 FORMAT = "ilqg_ld.GaussianProcess"
@@ -287,7 +287,7 @@ class GaussianProcess:
         return np.ascontiguousarray(X), single
 
     def _tables(self):
-        """(Zs, inv_ell, w, mean) of :mod:`ilqg_ld._gp_rollout` (built once per fit)."""
+        """(Zs, inv_ell, w, mean) of :mod:`ilqg_ld.learners._gp_rollout` (built once per fit)."""
         tables = self.__dict__.get("_table_cache")
         if tables is None:
             inv_ell = 1.0 / self._ell

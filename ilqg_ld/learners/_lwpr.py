@@ -67,7 +67,7 @@ import numpy as np
 
 from . import _lwpr_state
 from ._lwpr_state import _KERNELS, _alpha, _compact, _grow, _metric, _new_state, _vector
-from ._validation import as_float_array, check_choice, check_int, check_real
+from ..validation import as_float_array, check_choice, check_int, check_real
 
 logger = logging.getLogger(__name__)
 
@@ -688,7 +688,7 @@ class LWPR:
         """Closed-loop Euler rollouts for all ``alphas`` in one compiled call.
 
         The line-search kernel of ``LearnedDynamics.rollout_closed_loop``; see
-        :func:`ilqg_ld._lwpr_rollout.rollout_euler` for the model layout, the
+        :func:`ilqg_ld.learners._lwpr_rollout.rollout_euler` for the model layout, the
         arguments (shapes, units) and the returned ``(X, U)``.
         """
         from . import _lwpr_rollout
