@@ -11,7 +11,7 @@ from ilqg_ld.lazy import lazy_exports
 
 _EXPORTS = {
     "Plant": "._plant",
-    "make_plant": "._plant",
+    "make_plant": "._registry",
     "KawatoArm": "._kawato",
     "KawatoParams": "._kawato",
     "KATAYAMA_REST_OFFSETS": "._kawato",
@@ -26,6 +26,8 @@ _EXPORTS = {
     "CustomField": "._fields",
     "SHADMEHR_B": "._fields",
     "PlantPrior": "._prior",
+    "ReachCost": "._cost",
+    "plant_problem": "._problem",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)

@@ -457,50 +457,6 @@ class MujocoArm(PlantBase):
         self._check_warnings("linearize")
         return self._check_finite_result(A, "linearize"), self._check_finite_result(B, "linearize")
 
-    def ilqg_problem(self, running_cost, final_cost, horizon, dt, field=None, *,
-                     quadratize=None, name="mujoco"):
-        """An ``ilqg_ld.Problem`` that plans on MuJoCo itself (the non-learned baseline).
-
-        The dynamics are :meth:`step` and the derivatives :meth:`linearize`
-        (``mjd_transitionFD``), since there is no casadi form.
-
-        Parameters
-        ----------
-        running_cost : callable
-            ``running_cost(X, U, t) -> (...)`` as for ``ilqg_ld.Problem`` (t the step index).
-        final_cost : callable
-            ``final_cost(X) -> (...)``.
-        horizon : int
-            Number of control steps T.
-        dt : float
-            Control interval [s].
-        field : Field, optional
-            Hand force field included in the plan (an oracle planner); the trial time of
-            step k is k dt.
-        quadratize : callable, optional
-            Analytic cost derivatives, passed through to ``ilqg_ld.Problem``.
-        name : str, default="mujoco"
-            Label of the problem in results.
-
-        Returns
-        -------
-        ilqg_ld.Problem
-        """
-        from ilqg_ld import Problem
-
-        dt = check_real(dt, "dt", low=0.0, low_open=True)
-        field = as_field(field)
-
-        def dynamics(X, U, t):
-            return self.step(X, U, dt, field, np.asarray(t) * dt)
-
-        def linearize(X, U):
-            return self.linearize(X, U, dt, field)
-
-        return Problem(dynamics, running_cost, final_cost, self.n_x, self.n_u, horizon,
-                       self.u_min, self.u_max, linearize=linearize, quadratize=quadratize,
-                       dt=dt, integrator=f"mujoco_{self.params.integrator}", name=name)
-
     def _linearize_by_steps(self, X, U, dt, field, t, eps, centered):
         """Differences of :meth:`step` itself (t the (T,) knot times), column by column."""
         T, nx = X.shape[0], self.n_x

@@ -315,36 +315,3 @@ class PlantBase:
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         return np.clip(U * (1.0 + sigma * rng.standard_normal(U.shape)), self.u_min, self.u_max)
-
-
-def make_plant(name: str, **options) -> Plant:
-    """Construct a plant by its CLI name: ``kawato``, ``todorov-li`` or ``mujoco``.
-
-    Parameters
-    ----------
-    name : str
-        One of ``"kawato"``, ``"todorov-li"``, ``"mujoco"``.
-    **options
-        Passed to the plant's constructor.
-
-    Raises
-    ------
-    ValueError
-        If ``name`` is not a known plant.
-    """
-    key = str(name).lower().replace("_", "-")
-    if key == "kawato":
-        from ._kawato import KawatoArm
-
-        return KawatoArm(**options)
-    if key in ("todorov-li", "todorovli"):
-        from ._todorov_li import TodorovLiArm
-
-        return TodorovLiArm(**options)
-    if key == "mujoco":
-        from ._mujoco import MujocoArm
-
-        return MujocoArm(**options)
-    raise ValueError(
-        f"plant must be one of 'kawato', 'todorov-li', 'mujoco', got {name!r}"
-    )

@@ -25,7 +25,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,14 +32,14 @@ from typing import Any
 
 import numpy as np
 
+from ilqg_ld.io import atomic_write_bytes, atomic_write_text
+
 __all__ = [
     "RESULTS_FORMAT",
     "RESULTS_VERSION",
     "LoadedResults",
     "write_outputs",
     "load_results",
-    "atomic_write_bytes",
-    "atomic_write_text",
 ]
 
 log = logging.getLogger(__name__)
@@ -52,52 +51,6 @@ TRAJECTORIES_NAME = "trajectories.npz"
 STUDY_NAME = "study.toml"
 #: every figure write_outputs may draw (both kinds), removed before a new run is written
 FIGURE_NAMES = ("hand_paths", "learning_curves", "activations", "receptive_fields", "reaching")
-
-
-# --------------------------------------------------------------------------- atomic files
-def atomic_write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder + ``os.replace``).
-
-    On any exception (including ``KeyboardInterrupt``) the temporary file is
-    removed and ``path`` is left as it was.
-
-    Parameters
-    ----------
-    path : str or path-like
-        Target file; its folder must exist.
-    data : bytes
-
-    Returns
-    -------
-    Path
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        _silent_unlink(tmp)
-        raise
-    return path
-
-
-def atomic_write_text(path, text: str) -> Path:
-    """UTF-8 text version of :func:`atomic_write_bytes`.
-
-    Parameters
-    ----------
-    path : str or path-like
-    text : str
-
-    Returns
-    -------
-    Path
-    """
-    return atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def _silent_unlink(path) -> None:

@@ -33,7 +33,7 @@ class Task:
         Target joint angles [rad].
     p_start, p_target : ndarray, shape (2,)
         Start and target hand positions [m].
-    cost : scenarios._trial.ReachCost
+    cost : arm_models.ReachCost
     """
 
     plant: Any
@@ -53,7 +53,7 @@ def make_plant(study):
 
 
 def make_task(study, plant, target_index: int = 0) -> Task:
-    from ._trial import ReachCost
+    from arm_models import ReachCost
 
     q0 = np.radians(np.asarray(study.start_deg, dtype=np.float64))
     qt = np.radians(np.asarray(study.targets_deg[target_index], dtype=np.float64))
@@ -96,27 +96,10 @@ def warm_solver_options(options, loop):
 
 
 def analytic_problem(task: Task, field=None):
-    """The analytic-model planner (casadi when the plant has it, else plant.step + FD)."""
-    from ilqg_ld import Problem
-    from ._trial import analytic_problem as casadi_problem
+    """The analytic-model planner of this task (``arm_models.plant_problem``)."""
+    import arm_models
 
-    plant = task.plant
-    try:
-        return casadi_problem(plant, task.cost, task.n_steps, task.dt, field=field)
-    except (AttributeError, NotImplementedError):
-        pass  # a numerical simulator (MuJoCo): its own step and FD linearisation
-    dt = task.dt
-
-    def dynamics(X, U, t):
-        return plant.step(X, U, dt, field, np.asarray(t) * dt)
-
-    def linearize(X, U):
-        T = U.shape[0]
-        return plant.linearize(X[:T], U, dt, field, np.arange(T) * dt)
-
-    return Problem(dynamics, task.cost.running, task.cost.final, plant.n_x, plant.n_u,
-                   task.n_steps, u_min=plant.u_min, u_max=plant.u_max, linearize=linearize,
-                   quadratize=task.cost.quadratize, dt=dt, name="analytic")
+    return arm_models.plant_problem(task.plant, task.cost, task.n_steps, task.dt, field)
 
 
 def babble_box(study, plant):

@@ -86,6 +86,6 @@ def dump_study(study: Study, path) -> None:
     path : str or path-like
         Target file; its folder must exist.
     """
-    from ._results import atomic_write_text
+    from ilqg_ld.io import atomic_write_text
 
     atomic_write_text(path, study_to_toml(study))

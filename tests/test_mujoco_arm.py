@@ -441,13 +441,9 @@ def test_ilqg_plans_a_reach_on_mujoco_with_linearize_as_derivative_source(arm):
     dt, T = 0.02, 25
     q_target = np.array([80 * DEG, 40 * DEG])
 
-    def running_cost(X, U, t):
-        return 0.1 * dt * np.sum(U ** 2, axis=-1)
-
-    def final_cost(X):
-        return 1e4 * np.sum((X[..., :2] - q_target) ** 2, -1) + 1e2 * np.sum(X[..., 2:4] ** 2, -1)
-
-    problem = arm.ilqg_problem(running_cost, final_cost, T, dt)
+    cost = arm_models.ReachCost(q_target, w_p=1e4, w_v=1e2, w_e=0.1, dt=dt, n_x=arm.n_x,
+                                n_u=arm.n_u)
+    problem = arm_models.plant_problem(arm, cost, T, dt)
     assert problem.derivative_source == "user" and problem.dt == dt
     res = ilqg_ld.solve(problem, arm.default_state(), np.full((T, 6), 0.1),
                         ilqg_ld.SolverOptions(max_iter=80, warn=False))

@@ -363,9 +363,9 @@ class GaussianProcess:
         path : str or os.PathLike
             Destination file (``.npz`` recommended); replaced atomically.
         """
-        from . import _lwpr_io
+        from ..io import write_npz
 
-        _lwpr_io.write_npz_atomic(path, *self._members(), prefix=".gp-")
+        write_npz(path, *self._members())
 
     def _members(self):
         """(JSON-able header, dict of arrays) of the file format (also a TwoRateLearner's part)."""
@@ -402,19 +402,18 @@ class GaussianProcess:
         """
         import os
 
-        from . import _lwpr_io
+        from ..io import read_npz
 
         path = os.fspath(path)
-        header, arrays = _lwpr_io.read_npz(path, what="ilqg_ld GaussianProcess")
+        header, arrays = read_npz(path, what="ilqg_ld GaussianProcess")
         return cls._from_members(path, header, arrays)
 
     @classmethod
     def _from_members(cls, path, header, arrays):
         """The model of a header and arrays from :meth:`_members`; ValueError naming ``path``."""
-        from . import _lwpr_io
+        from ..io import check_format
 
-        _lwpr_io.check_format(path, header, FORMAT, _READS, "ilqg_ld GaussianProcess",
-                              "GaussianProcess")
+        check_format(path, header, FORMAT, _READS, "ilqg_ld GaussianProcess", "GaussianProcess")
         try:
             params = dict(header["params"])
             if header["version"] == 1:  # an exact posterior on its max_points rows

@@ -33,10 +33,10 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
-import zipfile
 
 import numpy as np
+
+from ..io import check_format, read_npz, write_npz
 
 FORMAT = "ilqg_ld.LWPR"
 VERSION = 1
@@ -87,79 +87,16 @@ def members(model, what="LWPR"):
     return header, arrays
 
 
-def write_npz_atomic(path, header, arrays, prefix=".lwpr-"):
-    """Write ``header`` (JSON-able dict, member ``header``) and ``arrays`` to ``path`` atomically.
-
-    The archive goes to a temporary file in the destination folder, is flushed
-    to disk, then replaces ``path`` (``os.replace``).
-    """
-    path = os.fspath(path)
-    text = json.dumps(header, allow_nan=False)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, header=np.array(text), **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def save(model, path):
     """Write ``model`` to ``path`` atomically (format above)."""
     header, arrays = members(model)
-    write_npz_atomic(path, header, arrays)
-
-
-def read_npz(path, what="LWPR model"):
-    """The parsed JSON ``header`` and all other members of an npz file written by
-    :func:`write_npz_atomic`; ValueError (naming ``what``) on anything else."""
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"no {what} file at {path!r}")
-    if not zipfile.is_zipfile(path):
-        raise ValueError(f"{path!r} is not an {what} file (not an npz archive)")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            if "header" not in data.files:
-                raise ValueError(f"{path!r} is not an {what} file (no header)")
-            header = json.loads(str(data["header"][()]))
-            arrays = {k: data[k] for k in data.files if k != "header"}
-    except ValueError as exc:
-        if what in str(exc):
-            raise
-        raise ValueError(f"{path!r} is not a readable {what} file: {exc}") from None
-    except (OSError, zipfile.BadZipFile, EOFError, KeyError) as exc:
-        raise ValueError(f"{path!r} is not a readable {what} file: {exc}") from None
-    if not isinstance(header, dict):
-        raise ValueError(f"{path!r} is not an {what} file (header is not a JSON object)")
-    return header, arrays
-
-
-def check_format(path, header, fmt, version, what, kind):
-    """ValueError unless ``header`` names format ``fmt`` at ``version`` (an int, or a
-    tuple of the versions this code reads).
-
-    ``what`` names the file in the foreign-file message ("is not an <what> file"),
-    ``kind`` in the version message ("has <kind> file version ...").
-    """
-    if header.get("format") != fmt:
-        raise ValueError(f"{path!r} is not an {what} file (format {header.get('format')!r})")
-    versions = version if isinstance(version, tuple) else (version,)
-    if header.get("version") not in versions or isinstance(header.get("version"), bool):
-        reads = " or ".join(str(v) for v in versions)
-        raise ValueError(f"{path!r} has {kind} file version {header.get('version')!r}; this "
-                         f"ilqg_ld reads version {reads}")
+    write_npz(path, header, arrays)
 
 
 def load(cls, path):
     """Read a model written by ``save``; raise ValueError on bad files."""
     path = os.fspath(path)
-    header, arrays = read_npz(path)
+    header, arrays = read_npz(path, "LWPR model")
     return from_members(cls, path, header, {k: v for k, v in arrays.items() if k in _ARRAYS})
 
 

@@ -390,14 +390,14 @@ class TwoRateLearner:
             :class:`ilqg_ld.LWPR` (optionally behind an :class:`ilqg_ld.InputSubset`);
             nothing is written then.
         """
-        from . import _lwpr_io
+        from ..io import write_npz
 
         header = {"format": FORMAT, "version": VERSION, "learn_slow": self.learn_slow}
         arrays = {}
         for name, model in (("slow", self._slow), ("fast", self._fast)):
             header[name], state = _part_members(name, model)
             arrays.update({f"{name}.{k}": v for k, v in state.items()})
-        _lwpr_io.write_npz_atomic(path, header, arrays, prefix=".two-rate-")
+        write_npz(path, header, arrays)
 
     @classmethod
     def load(cls, path):
@@ -419,12 +419,12 @@ class TwoRateLearner:
         ValueError
             If the file is corrupt, foreign, or of an unsupported version.
         """
-        from . import _lwpr_io
+        from ..io import check_format, read_npz
 
         path = os.fspath(path)
         what = "ilqg_ld TwoRateLearner"
-        header, arrays = _lwpr_io.read_npz(path, what=what)
-        _lwpr_io.check_format(path, header, FORMAT, _READS, what, "TwoRateLearner")
+        header, arrays = read_npz(path, what=what)
+        check_format(path, header, FORMAT, _READS, what, "TwoRateLearner")
         learn_slow = header.get("learn_slow")
         if not isinstance(learn_slow, bool):
             raise ValueError(f"{path!r}: corrupt TwoRateLearner header (learn_slow "

@@ -648,7 +648,7 @@ def save_study_figures(result, out_dir, *, kind=None, dpi: int = 130) -> dict[st
     dict of str to Path
         Figure name -> file written.
     """
-    from scenarios._results import atomic_write_bytes
+    from ilqg_ld.io import atomic_write_bytes
 
     kind = kind or result.config.get("kind", "adaptation")
     specs = REACHING_FIGURES if kind == "reaching" else ADAPTATION_FIGURES
