@@ -11,8 +11,9 @@ Integrators (constructor option ``integrator``, with ``substeps`` equal sub-step
 ``dt / substeps`` per ``step``, controls held constant):
 
 - ``"euler"`` (default): explicit Euler, x+ = x + h f(x, u, t). This is the
-  discretisation of the iLQG-LD papers and of the planner (``ilqg.md`` §1), and the one
-  every study in ``scenarios/`` uses, with ``substeps=1`` at dt = 0.01 s.
+  discretisation of the iLQG-LD papers (Mitrovic, Klanke & Vijayakumar 2008) and of the
+  planner, whose linearisation is then A_k = I + h f_x, B_k = h f_u; every study in
+  ``scenarios/`` uses it, with ``substeps=1`` at dt = 0.01 s.
 - ``"semi_implicit"``: symplectic Euler, qdot+ = qdot + h qddot(x), q+ = q + h qdot+,
   activations explicit.
 - ``"rk4"``: classical Runge-Kutta 4, field time advanced per stage.

@@ -2,8 +2,8 @@
 
 A field is a plant *argument*, not plant state, so it can be switched on and off
 between trials: every plant method that integrates the arm takes ``field=None``.
-The plant maps the hand force to joint torques as ``tau_ext = J(q)^T F``
-(``arm_models.md`` §4).
+The plant maps the hand force to joint torques as ``tau_ext = J(q)^T F`` (virtual
+work: the field is added to the rigid-body torques of the arm).
 
 Every field has two forms:
 
@@ -137,8 +137,9 @@ class ConstantField(Field):
     -----
     The iLQG-LD adaptation field is perpendicular to the reach: use
     :meth:`perpendicular`, which sets ``direction`` to e rotated by +90 degrees, with
-    e the unit vector from start to target hand position (``arm_models.md`` §4;
-    ``experiments.md`` §6 uses the same e_perp for the deviation measures).
+    e the unit vector from start to target hand position. Neither its magnitude nor
+    its sign is given in the iLQG-LD papers (Mitrovic, Klanke & Vijayakumar 2008), so
+    both are configuration; the deviation measures of the studies use the same e_perp.
 
     Examples
     --------
@@ -227,8 +228,9 @@ class CurlField(Field):
         experiment-1 matrix ``[[-10.1, -11.2], [-11.2, 11.1]]``, which is symmetric,
         i.e. not a pure curl (the class keeps the customary name).
     scale : float, default=1.0
-        Dimensionless multiplier of ``B``; 0.1-0.3 suits the soft Kawato arm
-        (``arm_models.md`` §4).
+        Dimensionless multiplier of ``B``. The published matrix was imposed on human
+        subjects and is strong for the soft Katayama-Kawato arm; 0.1-0.3 is a project
+        suggestion for that arm, not from the papers.
 
     Notes
     -----

@@ -2,8 +2,9 @@
 
 Katayama & Kawato (1993, Biol. Cybern. 69:353-362). Each muscle is a spring-damper
 with constant moment arm whose stiffness, viscosity and rest length depend on the
-command u in [0, 1]^6 (no activation dynamics), so joint torque is quadratic in u
-(``arm_models.md`` §2, signed convention of §2.2):
+command u in [0, 1]^6 (no activation dynamics), so joint torque is quadratic in u.
+Written in the package's signed convention (extensor moment arms negative; pyarm's
+unsigned form with tau = -A^T T is the same model):
 
     T   = (k0 + k u) * (Delta - A q + r u) - (b0 + b u) * (A qdot)      [N]
     tau = A^T T                                                         [N m]
@@ -53,7 +54,8 @@ class KawatoParams(AnalyticArmParams):
     (``FrankieWOO/smt: kawato_arm/model_kawato_arm.m``, citing Katayama & Kawato 1993).
     The ``kawato_pyarm`` preset (``jeremiedecock/pyarm``, citing Mitrovic et al. 2008
     and Katayama & Kawato 1993 pp. 356-357) differs in ``l2``, ``rest_offsets`` and the
-    joint limits. ⚠ marks values on which sources disagree (``arm_models.md`` §2.1).
+    joint limits. ⚠ marks values on which these two sources disagree; which values
+    Mitrovic et al. used is not known.
 
     Parameters
     ----------

@@ -1,6 +1,7 @@
 """MuJoCo plant: the planar 2-link, 6-muscle arm simulated by the ``mujoco`` package.
 
-The "real" plant of iLQG-LD studies (``arm_models.md`` §6): the analytic arms' rigid
+The "real" plant of iLQG-LD studies (a project choice, not from the papers: a plant
+whose muscle model the learner is never told about): the analytic arms' rigid
 body (same M(q)) and Kawato's constant moment arms (fixed tendons), but MuJoCo's own
 ``<muscle>`` actuators (piecewise-quadratic force-length, quadratic force-velocity,
 Millard activation dynamics), so its dynamics differ from every analytic model in ways

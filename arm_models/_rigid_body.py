@@ -1,6 +1,7 @@
 """Rigid 2-link planar arm in the horizontal plane (no gravity), NumPy and casadi forms.
 
-Equations (``arm_models.md`` §1; Li & Todorov 2004; Katayama & Kawato 1993):
+Equations (Li & Todorov 2004; Katayama & Kawato 1993; the standard planar 2-link
+Lagrangian dynamics):
 
 - M(q) = [[a1 + 2 a2 cos q2, a3 + a2 cos q2], [a3 + a2 cos q2, a3]] with
   a1 = I1 + I2 + m2 l1^2, a2 = m2 l1 s2, a3 = I2. I1, I2 are inertias about the

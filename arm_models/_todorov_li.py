@@ -1,7 +1,8 @@
 """Model A: the Todorov-Li 2-link, 6-muscle arm with FLV muscles and activation dynamics.
 
-Li & Todorov (2004, ICINCO), Todorov & Li (2005, ACC), W. Li (2006, thesis);
-``arm_models.md`` §3 (canonical muscle order SF, SE, EF, EE, BF, BE):
+Li & Todorov (2004, ICINCO), Todorov & Li (2005, ACC), W. Li (2006, thesis), with the
+sources' muscle order (EF, EE, SF, SE, BF, BE) changed to the package's canonical SF,
+SE, EF, EE, BF, BE:
 
 - moment arms d_ij(q_j) = a_ij + b_ij cos(c_ij q_j) [m] (flexors positive);
 - normalised length  l_i = l_base_i + mult_i sum_j [a_ij q_j + (b_ij/c_ij) sin(c_ij q_j)]
@@ -53,7 +54,7 @@ class TodorovLiParams(AnalyticArmParams):
     geometry and F_max: Van Wouwe's ``SOC_Paper`` (``dM_Todorov_FIT.m``,
     ``LMT_Todorov_FIT.m``) = bioptim ``leuven_arm_model.py``; FLV constants: Li 2006
     via pyarm ``weiwei_muscle_model.py``; activation time constants: Ueyama's
-    ``parameters.m``. ⚠ marks values on which sources disagree (``arm_models.md`` §3).
+    ``parameters.m``. ⚠ marks values on which these sources disagree.
 
     Parameters
     ----------

@@ -1,4 +1,9 @@
-"""The iLQG-LD reproduction claims R1, R3, R4 (``experiments.md`` §7) over seeds and field sizes.
+"""The iLQG-LD reproduction claims R1, R3, R4 over seeds and field sizes.
+
+The claims are those of the iLQG-LD papers' abstracts (Mitrovic, Klanke & Vijayakumar
+2008, 2010): iLQG-LD matches iLQG's accuracy (R1) and compensates a dynamic perturbation
+online (R3), and removing the field leaves an aftereffect (R4). The numeric pass
+criteria below are project choices, not values from the papers.
 
 Runs the default adaptation study (Kawato arm, constant perpendicular field,
 the ``gp-lwpr`` learner) for several (seed, field magnitude) pairs and prints one JSON object with,
@@ -14,8 +19,8 @@ holds, plus the range of every figure over the runs:
   to the first field trial's, |.| >= 1 cm) and the last washout trial's
   deviation / the first's (<= 0.3 in magnitude).
 
-This is a measurement, not a timing: it takes about 10-20 s per run on one
-core. The slow tests in ``tests/test_adaptation.py`` assert the same criteria.
+This is a measurement, not a timing; each run is a full adaptation study. The slow
+tests in ``tests/test_adaptation.py`` assert the same criteria.
 
 Usage: ``python benchmarks/adaptation_claims.py [--seeds 0 1 2] [--forces 2 1.5 3]
 [--learner KIND | --study lwpr_adaptation | prior_adaptation | plant_derivatives]``

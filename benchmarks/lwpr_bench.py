@@ -6,13 +6,14 @@ Usage::
 
 Problems
 --------
-* ``cross``: the reference cross-function protocol (2 inputs, 1 output,
-  ``shared/data/lwpr_cross`` if present, else regenerated with the same seed),
-  trained for 20 epochs (~40 RFs).
+* ``cross``: the reference cross-function protocol of the official LWPR C library
+  v1.2.6 (2 inputs, 1 output; the CROSS target of Vijayakumar, D'Souza & Schaal 2005,
+  data read from ``$ILQG_LD_SHARED/data/lwpr_cross`` or ``../shared`` next to the
+  repository if present, else regenerated with the same seed), trained for 20 epochs.
 * ``arm10``: joint accelerations of a planar 2-link arm (rigid-body inverse of
   the inertia matrix, Coriolis and viscous terms; no gravity) from
   (q1, q2, dq1, dq2, tau1, tau2) plus 4 uniform distractor inputs: 10 inputs,
-  2 outputs, trained for 3 passes over 20 000 samples (a few hundred RFs).
+  2 outputs, trained for 3 passes over 20 000 samples.
 
 Figures: per-call ``update`` rate (one Python call per sample, as iLQG-LD
 feeds data) and streaming ``partial_fit`` rate [samples/s], in steady state on
@@ -22,10 +23,9 @@ single-point calls and inside a 100-point trajectory batch [us]; and the
 first-call compile time of the numba kernels in a fresh interpreter with an
 empty cache and with a warm cache [s]. Each timing is the fastest of
 ``--repeats`` runs (the machine is shared; the fastest run is the one least
-disturbed by other jobs). The reference C library (lwpr.md 11.4, same machine class)
-reaches 0.8-1.1e5 updates/s on cross and ~3e4 on a 10-input problem when
-called once per sample from Python, and ~9-13 us per single-point Jacobian
-(~40 us on a 10-input model).
+disturbed by other jobs). The speed reference is the official LWPR C library v1.2.6
+called once per sample from Python (ctypes); its rates depend on the machine, so
+compare only with figures measured on the same machine.
 """
 from __future__ import annotations
 
@@ -52,7 +52,9 @@ REF = dict(init_D=25.0, init_alpha=250.0, w_gen=0.2, diag_only=False, meta=True,
 ARM = dict(m1=1.4, m2=1.1, l1=0.30, lc1=0.11, lc2=0.16, I1=0.025, I2=0.045, b=0.05)
 ARM_NORM_IN = np.array([2.0, 2.2, 4.0, 4.0, 4.0, 4.0, 2.0, 2.0, 2.0, 2.0])
 # wide along q1 (irrelevant), torques (linear) and distractors; narrow along
-# q2, dq1, dq2, where the accelerations are nonlinear (lwpr.md 12)
+# q2, dq1, dq2, where the accelerations are nonlinear (the tuning advice of the LWPR
+# library documentation, Klanke, Vijayakumar & Schaal 2008: small init_D along inputs
+# the target is nearly linear in, as torques are in an arm's forward dynamics)
 ARM_INIT_D = np.array([0.05, 120.0, 60.0, 60.0, 0.05, 0.05, 1e-3, 1e-3, 1e-3, 1e-3])
 
 

@@ -1,6 +1,8 @@
-"""Solver benchmark: ilqg_ld.solve vs casadi + IPOPT multiple shooting (ilqg.md §12).
+"""Solver benchmark: ilqg_ld.solve vs casadi + IPOPT multiple shooting.
 
-Same problem (the torque-driven 2-link arm reference, T = 100), same process, same casadi
+Same problem (the torque-driven 2-link arm reference problem of
+``ilqg_ld._reference_problems``: Li & Todorov 2004 arm parameters, semi-implicit Euler,
+dt = 0.01 s, T = 100, with and without |u| <= 0.3 N m), same process, same casadi
 Functions for both solvers. Each configuration: one warm-up solve (numba/casadi set-up),
 then the median wall time of ``--repeats`` solves. IPOPT uses the exact Hessian, the NLP
 expanded to SX and its default tolerance (1e-8); the NLP is built once, outside the timing.

@@ -10,8 +10,9 @@ Prints one JSON object:
   run in this process, the same study with the solver's own stopping rule and
   parallel line search (``warm_tol_fun`` 1e-7, ``warm_line_search`` "parallel")
   on one numba thread, with the ratio of the medians;
-- ``linearize`` (the R2 claim): per call over a whole trajectory (T = 50) of
-  the default task, the learned model's one batched Jacobian call (GP + fast LWPR by default)
+- ``linearize`` (claim R2 of the iLQG-LD abstracts, Mitrovic, Klanke & Vijayakumar
+  2008: iLQG-LD is computationally cheaper): per call over a whole trajectory (T = 50)
+  of the default task, the learned model's one batched Jacobian call (GP + fast LWPR by default)
   versus central finite differences of the analytic plant -- both the batched
   form (one vectorised call of 2 (n_x + n_u) T perturbed steps) and the
   per-step form (2 (n_x + n_u) = 20 separate plant calls per time step, as a

@@ -1,10 +1,14 @@
-"""The LWPR cross-function reference data (shared/data/lwpr_cross).
+"""The LWPR cross-function reference data.
 
-Loaded from the shared folder when it is there; otherwise regenerated from the
-documented generator (shared/data/lwpr_cross/README.md: default_rng(20250101),
-500 uniform draws on [-1, 1]^2, then 500 standard normals for the noise; the
-41 x 41 grid). Either way the arrays are checked against the published SHA-256
-of the .npy files, so the fidelity tests never run on silently different data.
+The CROSS target of Vijayakumar, D'Souza & Schaal (2005), as in the official LWPR
+library's ``matlab/test_lwpr_2D.m``, made deterministic: ``default_rng(20250101)``,
+500 uniform draws on [-1, 1]^2 (X_train), then 500 standard normals times 0.1 for the
+noise of Y_train; X_test is the noiseless 41 x 41 grid on [-1, 1]^2 (first coordinate
+varying slowest). :func:`load` reads the .npy files from ``<shared>/data/lwpr_cross``
+when the caller passes a folder that holds them, and otherwise regenerates them. Either
+way the arrays are checked against the SHA-256 of the .npy files the official LWPR C
+library v1.2.6 reference figures were produced on, so the fidelity tests never run on
+silently different data.
 """
 from __future__ import annotations
 

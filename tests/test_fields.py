@@ -50,7 +50,8 @@ def test_perpendicular_field_sign_convention():
 
 
 def test_default_reach_geometry():
-    # arm_models.md §5: e = (-0.9321, 0.3623), e_perp = (-0.3623, -0.9321) for kawato_howard
+    # default reach (45, 70) -> (80, 40) deg (the target of Howard's Kawato-arm demo):
+    # e = (-0.9321, 0.3623), e_perp = (-0.3623, -0.9321) for kawato_howard
     arm = arm_models.KawatoArm()
     ps, pt = arm.hand_position(Q0), arm.hand_position(QT)
     np.testing.assert_allclose(ps, (0.0853, 0.4840), atol=1e-4)

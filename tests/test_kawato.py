@@ -1,4 +1,9 @@
-"""KawatoArm (model B): sanity values of arm_models.md §2.3/§2.4, passivity, derivatives, input checks."""
+"""KawatoArm (model B): sanity values, passivity, derivatives, input checks.
+
+The sanity values are computed independently of this package from the equations of
+Katayama & Kawato (1993) with the parameters of the two presets (Howard's toolbox for
+``kawato_howard``, pyarm with Katayama's rest offsets for ``kawato_pyarm``).
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -17,16 +22,16 @@ def arm():
     return arm_models.KawatoArm()
 
 
-# ---------------------------------------------------------------- sanity values (§2.3)
+# ------------------------------------- sanity values (kawato_howard, q0, qdot = 0)
 def test_inertia_constants_and_mass_matrix(arm):
-    # arm_models.md §2.3: a1, a2, a3 and M(q0)
+    # a1, a2, a3 and M(q0) from Howard's I1, I2, m2, l1, s2
     np.testing.assert_allclose(arm.rigid_body.inertia_constants, (0.23610, 0.090720, 0.058800),
                                atol=5e-6)
     np.testing.assert_allclose(arm.mass_matrix(Q0), [[0.298156, 0.089828], [0.089828, 0.058800]],
                                atol=1e-6)
 
 
-# arm_models.md §2.3 table: single muscle at u = 1 at q0, qdot = 0
+# single muscle at u = 1 at q0, qdot = 0: tension [N], tau [N m], qddot [rad/s^2]
 SINGLE = [
     ("SF", 84.92, (3.3966, 0.0), (21.107, -32.244)),
     ("SE", 84.92, (-3.3966, 0.0), (-21.107, 32.244)),
@@ -52,7 +57,8 @@ def test_single_muscle_tension_torque_acceleration(arm, i, row):
 
 
 def test_flexors_flex_extensors_extend(arm):
-    # the sign-convention test of §2.2: a flexor alone gives a positive torque at its joint(s)
+    # the test of the signed convention: a flexor alone gives a positive torque at its
+    # joint(s)
     for i, joints in ((0, [0]), (2, [1]), (4, [0, 1])):
         u = np.zeros(6)
         u[i] = 1.0
@@ -75,7 +81,8 @@ def test_zero_command_zero_torque_and_equilibrium(arm):
 
 
 def test_quadratic_in_u_one_third_check(arm):
-    # §2.3: SF alone at u = 0.5 gives exactly one third of the u = 1 torque
+    # the quadratic term: tau = A11 (k0 r1 u + k r1 u^2) with k = 2 k0, so SF alone at
+    # u = 0.5 gives exactly one third of the u = 1 torque
     tau_half = arm.joint_torques(Q0, Z2, [0.5, 0, 0, 0, 0, 0])
     tau_one = arm.joint_torques(Q0, Z2, [1.0, 0, 0, 0, 0, 0])
     np.testing.assert_allclose(tau_half, (1.1322, 0.0), atol=1e-4)
@@ -88,7 +95,8 @@ def test_cocontraction_zero_net_torque(arm):
 
 
 def test_joint_stiffness_and_damping(arm):
-    # §2.3 values; also check stiffness = -d tau/d q and damping = -d tau/d qdot by FD
+    # sanity values at u = 0 and u = 1 (all muscles); also check stiffness = -d tau/d q
+    # and damping = -d tau/d qdot by FD
     np.testing.assert_allclose(arm.joint_stiffness(np.zeros(6)), [[3.866, 1.589], [1.589, 3.000]],
                                atol=1e-3)
     np.testing.assert_allclose(arm.joint_stiffness(np.ones(6)),
@@ -116,16 +124,15 @@ def test_hand_at_standard_posture(arm):
 
 
 def test_soft_arm_static_deflection(arm):
-    # §2.3 calls the relaxed arm soft: a 2 N hand force perpendicular to the default reach
-    # deflects it by centimetres. Linearised statics (K dq = J^T F, dp = J dq) give 4.0 cm
-    # here (the reference says "about 3 cm"); the settled nonlinear rollout must agree with
-    # the linearisation for a small force.
+    # the relaxed arm is soft: a 2 N hand force perpendicular to the default reach deflects
+    # it by centimetres (linearised statics K dq = J^T F, dp = J dq); the settled nonlinear
+    # rollout must agree with the linearisation for a small force.
     q_t = np.array([80.0, 40.0]) * DEG
     p0 = arm.hand_position(Q0)
     J = arm.hand_jacobian(Q0)
     K = arm.joint_stiffness(np.zeros(6))
     e_perp = arm_models.ConstantField.perpendicular(1.0, p0, arm.hand_position(q_t)).direction
-    np.testing.assert_allclose(J.T @ e_perp, (0.0958, 0.2167), atol=1e-4)  # §4
+    np.testing.assert_allclose(J.T @ e_perp, (0.0958, 0.2167), atol=1e-4)  # per N along e_perp
     dq2 = np.linalg.solve(K, J.T @ (2.0 * e_perp))
     assert 0.02 < np.linalg.norm(J @ dq2) < 0.05
     small = arm_models.ConstantField(0.1, e_perp)
@@ -136,7 +143,8 @@ def test_soft_arm_static_deflection(arm):
 
 
 def test_maximal_static_hand_force_along_e_perp(arm):
-    # §4: the largest static hand force model B can exert at q0 along e_perp is about 33 N.
+    # sanity value: the largest static hand force model B can exert at q0 along e_perp is
+    # about 33 N.
     # Each muscle's torque is convex in its u, so the maximum over [0, 1]^6 is at a vertex.
     p0, pt = arm.hand_position(Q0), arm.hand_position(np.array([80.0, 40.0]) * DEG)
     e_perp = arm_models.ConstantField.perpendicular(1.0, p0, pt).direction
@@ -146,7 +154,7 @@ def test_maximal_static_hand_force_along_e_perp(arm):
     assert (F @ e_perp).max() == pytest.approx(33.0, abs=0.5)
 
 
-# ---------------------------------------------------------------- §2.4 Katayama offsets
+# ------------------------------------------ Katayama's rest offsets (kawato_pyarm)
 def test_pyarm_preset_resting_tensions_and_strength():
     arm = arm_models.KawatoArm("kawato_pyarm")
     assert arm.params.l2 == 0.35 and arm.params.rest_offset_mode == "explicit"

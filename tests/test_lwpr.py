@@ -1,7 +1,10 @@
 """LWPR fidelity against the official LWPR C library v1.2.6.
 
-Every reference number below is from ``shared/reference/lwpr.md`` section 11
-(official library, cross-function protocol of ``shared/data/lwpr_cross``).
+Every reference number below was produced by the official LWPR C library v1.2.6
+(Klanke, Vijayakumar & Schaal 2008) on the cross-function protocol: the CROSS target
+of Vijayakumar, D'Souza & Schaal (2005) as in the library's ``matlab/test_lwpr_2D.m``,
+made deterministic (data from ``default_rng(20250101)``, see ``tests/_cross_data.py``;
+20 epochs, epoch e shuffled by ``default_rng(seed + e)``, one ``update`` per sample).
 """
 from __future__ import annotations
 
@@ -10,13 +13,13 @@ import pytest
 
 import ilqg_ld
 
-# lwpr.md 11.1: reference protocol settings
+# settings of the cross-function protocol (the library's matlab/test_lwpr_2D.m)
 REF = dict(init_D=25.0, init_alpha=250.0, w_gen=0.2, diag_only=False, meta=True,
            meta_rate=250.0)
-# lwpr.md 11.2 "second variant" (example_c/cross.c settings)
+# second variant: the settings of the library's example_c/cross.c (diag_only, no meta)
 DIAG = dict(init_D=50.0, init_alpha=250.0, w_gen=0.2)
 
-# lwpr.md 11.2 checkpoint table (seed 0)
+# official LWPR C library v1.2.6, seed 0: RFs and test/train nMSE after these epochs
 EPOCHS = [1, 2, 3, 4, 5, 6, 8, 10, 15, 18, 19, 20]
 EPOCH_RFS = [25, 30, 34, 34, 36, 38, 38, 38, 38, 39, 40, 40]
 EPOCH_TEST = [0.1712, 0.1101, 0.0898, 0.0742, 0.0712, 0.0570, 0.0476, 0.0430, 0.0365,
@@ -24,7 +27,7 @@ EPOCH_TEST = [0.1712, 0.1101, 0.0898, 0.0742, 0.0712, 0.0570, 0.0476, 0.0430, 0.
 EPOCH_TRAIN = [0.2968, 0.1599, 0.1321, 0.1225, 0.1136, 0.1131, 0.0981, 0.0941, 0.0888,
                0.0869, 0.0850, 0.0849]
 
-# lwpr.md 11.2 point values of the final model
+# official LWPR C library v1.2.6, seed 0: predictions of the final model
 POINTS = np.array([[0.0, 0.0], [0.5, 0.5], [-0.3, 0.7], [0.9, -0.1]])
 Y_001 = [1.174515, 0.113109, 0.421761, 0.668408]
 CONF_001 = [0.141599, 0.132847, 0.138341, 0.276013]
@@ -43,7 +46,7 @@ def cross(cross_data):
 
 
 def run_protocol(cross, params, seed=0, record=False):
-    """The cross protocol with one ``update`` call per sample (lwpr.md 11.1)."""
+    """The cross protocol with one ``update`` call per sample (see module docstring)."""
     X, Y, Xt, Yt = cross
     model = ilqg_ld.LWPR(2, 1, **params)
     log = {"counts": [], "train_pred": [], "epochs": []}
@@ -131,10 +134,11 @@ def test_confidence_covers_noise(reference, cross):
     y, conf = model.predict_conf(Xh, cutoff=0.001)
     inside = np.abs(Yh - y[:, 0]) <= 2 * conf[:, 0]
     coverage = inside.mean()
-    # measured 0.975 (0.787 within 1 conf); conf is one standard deviation, so a 2-sigma band
-    # of a well-calibrated Gaussian would give 0.954
+    # conf is one standard deviation, so a 2-sigma band of a well-calibrated Gaussian
+    # would cover about 95 %; the bounds leave room on both sides
     assert 0.93 <= coverage <= 0.995, coverage
-    # and on the noiseless grid the library's figures: mean conf 0.1595, 100 % coverage
+    # and on the noiseless grid, the official LWPR C library v1.2.6's figures: mean conf
+    # 0.1595, 100 % coverage
     _, _, Xt, Yt = cross
     yt, ct = model.predict_conf(Xt, cutoff=0.001)
     assert ct.mean() == pytest.approx(0.1595, abs=5e-4)
@@ -142,7 +146,8 @@ def test_confidence_covers_noise(reference, cross):
 
 
 def test_far_from_data(reference):
-    # lwpr.md pitfall 10: values of the reference model outside the data
+    # official LWPR C library v1.2.6, reference model outside the data: cutoff 0 gives the
+    # linear extrapolation of the least-distant RFs, cutoff > 0 gives 0 with conf 1e20
     model, _ = reference
     y, c, w = model.predict_conf(np.array([[1.5, 0.0], [3.0, 3.0]]), return_w_max=True)
     assert y[0, 0] == pytest.approx(1.008, abs=1e-3)
@@ -267,7 +272,8 @@ def test_prediction_is_side_effect_free(reference, cross):
 
 
 def test_duplicate_order_invariance():
-    # style.md 13: duplicated samples fed in either order give the same model
+    # property test (a project convention): duplicated samples fed in either order give
+    # the same model
     rng = np.random.default_rng(5)
     X = rng.uniform(-1, 1, (200, 2))
     Y = np.sin(3 * X[:, :1])
@@ -282,7 +288,8 @@ def test_duplicate_order_invariance():
 
 
 def test_one_input_model():
-    # nIn = 1: R stays 1 and R' = 0 occurs (lwpr.md pitfall 14)
+    # nIn = 1: R stays 1 and R' = 0 occurs in the first samples, an edge case of the
+    # official LWPR C library's update (src/lwpr_aux.c)
     rng = np.random.default_rng(0)
     X = rng.uniform(-1, 1, (600, 1))
     Y = np.sin(3 * X) + 0.05 * rng.standard_normal((600, 1))
@@ -294,7 +301,8 @@ def test_one_input_model():
 
 
 def test_pruning_removes_wider_rf():
-    # lwpr.md 4.7: the C library prunes the RF with the smaller trace(D) (the wider)
+    # the official LWPR C library v1.2.6 (src/lwpr_aux.c) prunes the RF with the smaller
+    # trace(D), the wider one (its MATLAB code and documentation remove the narrower)
     model = ilqg_ld.LWPR(1, 1, init_D=1.0, update_D=False, w_gen=0.1, w_prune=0.5,
                          kernel="gaussian")
     model.update(np.array([0.0]), np.array([0.0]))
@@ -327,7 +335,8 @@ def test_bisquare_pruning_swap_remove_stays_consistent():
 
 @pytest.mark.slow
 def test_ten_seed_spread(cross):
-    # lwpr.md 11.2: nMSE 0.0355 +- 0.0037 (std), min 0.0322, max 0.0433; 37-46 RFs
+    # official LWPR C library v1.2.6, seeds 0, 1000, ..., 9000: nMSE 0.0355 +- 0.0037
+    # (std), min 0.0322, max 0.0433; 37-46 RFs
     _, _, Xt, Yt = cross
     res = []
     for seed in range(0, 10000, 1000):
@@ -345,7 +354,7 @@ def test_ten_seed_spread(cross):
 
 @pytest.mark.slow
 def test_ten_seed_spread_diag_variant(cross):
-    # lwpr.md 11.2: 0.0375 +- 0.0024 over 10 seeds, 46-52 RFs
+    # official LWPR C library v1.2.6, same 10 seeds: nMSE 0.0375 +- 0.0024, 46-52 RFs
     _, _, Xt, Yt = cross
     res = [ilqg_ld.LWPR(2, 1, **DIAG).fit(cross[0], cross[1], n_epochs=20, random_state=s)
            for s in range(0, 10000, 1000)]

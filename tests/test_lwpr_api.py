@@ -253,8 +253,9 @@ def test_untrained_model():
 
 # ----------------------------------------------------------- robustness
 def test_outlier_default_is_faithful_and_robust_mode_guards(trained, data):
-    # lwpr.md pitfall 11: y = 100 at (0, 0) into the trained reference model makes
-    # nearby RFs collapse (7 grid points at conf 1e20, nMSE 0.032 -> 0.083)
+    # official LWPR C library v1.2.6 (it validates no input): y = 100 at (0, 0) into the
+    # trained reference model makes nearby RFs collapse (7 grid points at conf 1e20,
+    # nMSE 0.032 -> 0.083)
     _, _, Xt, Yt = data
     base = nmse(trained, Xt, Yt)
     hit = fresh(trained)
@@ -273,7 +274,8 @@ def test_robust_mode_trained_from_scratch(data):
     X, Y, Xt, Yt = data
     m = ilqg_ld.LWPR(2, 1, robust_clip=3.0, **REF).fit(X, Y, n_epochs=20)
     clean = nmse(m, Xt, Yt)
-    assert clean < 0.036  # measured 0.0335 (reference mode 0.0322)
+    # the guard costs little accuracy (official LWPR C library v1.2.6, reference mode: 0.0322)
+    assert clean < 0.036
     for x in ([0.0, 0.0], [0.5, 0.5], [-0.3, 0.7]):
         hit = fresh(m)
         hit.update(np.asarray(x), np.array([100.0]))

@@ -143,7 +143,7 @@ def test_single_muscle_torques_match_kawato_at_standard_posture(arm, kawato):
     tau_mj = arm.joint_torques(q0, [0.0, 0.0], eye)  # fully active, isometric
     tau_k = kawato.joint_torques(q0, [0.0, 0.0], eye)
     np.testing.assert_allclose(tau_mj, tau_k, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(tau_mj[0], [3.3966, 0.0], atol=1e-4)  # arm_models.md §2.3
+    np.testing.assert_allclose(tau_mj[0], [3.3966, 0.0], atol=1e-4)  # Katayama-Kawato SF sanity value
     np.testing.assert_allclose(tau_mj[4], [3.7445, 4.6807], atol=1e-4)
     np.testing.assert_allclose(arm.joint_torques(q0, [0, 0], np.zeros(6)), 0.0, atol=1e-12)
     np.testing.assert_allclose(arm.joint_torques(q0, [0, 0], np.ones(6)), 0.0, atol=1e-9)
@@ -306,8 +306,9 @@ def test_field_torque_is_jacobian_transpose_force_like_analytic(arm, kawato):
 
 
 def test_constant_field_deflects_reach_to_the_left_of_its_direction(arm):
-    # an open-loop shoulder-flexor burst braked by the extensor moves the hand about 4 cm
-    # towards the default target (80, 40) deg; measure the hand's deviation along e_perp
+    # an open-loop shoulder-flexor burst braked by the extensor moves the hand a few
+    # centimetres towards the default target (80, 40) deg; measure the hand's deviation
+    # along e_perp
     x0 = arm.default_state()
     U = np.zeros((40, 6))
     U[:15, 0] = 0.3

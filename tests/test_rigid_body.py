@@ -21,7 +21,8 @@ def arm(request):
 
 
 def test_todorov_li_inertia_constants():
-    # arm_models.md §3.1
+    # a1 = I1 + I2 + m2 l1^2, a2 = m2 l1 s2, a3 = I2 with Li & Todorov's (2004) parameters:
+    # m2 = 1.0 kg (default) and m2 = 1.1 kg (the value attributed to Li 2006)
     np.testing.assert_allclose(arm_models.TodorovLiArm().rigid_body.inertia_constants,
                                (0.160, 0.048, 0.045), atol=1e-12)
     np.testing.assert_allclose(arm_models.TodorovLiArm("li_thesis").rigid_body.inertia_constants,

@@ -1,5 +1,10 @@
-"""TodorovLiArm (model A): sanity values of arm_models.md §3.3, geometry consistency,
-activation dynamics, passivity, derivatives and input checks."""
+"""TodorovLiArm (model A): sanity values, geometry consistency, activation dynamics,
+passivity, derivatives and input checks.
+
+The sanity values (a = 1, v = 0, canonical muscle order) are computed independently of
+this package from the Li & Todorov (2004) / Li (2006) muscle model with the
+``todorov_li`` preset's geometry (Van Wouwe's SOC_Paper fits) and FLV constants.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -19,7 +24,7 @@ def arm():
     return arm_models.TodorovLiArm()
 
 
-# ---------------------------------------------------------------- sanity values (§3.3)
+# ---------------------------------------------- sanity values (a = 1, v = 0)
 def test_lengths_at_range_ends(arm):
     np.testing.assert_allclose(arm.muscle_lengths(Z2), (1.2, 0.7, 1.1, 0.8, 1.1, 0.85), atol=1e-12)
     np.testing.assert_allclose(arm.muscle_lengths(np.full(2, np.pi)),
