@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import time
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 
@@ -118,7 +119,55 @@ def solve(problem: Problem, x0, U0, options: SolverOptions | None = None) -> Res
         return _solve(problem, x0, U0, options, t_start)
 
 
+class _Context(NamedTuple):
+    """What stays fixed during one solve: the problem, the options and the checked inputs."""
+
+    problem: Problem
+    o: SolverOptions
+    x0: np.ndarray          #: (n_x,)
+    u_min: np.ndarray       #: (n_u,)
+    u_max: np.ndarray       #: (n_u,)
+    bounded: bool
+    alphas: np.ndarray      #: (n_alpha,) line-search step sizes
+    groups: list            #: α groups rolled out together, in order
+    log_iter: object        #: logger method for the per-iteration line
+    t_start: float
+
+
+class _Iterate:
+    """What changes during one solve: the nominal trajectory, the λ schedule, the last
+    derivatives and backward pass, and the trace and notes so far."""
+
+    __slots__ = ("X", "U", "cps", "J", "lam", "dlam", "d", "nt", "bw", "at_nominal",
+                 "checked", "warned_expected", "it", "trace", "notes")
+
+    def __init__(self, X, U, cps, lam, dlam, notes):
+        self.X, self.U, self.cps = X, U, cps
+        self.J = float(cps.sum())
+        self.lam, self.dlam = lam, dlam
+        self.d = self.nt = self.bw = None
+        self.at_nominal = False        # d, nt (and bw) were computed at X, U
+        self.checked = False           # d, nt were tested for finiteness
+        self.warned_expected = False
+        self.it = 0
+        self.trace: list = []
+        self.notes: list = notes
+
+
 def _solve(problem, x0, U0, options, t_start):
+    """The main loop of :func:`solve`: iterate until a stop status, then build the Result."""
+    ctx, U0 = _prepare(problem, x0, U0, options, t_start)
+    s, status = _initial_iterate(ctx, U0)
+    while status is None:
+        status = _budget_used(ctx, s)
+        if status is None:
+            status = _iteration(ctx, s)
+    _refresh_at_returned(ctx, s, status)
+    return _finish(ctx, s, status)
+
+
+def _prepare(problem, x0, U0, options, t_start):
+    """Check the arguments; the solve's :class:`_Context` and ``U0`` clipped into the bounds."""
     if not isinstance(problem, Problem):
         raise TypeError(f"problem must be an ilqg_ld.Problem, got {type(problem).__name__}")
     if options is None:
@@ -135,172 +184,254 @@ def _solve(problem, x0, U0, options, t_start):
     if bounded:
         U0 = np.clip(U0, u_min, u_max)
     alphas = np.asarray(o.alphas, dtype=np.float64)
-    noise = problem.noise
+    # parallel: one batched rollout over all alphas; serial: one rollout per alpha, in order
+    groups = [alphas] if o.line_search == "parallel" else [alphas[i:i + 1]
+                                                           for i in range(alphas.size)]
     log_iter = logger.info if o.verbosity >= 2 else logger.debug
+    return _Context(problem, o, x0, u_min, u_max, bounded, alphas, groups, log_iter,
+                    t_start), U0
 
-    # 0. initial rollout of alpha * U0 for all alphas at once; take the first finite one
-    # (U0 itself first: one rollout in the common case)
+
+def _initial_iterate(ctx, U0):
+    """The starting :class:`_Iterate`, the rollout of α U0 for the first finite α, and None.
+
+    U0 itself first (one rollout in the common case), then all α < 1 at once. If every
+    scaled rollout diverges: the rollout of U0 and ``Status.DIVERGED``.
+    """
+    problem, o, x0 = ctx.problem, ctx.o, ctx.x0
+    T, n, m = problem.horizon, problem.n_x, problem.n_u
     zX, zU, zK = np.zeros((T + 1, n)), np.zeros((T, m)), np.zeros((T, m, n))
     Xc, Uc, Cc = closed_loop_rollouts(problem, x0, zX, zU, U0, zK, np.ones(1))
     ok = finite_rows(Xc, Cc, o.divergence_limit)
     if not ok[0]:
-        scales = np.concatenate([[1.0], alphas[alphas < 1.0]])
+        scales = np.concatenate([[1.0], ctx.alphas[ctx.alphas < 1.0]])
         Xc, Uc, Cc = closed_loop_rollouts(problem, x0, zX, zU, U0, zK, scales)
         ok = finite_rows(Xc, Cc, o.divergence_limit)
-    trace: list = []
-    notes: list = []
     if not ok.any():
-        return _finish(problem, o, Status.DIVERGED, Xc[0], Uc[0], Cc[0], None, None, None,
-                       0, 0.0, trace, t_start, notes=["every scaled initial rollout diverged"])
+        notes = ["every scaled initial rollout diverged"]
+        return _Iterate(Xc[0], Uc[0], Cc[0], 0.0, None, notes), Status.DIVERGED
+    notes = []
     i0 = int(np.argmax(ok))
     if i0 > 0:
         notes.append(f"initial rollout of U0 diverged; started from {scales[i0]:.3g} * U0")
-    X, U, cps = Xc[i0].copy(), Uc[i0].copy(), Cc[i0].copy()
-    J = float(cps.sum())
+    return _Iterate(Xc[i0].copy(), Uc[i0].copy(), Cc[i0].copy(), o.lambda_init,
+                    o.dlambda_init, notes), None
 
-    lam, dlam = o.lambda_init, o.dlambda_init
-    status = None
-    it = 0
-    d = nt = bw = None
-    d_at_nominal = False
-    warned_expected = False
-    # parallel: one batched rollout over all alphas; serial: one rollout per alpha, in order
-    groups = [alphas] if o.line_search == "parallel" else [alphas[i:i + 1]
-                                                           for i in range(alphas.size)]
-    while status is None:
-        if it >= o.max_iter:
-            status = Status.MAX_ITER
-            break
-        if o.time_limit is not None and time.perf_counter() - t_start > o.time_limit:
-            status = Status.TIME_LIMIT
-            break
-        it += 1
-        t0 = time.perf_counter()
-        if not d_at_nominal:
-            d = problem.derivatives(X, U)
-            nt = noise.linearize(X[:T], U, d.A, d.B) if noise is not None else None
-            d_at_nominal = True
-            checked = False
-        t1 = time.perf_counter()
-        retries = 0
-        while True:
-            bw = backward_pass(d, cps, U, u_min, u_max, bounded, lam, o.reg_type, nt, o)
-            if bw.ok:
-                break
-            # non-finite derivatives always make the pass fail (NaN reaches V_xx,0, k or K,
-            # or the factorisations), so they are checked here, once, instead of every time
-            if not checked:
-                checked = True
-                if not (_finite_derivs(d) and (nt is None or _finite_derivs(nt))):
-                    status = Status.NON_FINITE
-                    notes.append(f"non-finite derivatives at iteration {it}")
-                    d = None
-                    break
-            retries += 1
-            lam, dlam = _increase(lam, dlam, o)
-            if lam > o.lambda_max:
-                status = Status.LAMBDA_MAX
-                notes.append(f"backward pass failed ({bw.fail_reason} at t={bw.fail_step})")
-                break
-        t2 = time.perf_counter()
-        nan = float("nan")
-        if status is not None:
-            bw = None
-            trace.append(IterationRecord(it, lam, dlam, nan, nan, nan, nan, nan, J, False, 0,
-                                         retries, t1 - t0, t2 - t1, 0.0))
-            break
-        g_norm = bw.g_norm
-        # the λ condition guards against steps shrunk by regularisation; a pass that
-        # predicts no decrease at all (k = 0, e.g. every control clamped at a bound) is
-        # stationary whatever λ, and would otherwise end at lambda_max
-        if g_norm < o.tol_grad and (lam < o.lambda_tol_grad or -bw.dV[0] - bw.dV[1] <= 0.0):
-            status = Status.TOL_GRAD
-            trace.append(IterationRecord(it, lam, dlam, nan, g_norm, nan, nan, nan, J, False,
-                                         bw.n_clamped, retries, t1 - t0, t2 - t1, 0.0))
-            break
 
-        # line search (§5), with the expected-cost surrogate under noise (§8.3)
-        surrogate = nt is not None and o.expected_cost_line_search
-        J_ref = J
+def _budget_used(ctx, s):
+    """``Status.MAX_ITER`` or ``Status.TIME_LIMIT`` when a budget is used up, else None."""
+    o = ctx.o
+    if s.it >= o.max_iter:
+        return Status.MAX_ITER
+    if o.time_limit is not None and time.perf_counter() - ctx.t_start > o.time_limit:
+        return Status.TIME_LIMIT
+    return None
+
+
+def _iteration(ctx, s):
+    """One iteration (ilqg.md §3): derivatives, backward pass, gradient test, line search,
+    acceptance; appends its :class:`IterationRecord`. Returns the stop status or None."""
+    s.it += 1
+    t0 = time.perf_counter()
+    _linearize(ctx, s)
+    t1 = time.perf_counter()
+    status, retries = _regularised_backward_pass(ctx, s)
+    t2 = time.perf_counter()
+    if status is not None:
+        s.bw = None
+        _stop_record(s, float("nan"), 0, retries, t1 - t0, t2 - t1)
+        return status
+    if _gradient_converged(ctx.o, s.bw, s.lam):
+        _stop_record(s, s.bw.g_norm, s.bw.n_clamped, retries, t1 - t0, t2 - t1)
+        return Status.TOL_GRAD
+    accepted, best = _line_search(ctx, s)
+    t3 = time.perf_counter()
+    status = _accept_or_reject(ctx, s, accepted, best)
+    return _report(ctx, s, status, accepted, best, retries, (t1 - t0, t2 - t1, t3 - t2))
+
+
+def _noise_terms(ctx, X, U, d):
+    """Scaled noise channels (c, C, D) along ``X``, ``U`` with the Jacobians of ``d``, or None."""
+    noise = ctx.problem.noise
+    return noise.linearize(X[:ctx.problem.horizon], U, d.A, d.B) if noise is not None else None
+
+
+def _linearize(ctx, s):
+    """Derivatives (and noise channels) at the nominal trajectory, unless already there."""
+    if not s.at_nominal:
+        s.d = ctx.problem.derivatives(s.X, s.U)
+        s.nt = _noise_terms(ctx, s.X, s.U, s.d)
+        s.at_nominal = True
+        s.checked = False
+
+
+def _backward(ctx, d, nt, cps, U, lam):
+    """One backward pass at regularisation ``lam`` with the solve's bounds and options."""
+    o = ctx.o
+    return backward_pass(d, cps, U, ctx.u_min, ctx.u_max, ctx.bounded, lam, o.reg_type, nt, o)
+
+
+def _regularised_backward_pass(ctx, s):
+    """Backward passes with λ increased after each failure, until one succeeds (``s.bw``).
+
+    Returns ``(status, retries)``: status None on success, ``Status.NON_FINITE`` if the
+    derivatives are not finite, ``Status.LAMBDA_MAX`` once λ exceeds ``lambda_max``.
+    """
+    o = ctx.o
+    retries = 0
+    while True:
+        s.bw = _backward(ctx, s.d, s.nt, s.cps, s.U, s.lam)
+        if s.bw.ok:
+            return None, retries
+        # non-finite derivatives always make the pass fail (NaN reaches V_xx,0, k or K,
+        # or the factorisations), so they are checked here, once, instead of every time
+        if not s.checked:
+            s.checked = True
+            if not (_finite_derivs(s.d) and (s.nt is None or _finite_derivs(s.nt))):
+                s.notes.append(f"non-finite derivatives at iteration {s.it}")
+                s.d = None
+                return Status.NON_FINITE, retries
+        retries += 1
+        s.lam, s.dlam = _increase(s.lam, s.dlam, o)
+        if s.lam > o.lambda_max:
+            s.notes.append(f"backward pass failed ({s.bw.fail_reason} at t={s.bw.fail_step})")
+            return Status.LAMBDA_MAX, retries
+
+
+def _gradient_converged(o, bw, lam):
+    """The tolGrad test (ilqg.md §7) on a successful backward pass at regularisation λ."""
+    # the λ condition guards against steps shrunk by regularisation; a pass that
+    # predicts no decrease at all (k = 0, e.g. every control clamped at a bound) is
+    # stationary whatever λ, and would otherwise end at lambda_max
+    return bw.g_norm < o.tol_grad and (lam < o.lambda_tol_grad or -bw.dV[0] - bw.dV[1] <= 0.0)
+
+
+def _stop_record(s, g_norm, n_clamped, retries, t_derivatives, t_backward):
+    """Append the record of an iteration that ended before its line search."""
+    nan = float("nan")
+    s.trace.append(IterationRecord(s.it, s.lam, s.dlam, nan, g_norm, nan, nan, nan, s.J, False,
+                                   n_clamped, retries, t_derivatives, t_backward, 0.0))
+
+
+def _line_search(ctx, s):
+    """Closed-loop rollouts of the α groups in order until one passes ``z > z_min`` (§5).
+
+    Under noise the costs are the expected-cost surrogate (§8.3). Returns ``(accepted,
+    best)`` with ``best = (α, actual reduction, expected reduction, z, X, U, cost_per_step)``
+    of the best candidate of the last group rolled out.
+    """
+    problem, o, bw, nt, X, U = ctx.problem, ctx.o, s.bw, s.nt, s.X, s.U
+    surrogate = nt is not None and o.expected_cost_line_search
+    J_ref = s.J
+    if surrogate:
+        J_ref = s.J + float(_noise_penalty(nt, bw.Vxx, X[None], U[None], X, U)[0])
+    dV1, dV2 = bw.dV
+    best = None
+    for group in ctx.groups:
+        Xc, Uc, Cc = closed_loop_rollouts(problem, ctx.x0, X, U, bw.k, bw.K, group)
+        Jc = Cc.sum(axis=1)
+        ok = finite_rows(Xc, Cc, o.divergence_limit, Jc)
         if surrogate:
-            J_ref = J + float(_noise_penalty(nt, bw.Vxx, X[None], U[None], X, U)[0])
-        dV1, dV2 = bw.dV
-        accepted = False
-        best = None
-        for group in groups:
-            Xc, Uc, Cc = closed_loop_rollouts(problem, x0, X, U, bw.k, bw.K, group)
-            Jc = Cc.sum(axis=1)
-            ok = finite_rows(Xc, Cc, o.divergence_limit, Jc)
-            if surrogate:
-                Jc = Jc + _noise_penalty(nt, bw.Vxx, Xc, Uc, X, U)
-            dJ = np.where(ok & np.isfinite(Jc), J_ref - Jc, -np.inf)
-            ib = int(np.argmax(dJ))
-            a = float(group[ib])
-            expected = -a * dV1 - a * a * dV2
-            if expected > 0:
-                z = dJ[ib] / expected
-            else:
-                z = float(np.sign(dJ[ib])) if np.isfinite(dJ[ib]) else -np.inf
-                # should not happen with a successful backward pass (ilqg.md §5): warn once
-                if not warned_expected:
-                    warned_expected = True
-                    logger.warning("ilqg_ld.solve: non-positive expected reduction %.3g at "
-                                   "iteration %d; using z = sign(actual reduction)", expected, it)
-            best = (a, float(dJ[ib]), expected, float(z), Xc[ib], Uc[ib], Cc[ib])
-            if z > o.z_min:
-                accepted = True
+            Jc = Jc + _noise_penalty(nt, bw.Vxx, Xc, Uc, X, U)
+        dJ = np.where(ok & np.isfinite(Jc), J_ref - Jc, -np.inf)
+        ib = int(np.argmax(dJ))
+        a = float(group[ib])
+        expected = -a * dV1 - a * a * dV2
+        z = _reduction_ratio(s, dJ[ib], expected)
+        best = (a, float(dJ[ib]), expected, float(z), Xc[ib], Uc[ib], Cc[ib])
+        if z > o.z_min:
+            return True, best
+    return False, best
+
+
+def _reduction_ratio(s, dJ, expected):
+    """z = actual / expected reduction; sign(actual) (warned once) if expected <= 0."""
+    if expected > 0:
+        return dJ / expected
+    # should not happen with a successful backward pass (ilqg.md §5): warn once
+    if not s.warned_expected:
+        s.warned_expected = True
+        logger.warning("ilqg_ld.solve: non-positive expected reduction %.3g at "
+                       "iteration %d; using z = sign(actual reduction)", expected, s.it)
+    return float(np.sign(dJ)) if np.isfinite(dJ) else -np.inf
+
+
+def _accept_or_reject(ctx, s, accepted, best):
+    """Apply the line-search outcome and the λ schedule; the stop status or None.
+
+    Accepted: the candidate becomes the nominal trajectory, λ decreases, and a reduction
+    below ``tol_fun`` ends the solve (tolFun). Rejected: λ increases, up to ``lambda_max``.
+    """
+    o = ctx.o
+    dJ_best, Xb, Ub, Cb = best[1], best[4], best[5], best[6]
+    if accepted:
+        s.lam, s.dlam = _decrease(s.lam, s.dlam, o)
+        s.X, s.U, s.cps = Xb.copy(), Ub.copy(), Cb.copy()
+        s.J = float(s.cps.sum())
+        s.at_nominal = False
+        if dJ_best < o.tol_fun:
+            return Status.TOL_FUN
+    else:
+        s.lam, s.dlam = _increase(s.lam, s.dlam, o)
+        if s.lam > o.lambda_max:
+            if not np.isfinite(dJ_best):
+                s.notes.append("every line-search candidate was non-finite")
+            return Status.LAMBDA_MAX
+    return None
+
+
+def _report(ctx, s, status, accepted, best, retries, times):
+    """Append, log and pass to the callback the iteration's record; the stop status
+    (``Status.CALLBACK`` if the callback raised StopIteration and nothing else stopped)."""
+    a, dJ_best, expected, z = best[:4]
+    bw = s.bw
+    rec = IterationRecord(s.it, s.lam, s.dlam, a if accepted else float("nan"), bw.g_norm,
+                          expected, dJ_best, z, s.J, accepted, bw.n_clamped, retries, *times)
+    s.trace.append(rec)
+    ctx.log_iter("iter %3d  cost %.9g  dJ %.3g  exp %.3g  z %.3g  alpha %.3g  lambda %.3g  "
+                 "g %.3g  clamped %d", s.it, s.J, dJ_best, expected, z, rec.alpha, s.lam,
+                 bw.g_norm, bw.n_clamped)
+    if ctx.o.callback is not None:
+        try:
+            ctx.o.callback(rec)
+        except StopIteration:
+            if status is None:
+                status = Status.CALLBACK
+    return status
+
+
+def _refresh_at_returned(ctx, s, status):
+    """Derivatives and a backward pass at the returned trajectory, so that K, k, V and the
+    stationarity refer to it (λ raised on failure, at most 50 passes); else a note.
+
+    Skipped when they already do, when disabled (``final_backward_pass``), and after
+    non-finite derivatives or a diverged initial rollout.
+    """
+    o = ctx.o
+    if (s.at_nominal or not o.final_backward_pass
+            or status in (Status.NON_FINITE, Status.DIVERGED)):
+        return
+    d = ctx.problem.derivatives(s.X, s.U)
+    if _finite_derivs(d):
+        nt = _noise_terms(ctx, s.X, s.U, d)
+        lam, dlam = s.lam, s.dlam
+        for _ in range(50):
+            bw = _backward(ctx, d, nt, s.cps, s.U, lam)
+            if bw.ok:
+                s.d, s.nt, s.bw = d, nt, bw
+                s.at_nominal = True
                 break
-        t3 = time.perf_counter()
-        a, dJ_best, expected, z, Xb, Ub, Cb = best
-        if accepted:
-            lam, dlam = _decrease(lam, dlam, o)
-            X, U, cps = Xb.copy(), Ub.copy(), Cb.copy()
-            J = float(cps.sum())
-            d_at_nominal = False
-            if dJ_best < o.tol_fun:
-                status = Status.TOL_FUN
-        else:
             lam, dlam = _increase(lam, dlam, o)
-            if lam > o.lambda_max:
-                status = Status.LAMBDA_MAX
-                if not np.isfinite(dJ_best):
-                    notes.append("every line-search candidate was non-finite")
-        rec = IterationRecord(it, lam, dlam, a if accepted else nan, g_norm, expected,
-                              dJ_best, z, J, accepted, bw.n_clamped, retries, t1 - t0,
-                              t2 - t1, t3 - t2)
-        trace.append(rec)
-        log_iter("iter %3d  cost %.9g  dJ %.3g  exp %.3g  z %.3g  alpha %.3g  lambda %.3g  "
-                 "g %.3g  clamped %d", it, J, dJ_best, expected, z, rec.alpha, lam, g_norm,
-                 bw.n_clamped)
-        if o.callback is not None:
-            try:
-                o.callback(rec)
-            except StopIteration:
-                if status is None:
-                    status = Status.CALLBACK
-
-    # K, k, V and the stationarity refer to the returned trajectory
-    if not d_at_nominal and o.final_backward_pass and status is not Status.NON_FINITE:
-        d2 = problem.derivatives(X, U)
-        if _finite_derivs(d2):
-            nt2 = noise.linearize(X[:T], U, d2.A, d2.B) if noise is not None else None
-            lam2, dlam2 = lam, dlam
-            for _ in range(50):
-                bw2 = backward_pass(d2, cps, U, u_min, u_max, bounded, lam2, o.reg_type, nt2, o)
-                if bw2.ok:
-                    d, nt, bw = d2, nt2, bw2
-                    d_at_nominal = True
-                    break
-                lam2, dlam2 = _increase(lam2, dlam2, o)
-        if not d_at_nominal:
-            notes.append("final backward pass at the returned trajectory failed; K, k, Vx, Vxx "
-                         "are from the previous trajectory")
-    return _finish(problem, o, status, X, U, cps, d, nt, bw, it, lam, trace, t_start,
-                   notes=notes, d_at_nominal=d_at_nominal)
+    if not s.at_nominal:
+        s.notes.append("final backward pass at the returned trajectory failed; K, k, Vx, Vxx "
+                       "are from the previous trajectory")
 
 
-def _finish(problem, o, status, X, U, cps, d, nt, bw, it, lam, trace, t_start, notes=(),
-            d_at_nominal=False):
+def _finish(ctx, s, status):
+    """The :class:`Result` of the iterate ``s`` stopped with ``status``; logs and warns."""
+    problem, o = ctx.problem, ctx.o
+    X, U, cps, d, nt, bw, it, lam = s.X, s.U, s.cps, s.d, s.nt, s.bw, s.it, s.lam
+    notes = s.notes
     T, n, m = problem.horizon, problem.n_x, problem.n_u
     J = float(np.sum(cps)) if np.isfinite(cps).all() else float("inf")
     if bw is not None:
@@ -310,7 +441,7 @@ def _finish(problem, o, status, X, U, cps, d, nt, bw, it, lam, trace, t_start, n
         Vx, Vxx = np.full((T + 1, n), np.nan), np.full((T + 1, n, n), np.nan)
         notes = list(notes) + ["no backward pass at the returned trajectory: K = 0, Vx and Vxx "
                                "are NaN"]
-    if d is not None and d_at_nominal:
+    if d is not None and s.at_nominal:
         g = adjoint_gradient(d, nt, Vxx if bw is not None else None)
         pg, n_active = _projected_gradient(g, U, problem.u_min, problem.u_max, o.bound_tol)
         stationarity = float(np.max(np.abs(pg)))
@@ -322,7 +453,7 @@ def _finish(problem, o, status, X, U, cps, d, nt, bw, it, lam, trace, t_start, n
         expected_cost = J + float(bw.noise_cost)
     else:
         expected_cost = J
-    n_acc = sum(r.accepted for r in trace)
+    n_acc = sum(r.accepted for r in s.trace)
     msg = (f"{status.describe} Cost {J:.9g} after {it} iterations ({n_acc} accepted), "
            f"stationarity {stationarity:.3g}, {n_active} active bounds, lambda {lam:.3g}.")
     if notes:
@@ -330,12 +461,12 @@ def _finish(problem, o, status, X, U, cps, d, nt, bw, it, lam, trace, t_start, n
     meta = problem.metadata()
     meta.update(line_search=o.line_search, reg_type=o.reg_type, alphas=list(o.alphas),
                 expected_cost_line_search=o.expected_cost_line_search,
-                solve_time=time.perf_counter() - t_start, notes=list(notes))
+                solve_time=time.perf_counter() - ctx.t_start, notes=list(notes))
     res = Result(X=X, U=U, K=K, k=k, Vx=Vx, Vxx=Vxx, cost=J, cost_per_step=cps,
                  expected_cost=expected_cost, iterations=it, converged=status.converged,
                  status=status, message=msg, stationarity=stationarity,
                  stationarity_relative=stationarity / max(1.0, J) if np.isfinite(J) else float("inf"),
-                 n_active_bounds=n_active, lambda_final=float(lam), trace=tuple(trace),
+                 n_active_bounds=n_active, lambda_final=float(lam), trace=tuple(s.trace),
                  metadata=meta, u_min=problem.u_min, u_max=problem.u_max)
     if o.verbosity >= 1:
         logger.info("ilqg_ld.solve: %s", msg)
