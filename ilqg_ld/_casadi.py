@@ -1,6 +1,6 @@
 """casadi back end of :meth:`Problem.from_casadi`.
 
-Builds, once per problem, three compiled casadi Functions evaluated through
+:class:`CasadiModel` builds, once per problem, compiled casadi Functions evaluated through
 ``Function.buffer()`` (preallocated NumPy buffers, ~10 µs call overhead):
 
 * derivatives: A, B and the exact gradients/Hessians of the costs at every step, one
@@ -24,8 +24,9 @@ import logging
 import numpy as np
 
 from ._derivatives import Derivatives
+from .validation import check_int
 
-__all__ = ["build_casadi_problem"]
+__all__ = ["CasadiModel", "check_casadi_functions"]
 
 logger = logging.getLogger(__name__)
 
@@ -85,12 +86,13 @@ def _expand(ca, f):
         return f, False
 
 
-def build_casadi_problem(cls, dynamics, running_cost, final_cost, horizon, u_min, u_max,
-                         noise, dt, integrator, name, backend="auto"):
-    import casadi as ca
+def check_casadi_functions(dynamics, running_cost, final_cost, horizon, backend="auto"):
+    """Check the arguments of :meth:`Problem.from_casadi`; returns ``(T, n_x, n_u)``.
 
-    from ._problem import _bounds
-    from .validation import check_int
+    Raises ``ValueError`` for an unknown ``backend``, a bad horizon or wrong Function shapes,
+    ``TypeError`` if an argument is not a ``casadi.Function``.
+    """
+    import casadi as ca
 
     if backend not in ("auto", "numba", "casadi"):
         raise ValueError(f"backend must be one of ['auto', 'casadi', 'numba'], got {backend!r}")
@@ -110,65 +112,113 @@ def build_casadi_problem(cls, dynamics, running_cost, final_cost, horizon, u_min
     if final_cost.size_in(0) != (n, 1) or final_cost.size_out(0) != (1, 1):
         raise ValueError(f"final_cost must map ({n}, 1) to a scalar, got "
                          f"{final_cost.size_in(0)} -> {final_cost.size_out(0)}")
-    f, f_sx = _expand(ca, dynamics)
-    L, l_sx = _expand(ca, running_cost)
-    Lf, lf_sx = _expand(ca, final_cost)
-    Sym = ca.SX if (f_sx and l_sx and lf_sx) else ca.MX
+    return T, n, m
 
-    def rowvec(M):
-        return ca.vec(ca.densify(M).T)
 
-    # --- derivatives over the horizon, one call --------------------------------------------
-    x = Sym.sym("x", n)
-    u = Sym.sym("u", m)
-    xn = f(x, u)
-    ell = L(x, u)
-    H, g = ca.hessian(ell, ca.vertcat(x, u))
-    step_d = ca.Function("ilqg_step_derivs", [x, u], [
-        rowvec(ca.jacobian(xn, x)), rowvec(ca.jacobian(xn, u)), ca.densify(g[:n]),
-        ca.densify(g[n:]), rowvec(H[:n, :n]), rowvec(H[n:, :n]), rowvec(H[n:, n:])])
-    xf = Sym.sym("xf", n)
-    Hf, gf = ca.hessian(Lf(xf), xf)
-    final_d = ca.Function("ilqg_final_derivs", [xf], [ca.densify(gf), rowvec(Hf)])
-    Xs = ca.MX.sym("X", n, T + 1)
-    Us = ca.MX.sym("U", m, T)
-    outs = list(step_d.map(T)(Xs[:, :T], Us)) + list(final_d(Xs[:, T]))
-    deriv_fun = ca.Function("ilqg_derivatives", [Xs, Us], outs)
-    deriv = _Buffered(deriv_fun.expand() if Sym is ca.SX else deriv_fun)
+def _rowvec(ca, M):
+    return ca.vec(ca.densify(M).T)
 
-    def derivatives(X, U):
-        A, B, lx, lu, lxx, lux, luu, lfx, lfxx = deriv(X, U)
-        return Derivatives(A.reshape(T, n, n), B.reshape(T, n, m), lx.reshape(T, n),
-                           lu.reshape(T, m), lxx.reshape(T, n, n), lux.reshape(T, m, n),
-                           luu.reshape(T, m, m), lfx, lfxx.reshape(n, n))
 
-    def linearize(X, U):
-        d = derivatives(np.asarray(X, dtype=np.float64), np.asarray(U, dtype=np.float64))
-        return d.A, d.B
+def _c(a):
+    """``a`` as a writable C-contiguous float64 array: the numba kernels' one signature."""
+    if (type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous
+            and a.flags.writeable):
+        return a
+    return np.array(a, dtype=np.float64, order="C")
 
-    def quadratize(X, U):
-        d = derivatives(np.asarray(X, dtype=np.float64), np.asarray(U, dtype=np.float64))
-        return d.lx, d.lu, d.lxx, d.lux, d.luu, d.lfx, d.lfxx
 
-    # --- fused closed-loop rollout: mapaccum over t, map over alpha ------------------------
-    lo = _bounds(u_min, "u_min", m, -np.inf)
-    hi = _bounds(u_max, "u_max", m, np.inf)
-    xb = Sym.sym("xb", n)
-    ub = Sym.sym("ub", m)
-    kk = Sym.sym("k", m)
-    Kv = Sym.sym("K", m * n)
-    a = Sym.sym("alpha")
-    uc = ub + a * kk + ca.mtimes(ca.reshape(Kv, n, m).T, x - xb)
-    if np.isfinite(lo).any() or np.isfinite(hi).any():
-        uc = ca.fmin(ca.fmax(uc, ca.DM(np.where(np.isfinite(lo), lo, -1e300))),
-                     ca.DM(np.where(np.isfinite(hi), hi, 1e300)))
-    step_r = ca.Function("ilqg_closed_loop_step", [x, xb, ub, kk, Kv, a],
-                         [f(x, uc), uc, L(x, uc)])
-    mapped = {}
+class CasadiModel:
+    """The compiled casadi Functions of one problem, with the solver's entry points.
 
-    def build_rollout(na):
-        # all alphas advance together: one step function over (n, na), accumulated over t
-        step_a = step_r.map("ilqg_closed_loop_steps", "serial", na, [1, 2, 3, 4], [])
+    Parameters
+    ----------
+    dynamics, running_cost, final_cost : casadi.Function
+        As for :meth:`Problem.from_casadi`, already checked by :func:`check_casadi_functions`.
+    horizon : int
+        Number of control steps T (checked).
+    u_min, u_max : ndarray, shape (n_u,)
+        Checked control bounds (±inf for none).
+    backend : {"auto", "numba", "casadi"}
+        Evaluation back end of :meth:`derivatives` and :meth:`rollout`, see
+        :meth:`Problem.from_casadi`.
+
+    Attributes
+    ----------
+    kernel_backend : {"numba", "casadi"}
+        The back end in use.
+    derivatives : callable
+        ``derivatives(X, U) -> Derivatives`` along ``X`` (T+1, n_x), ``U`` (T, n_u), one call.
+    rollout : callable
+        The fused closed-loop rollout of :class:`Problem` (``rollout`` argument): returns
+        ``(X, U, cost_per_step)`` for all α at once.
+    """
+
+    def __init__(self, dynamics, running_cost, final_cost, horizon, u_min, u_max,
+                 backend="auto"):
+        import casadi as ca
+
+        self.T, self.n, self.m = horizon, dynamics.size1_in(0), dynamics.size1_in(1)
+        self.f, f_sx = _expand(ca, dynamics)
+        self.L, l_sx = _expand(ca, running_cost)
+        self.Lf, lf_sx = _expand(ca, final_cost)
+        self.sx = f_sx and l_sx and lf_sx
+        Sym = ca.SX if self.sx else ca.MX
+        x = Sym.sym("x", self.n)
+        self._step_d, self._final_d, self._deriv = self._derivative_functions(ca, Sym, x)
+        self._step_r = self._closed_loop_step(ca, Sym, x, u_min, u_max)
+        self._rollouts = {}         # n_alpha -> buffered rollout Function
+        self._maps = {}             # (key, N) -> Function mapped over N points
+        self.kernel_backend = "casadi"
+        self.derivatives, self.rollout = self._casadi_derivatives, self._casadi_rollout
+        if backend != "casadi" and self.sx:
+            self._try_numba(ca, backend, u_min, u_max)
+        elif backend == "numba":
+            raise NotImplementedError("backend='numba' needs Functions expandable to SX")
+
+    # --- construction -----------------------------------------------------------------------
+    def _derivative_functions(self, ca, Sym, x):
+        """Per-step and final derivative Functions, and all of them over the horizon
+        (buffered): A, B, lx, lu, lxx, lux, luu, lfx, lfxx in one call."""
+        T, n, m = self.T, self.n, self.m
+        u = Sym.sym("u", m)
+        xn = self.f(x, u)
+        ell = self.L(x, u)
+        H, g = ca.hessian(ell, ca.vertcat(x, u))
+        step_d = ca.Function("ilqg_step_derivs", [x, u], [
+            _rowvec(ca, ca.jacobian(xn, x)), _rowvec(ca, ca.jacobian(xn, u)),
+            ca.densify(g[:n]), ca.densify(g[n:]), _rowvec(ca, H[:n, :n]),
+            _rowvec(ca, H[n:, :n]), _rowvec(ca, H[n:, n:])])
+        xf = Sym.sym("xf", n)
+        Hf, gf = ca.hessian(self.Lf(xf), xf)
+        final_d = ca.Function("ilqg_final_derivs", [xf], [ca.densify(gf), _rowvec(ca, Hf)])
+        Xs = ca.MX.sym("X", n, T + 1)
+        Us = ca.MX.sym("U", m, T)
+        outs = list(step_d.map(T)(Xs[:, :T], Us)) + list(final_d(Xs[:, T]))
+        deriv_fun = ca.Function("ilqg_derivatives", [Xs, Us], outs)
+        return step_d, final_d, _Buffered(deriv_fun.expand() if self.sx else deriv_fun)
+
+    def _closed_loop_step(self, ca, Sym, x, lo, hi):
+        """One closed-loop step ``(x, xb, ub, k, vec K, α) -> (x_next, u, l)``, u clipped."""
+        n, m = self.n, self.m
+        xb = Sym.sym("xb", n)
+        ub = Sym.sym("ub", m)
+        kk = Sym.sym("k", m)
+        Kv = Sym.sym("K", m * n)
+        a = Sym.sym("alpha")
+        uc = ub + a * kk + ca.mtimes(ca.reshape(Kv, n, m).T, x - xb)
+        if np.isfinite(lo).any() or np.isfinite(hi).any():
+            uc = ca.fmin(ca.fmax(uc, ca.DM(np.where(np.isfinite(lo), lo, -1e300))),
+                         ca.DM(np.where(np.isfinite(hi), hi, 1e300)))
+        return ca.Function("ilqg_closed_loop_step", [x, xb, ub, kk, Kv, a],
+                           [self.f(x, uc), uc, self.L(x, uc)])
+
+    def _rollout_function(self, na):
+        """The buffered rollout of ``na`` step sizes: ``map`` over α inside ``mapaccum``
+        over time, all α advancing together as one (n_x, na) step."""
+        import casadi as ca
+
+        T, n, m = self.T, self.n, self.m
+        step_a = self._step_r.map("ilqg_closed_loop_steps", "serial", na, [1, 2, 3, 4], [])
         acc = step_a.mapaccum("ilqg_closed_loop", T)
         X0 = ca.MX.sym("x0", n)
         Xb = ca.MX.sym("Xbar", n, T + 1)
@@ -177,18 +227,58 @@ def build_casadi_problem(cls, dynamics, running_cost, final_cost, horizon, u_min
         KK = ca.MX.sym("K", m * n, T)
         al = ca.MX.sym("alpha", 1, na)
         Xr, Ur, Lr = acc(ca.repmat(X0, 1, na), Xb[:, :T], Ub, Kk, KK, ca.repmat(al, 1, T))
-        lf_all = Lf.map(na)(Xr[:, (T - 1) * na:])
+        lf_all = self.Lf.map(na)(Xr[:, (T - 1) * na:])
         fun = ca.Function("ilqg_rollouts", [X0, Xb, Ub, Kk, KK, al], [Xr, Ur, Lr, lf_all])
-        if Sym is ca.SX:
+        if self.sx:
             fun = fun.expand()      # one SX graph: no per-step call overhead in the VM
         return _Buffered(fun)
 
-    def rollout(x0, Xbar, Ubar, k, K, alphas):
+    def _try_numba(self, ca, backend, lo, hi):
+        """Switch :meth:`derivatives` and :meth:`rollout` to numba kernels translated from
+        the SX graphs; with ``backend="auto"``, stay on casadi (logged) if that fails."""
+        # kernels are compiled here, not on first call, so that "auto" can still fall back
+        try:
+            from ._casadi_numba import build_numba_kernels
+
+            self._nb_roll, self._nb_der = build_numba_kernels(
+                ca, self.f, self.L, self.Lf, self._step_d, self._final_d)
+        except (NotImplementedError, ImportError) as e:
+            if backend == "numba":
+                raise
+            logger.warning("Problem.from_casadi: numba back end unavailable (%s); using "
+                           "casadi's evaluator", str(e).split("; use backend")[0].splitlines()[0])
+            logger.debug("numba back-end failure in full", exc_info=True)
+            return
+        self.kernel_backend = "numba"
+        self._lo_c, self._hi_c = np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64)
+        self.derivatives, self.rollout = self._numba_derivatives, self._numba_rollout
+
+    # --- derivatives and rollouts (the solver's hot path) --------------------------------
+    def _casadi_derivatives(self, X, U):
+        T, n, m = self.T, self.n, self.m
+        A, B, lx, lu, lxx, lux, luu, lfx, lfxx = self._deriv(X, U)
+        return Derivatives(A.reshape(T, n, n), B.reshape(T, n, m), lx.reshape(T, n),
+                           lu.reshape(T, m), lxx.reshape(T, n, n), lux.reshape(T, m, n),
+                           luu.reshape(T, m, m), lfx, lfxx.reshape(n, n))
+
+    def _numba_derivatives(self, X, U):
+        T, n, m = self.T, self.n, self.m
+        out = (np.empty((T, n * n)), np.empty((T, n * m)), np.empty((T, n)),
+               np.empty((T, m)), np.empty((T, n * n)), np.empty((T, m * n)),
+               np.empty((T, m * m)), np.empty(n), np.empty(n * n))
+        self._nb_der(_c(X), _c(U), *out)
+        A, B, lx, lu, lxx, lux, luu, lfx, lfxx = out
+        return Derivatives(A.reshape(T, n, n), B.reshape(T, n, m), lx, lu,
+                           lxx.reshape(T, n, n), lux.reshape(T, m, n), luu.reshape(T, m, m),
+                           lfx, lfxx.reshape(n, n))
+
+    def _casadi_rollout(self, x0, Xbar, Ubar, k, K, alphas):
+        T, n, m = self.T, self.n, self.m
         alphas = np.atleast_1d(np.asarray(alphas, dtype=np.float64))
         na = alphas.size
-        if na not in mapped:
-            mapped[na] = build_rollout(na)
-        Xr, Ur, Lr, lf_all = mapped[na](x0, Xbar, Ubar, k, K, alphas)
+        if na not in self._rollouts:
+            self._rollouts[na] = self._rollout_function(na)
+        Xr, Ur, Lr, lf_all = self._rollouts[na](x0, Xbar, Ubar, k, K, alphas)
         X = np.empty((na, T + 1, n))
         X[:, 0] = x0
         X[:, 1:] = Xr.reshape(T, na, n).transpose(1, 0, 2)
@@ -197,96 +287,62 @@ def build_casadi_problem(cls, dynamics, running_cost, final_cost, horizon, u_min
         C[:, T] = lf_all
         return X, Ur.reshape(T, na, m).transpose(1, 0, 2), C
 
-    kernel_backend = "casadi"
-    if backend != "casadi" and Sym is ca.SX:
-        # kernels are compiled here, not on first call, so that "auto" can still fall back
-        try:
-            from ._casadi_numba import build_numba_kernels
+    def _numba_rollout(self, x0, Xbar, Ubar, k, K, alphas):
+        T, n, m = self.T, self.n, self.m
+        alphas = _c(np.atleast_1d(alphas))
+        na = alphas.size
+        X = np.empty((na, T + 1, n))
+        Uo = np.empty((na, T, m))
+        C = np.empty((na, T + 1))
+        self._nb_roll(_c(x0), _c(Xbar), _c(Ubar), _c(k), _c(K), alphas, self._lo_c,
+                      self._hi_c, X, Uo, C)
+        return X, Uo, C
 
-            nb_roll, nb_der = build_numba_kernels(ca, f, L, Lf, step_d, final_d)
-            kernel_backend = "numba"
-        except (NotImplementedError, ImportError) as e:
-            if backend == "numba":
-                raise
-            logger.warning("Problem.from_casadi: numba back end unavailable (%s); using "
-                           "casadi's evaluator", str(e).split("; use backend")[0].splitlines()[0])
-            logger.debug("numba back-end failure in full", exc_info=True)
-    elif backend == "numba":
-        raise NotImplementedError("backend='numba' needs Functions expandable to SX")
-    if kernel_backend == "numba":
-        lo_c, hi_c = np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64)
+    def linearize(self, X, U):
+        """``(A, B)`` along ``X`` (T+1, n_x), ``U`` (T, n_u), see :class:`Problem`."""
+        d = self.derivatives(np.asarray(X, dtype=np.float64), np.asarray(U, dtype=np.float64))
+        return d.A, d.B
 
-        def _c(a):
-            # writable C-contiguous float64: one compiled signature only
-            if (type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous
-                    and a.flags.writeable):
-                return a
-            return np.array(a, dtype=np.float64, order="C")
+    def quadratize(self, X, U):
+        """``(lx, lu, lxx, lux, luu, lfx, lfxx)`` along ``X``, ``U``, see :class:`Problem`."""
+        d = self.derivatives(np.asarray(X, dtype=np.float64), np.asarray(U, dtype=np.float64))
+        return d.lx, d.lu, d.lxx, d.lux, d.luu, d.lfx, d.lfxx
 
-        def nb_derivatives(X, U):
-            out = (np.empty((T, n * n)), np.empty((T, n * m)), np.empty((T, n)),
-                   np.empty((T, m)), np.empty((T, n * n)), np.empty((T, m * n)),
-                   np.empty((T, m * m)), np.empty(n), np.empty(n * n))
-            nb_der(_c(X), _c(U), *out)
-            A, B, lx, lu, lxx, lux, luu, lfx, lfxx = out
-            return Derivatives(A.reshape(T, n, n), B.reshape(T, n, m), lx, lu,
-                               lxx.reshape(T, n, n), lux.reshape(T, m, n), luu.reshape(T, m, m),
-                               lfx, lfxx.reshape(n, n))
+    # --- NumPy-vectorised dynamics and costs -----------------------------------------------
+    def _mapped(self, fun, key, N):
+        """``fun`` mapped over N points (a small cache of the last sizes used)."""
+        if (key, N) not in self._maps:
+            if len(self._maps) > 32:
+                self._maps.clear()
+            self._maps[(key, N)] = fun.map(N)
+        return self._maps[(key, N)]
 
-        def nb_rollout(x0, Xbar, Ubar, k, K, alphas):
-            alphas = _c(np.atleast_1d(alphas))
-            na = alphas.size
-            X = np.empty((na, T + 1, n))
-            Uo = np.empty((na, T, m))
-            C = np.empty((na, T + 1))
-            nb_roll(_c(x0), _c(Xbar), _c(Ubar), _c(k), _c(K), alphas, lo_c, hi_c, X, Uo, C)
-            return X, Uo, C
-
-        derivatives, rollout = nb_derivatives, nb_rollout   # linearize/quadratize follow
-
-    # --- NumPy-vectorised dynamics and costs -------------------------------------------------
-    cache = {}
-
-    def batched(fun, key, N):
-        if (key, N) not in cache:
-            if len(cache) > 32:
-                cache.clear()
-            cache[(key, N)] = fun.map(N)
-        return cache[(key, N)]
-
-    def np_dynamics(X, U, t=None):
+    def _pairs(self, X, U):
+        """Leading shape of ``X`` (..., n_x), ``U`` (..., n_u) broadcast, and both flattened
+        over it to (N, n_x), (N, n_u)."""
         X = np.asarray(X, dtype=np.float64)
         U = np.asarray(U, dtype=np.float64)
         shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
-        Xf = np.broadcast_to(X, shape + (n,)).reshape(-1, n)
-        Uf = np.broadcast_to(U, shape + (m,)).reshape(-1, m)
-        N = Xf.shape[0]
-        out = np.asarray(batched(f, "f", N)(Xf.T, Uf.T).full()).T
-        return out.reshape(shape + (n,))
+        Xf = np.broadcast_to(X, shape + (self.n,)).reshape(-1, self.n)
+        Uf = np.broadcast_to(U, shape + (self.m,)).reshape(-1, self.m)
+        return shape, Xf, Uf
 
-    def np_running_cost(X, U, t=None):
-        X = np.asarray(X, dtype=np.float64)
-        U = np.asarray(U, dtype=np.float64)
-        shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
-        Xf = np.broadcast_to(X, shape + (n,)).reshape(-1, n)
-        Uf = np.broadcast_to(U, shape + (m,)).reshape(-1, m)
-        out = np.asarray(batched(L, "l", Xf.shape[0])(Xf.T, Uf.T).full()).ravel()
+    def dynamics(self, X, U, t=None):
+        """Next states (..., n_x) of ``X`` (..., n_x), ``U`` (..., n_u) (broadcast)."""
+        shape, Xf, Uf = self._pairs(X, U)
+        out = np.asarray(self._mapped(self.f, "f", Xf.shape[0])(Xf.T, Uf.T).full()).T
+        return out.reshape(shape + (self.n,))
+
+    def running_cost(self, X, U, t=None):
+        """Running costs (...) of ``X`` (..., n_x), ``U`` (..., n_u) (broadcast)."""
+        shape, Xf, Uf = self._pairs(X, U)
+        out = np.asarray(self._mapped(self.L, "l", Xf.shape[0])(Xf.T, Uf.T).full()).ravel()
         return out.reshape(shape)
 
-    def np_final_cost(X):
+    def final_cost(self, X):
+        """Final costs (...) of ``X`` (..., n_x)."""
         X = np.asarray(X, dtype=np.float64)
         shape = X.shape[:-1]
-        Xf = X.reshape(-1, n)
-        out = np.asarray(batched(Lf, "lf", Xf.shape[0])(Xf.T).full()).ravel()
+        Xf = X.reshape(-1, self.n)
+        out = np.asarray(self._mapped(self.Lf, "lf", Xf.shape[0])(Xf.T).full()).ravel()
         return out.reshape(shape)
-
-    prob = cls(np_dynamics, np_running_cost, np_final_cost, n, m, T, u_min=u_min, u_max=u_max,
-               linearize=linearize, quadratize=quadratize, noise=noise, dt=dt,
-               integrator=integrator, rollout=rollout, name=name)
-    prob.derivative_source = "casadi"
-    prob.cost_derivative_source = "casadi"
-    prob.kernel_backend = kernel_backend
-    prob._fused_derivatives = derivatives
-    prob.casadi_functions = {"dynamics": dynamics, "running_cost": running_cost,
-                             "final_cost": final_cost}
-    return prob

@@ -170,7 +170,7 @@ def _compile(ns):
     """Compile ``rollout``/``derivatives`` for the caller's only argument types (no call).
 
     All arguments are writable C-contiguous float64 arrays; the dimensions per argument are
-    those of ``build_casadi_problem``'s numba path.
+    those of :class:`ilqg_ld._casadi.CasadiModel`'s numba path.
     """
     from numba import types
     from numba.core.errors import NumbaError

@@ -170,10 +170,22 @@ class Problem:
             the whole horizon in one call) and a fused ``rollout`` over all α;
             ``metadata()["kernels"]`` names the back end used.
         """
-        from ._casadi import build_casadi_problem
+        from ._casadi import CasadiModel, check_casadi_functions
 
-        return build_casadi_problem(cls, dynamics, running_cost, final_cost, horizon, u_min,
-                                    u_max, noise, dt, integrator, name, backend)
+        T, n, m = check_casadi_functions(dynamics, running_cost, final_cost, horizon, backend)
+        model = CasadiModel(dynamics, running_cost, final_cost, T,
+                            _bounds(u_min, "u_min", m, -np.inf),
+                            _bounds(u_max, "u_max", m, np.inf), backend)
+        prob = cls(model.dynamics, model.running_cost, model.final_cost, n, m, T, u_min=u_min,
+                   u_max=u_max, linearize=model.linearize, quadratize=model.quadratize,
+                   noise=noise, dt=dt, integrator=integrator, rollout=model.rollout, name=name)
+        prob.derivative_source = "casadi"
+        prob.cost_derivative_source = "casadi"
+        prob.kernel_backend = model.kernel_backend
+        prob._fused_derivatives = model.derivatives
+        prob.casadi_functions = {"dynamics": dynamics, "running_cost": running_cost,
+                                 "final_cost": final_cost}
+        return prob
 
     # evaluation helpers used by the solver --------------------------------------------------
     def step(self, X, U, t, *, _check=True):
