@@ -66,7 +66,7 @@ def _projected_gradient(g, U, u_min, u_max, tol):
     return np.where(active, 0.0, g), int(active.sum())
 
 
-def solve(problem: Problem, x0, U0, options: SolverOptions | None = None) -> Result:
+def solve(problem: Problem, x0, U0, *, options: SolverOptions | None = None) -> Result:
     """Optimise a trajectory with box-constrained, noise-aware iLQG.
 
     Parameters
@@ -79,7 +79,7 @@ def solve(problem: Problem, x0, U0, options: SolverOptions | None = None) -> Res
         Initial control sequence (finite), e.g. zeros or ``previous.shifted().U`` for a warm
         start; clipped into the bounds.
     options : SolverOptions, optional
-        Defaults of the reference (``SolverOptions()``).
+        Keyword-only. Defaults of the reference (``SolverOptions()``).
 
     Returns
     -------

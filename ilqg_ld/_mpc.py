@@ -86,7 +86,7 @@ def receding_horizon_step(problem: Problem, x, previous: Optional[Result] = None
             U0, how = Uc[0], "shifted closed-loop policy"
         else:
             U0, how = np.asarray(sh.U), "shifted controls"
-    res = solve(problem, x, U0, opts)
+    res = solve(problem, x, U0, options=opts)
     meta = dict(res.metadata)
     meta["warm_start"] = how
     return dataclasses.replace(res, metadata=meta)

@@ -450,7 +450,7 @@ def test_ilqg_plans_a_reach_on_mujoco_with_linearize_as_derivative_source(arm):
     problem = arm.ilqg_problem(running_cost, final_cost, T, dt)
     assert problem.derivative_source == "user" and problem.dt == dt
     res = ilqg_ld.solve(problem, arm.default_state(), np.full((T, 6), 0.1),
-                        ilqg_ld.SolverOptions(max_iter=80, warn=False))
+                        options=ilqg_ld.SolverOptions(max_iter=80, warn=False))
     costs = [r.cost for r in res.trace if r.accepted]
     assert np.all(np.diff(costs) <= 1e-12)
     assert np.abs(res.X[-1, :2] - q_target).max() < 0.5 * DEG

@@ -92,7 +92,7 @@ def test_linear_system_predicted_expected_cost_matches_monte_carlo():
     assert res.expected_cost > res.cost * 1.05      # noise matters in this example
     # the deterministic-cost surrogate is switchable and gives the same optimum here
     res2 = ilqg_ld.solve(prob, x0, np.zeros((30, 2)),
-                         ilqg_ld.SolverOptions(expected_cost_line_search=False))
+                         options=ilqg_ld.SolverOptions(expected_cost_line_search=False))
     assert res2.metadata["expected_cost_line_search"] is False
     np.testing.assert_allclose(res2.U, res.U, atol=1e-5)
 

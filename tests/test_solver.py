@@ -52,7 +52,7 @@ def test_reference_unbounded_matches_ipopt(ipopt, casadi_problems):
 @pytest.mark.parametrize("mode", ["parallel", "serial"])
 def test_reference_bounded_matches_ipopt(ipopt, casadi_problems, mode):
     opts = ilqg_ld.SolverOptions(line_search=mode)
-    res = ilqg_ld.solve(casadi_problems[0.3], X0, np.zeros((T, 2)), opts)
+    res = ilqg_ld.solve(casadi_problems[0.3], X0, np.zeros((T, 2)), options=opts)
     J_ip = ipopt[0.3]["cost"]
     assert res.converged
     assert abs(res.cost - J_ip) / J_ip < 1e-5
@@ -198,7 +198,7 @@ def test_lq_solved_in_one_iteration_with_exact_riccati_gains():
     A, B, Q, R, Qf, N = _lq()
     prob = _lq_problem(A, B, Q, R, Qf, N)
     x0 = np.array([1.0, -0.5, 0.3])
-    res = ilqg_ld.solve(prob, x0, np.zeros((N, 2)), ilqg_ld.SolverOptions(lambda_init=0.0))
+    res = ilqg_ld.solve(prob, x0, np.zeros((N, 2)), options=ilqg_ld.SolverOptions(lambda_init=0.0))
     Kr, Pr = _riccati(A, B, Q, R, Qf, N)
     J_opt = 0.5 * x0 @ Pr[0] @ x0
     # one Newton step is exact: the first accepted iterate is the optimum (alpha = 1)
@@ -212,16 +212,16 @@ def test_lq_solved_in_one_iteration_with_exact_riccati_gains():
     for j in range(3):
         e = np.zeros(3)
         e[j] = h
-        Jp = ilqg_ld.solve(prob, x0 + e, np.zeros((N, 2)), ilqg_ld.SolverOptions(lambda_init=0.0)).cost
-        Jm = ilqg_ld.solve(prob, x0 - e, np.zeros((N, 2)), ilqg_ld.SolverOptions(lambda_init=0.0)).cost
+        Jp = ilqg_ld.solve(prob, x0 + e, np.zeros((N, 2)), options=ilqg_ld.SolverOptions(lambda_init=0.0)).cost
+        Jm = ilqg_ld.solve(prob, x0 - e, np.zeros((N, 2)), options=ilqg_ld.SolverOptions(lambda_init=0.0)).cost
         assert abs((Jp - Jm) / (2 * h) - res.Vx[0, j]) < 1e-7
         assert abs((Jp - 2 * res.cost + Jm) / h**2 - res.Vxx[0, j, j]) < 1e-4
     # K = du0*/dx0 by finite differences of the optimal first control
     for j in range(3):
         e = np.zeros(3)
         e[j] = h
-        up = ilqg_ld.solve(prob, x0 + e, np.zeros((N, 2)), ilqg_ld.SolverOptions(lambda_init=0.0)).U[0]
-        um = ilqg_ld.solve(prob, x0 - e, np.zeros((N, 2)), ilqg_ld.SolverOptions(lambda_init=0.0)).U[0]
+        up = ilqg_ld.solve(prob, x0 + e, np.zeros((N, 2)), options=ilqg_ld.SolverOptions(lambda_init=0.0)).U[0]
+        um = ilqg_ld.solve(prob, x0 - e, np.zeros((N, 2)), options=ilqg_ld.SolverOptions(lambda_init=0.0)).U[0]
         np.testing.assert_allclose((up - um) / (2 * h), res.K[0][:, j], atol=1e-8)
 
 
@@ -277,7 +277,7 @@ def test_callback_can_stop_and_trace_is_complete(casadi_problems):
             raise StopIteration
 
     res = ilqg_ld.solve(casadi_problems[None], X0, np.zeros((T, 2)),
-                        ilqg_ld.SolverOptions(callback=cb))
+                        options=ilqg_ld.SolverOptions(callback=cb))
     assert res.status == ilqg_ld.Status.CALLBACK and res.iterations == 3 and len(seen) == 3
     assert not res.converged and "callback" in res.message
     r = res.trace[0]
@@ -288,13 +288,13 @@ def test_callback_can_stop_and_trace_is_complete(casadi_problems):
 def test_max_iter_warns():
     with pytest.warns(ilqg_ld.ConvergenceWarning, match="iteration limit"):
         res = ilqg_ld.solve(reference_problem(0.3, "casadi"), X0, np.zeros((T, 2)),
-                            ilqg_ld.SolverOptions(max_iter=3))
+                            options=ilqg_ld.SolverOptions(max_iter=3))
     assert res.status == ilqg_ld.Status.MAX_ITER and res.iterations == 3 and not res.converged
 
 
 def test_state_regularisation_converges(casadi_problems):
     res = ilqg_ld.solve(casadi_problems[None], X0, np.zeros((T, 2)),
-                        ilqg_ld.SolverOptions(reg_type="state"))
+                        options=ilqg_ld.SolverOptions(reg_type="state"))
     assert res.converged and abs(res.cost - 0.0383059) < 1e-6
 
 
@@ -323,8 +323,8 @@ def test_batched_and_per_step_paths_identical():
     looped = ilqg_ld.Problem(rp.arm_step_numpy, rp.running_cost_numpy, rp.final_cost_numpy, 4,
                              2, T, u_min=-0.3, u_max=0.3, rollout=per_step_rollout)
     opts = ilqg_ld.SolverOptions(max_iter=6, warn=False)
-    r1 = ilqg_ld.solve(base, X0, np.zeros((T, 2)), opts)
-    r2 = ilqg_ld.solve(looped, X0, np.zeros((T, 2)), opts)
+    r1 = ilqg_ld.solve(base, X0, np.zeros((T, 2)), options=opts)
+    r2 = ilqg_ld.solve(looped, X0, np.zeros((T, 2)), options=opts)
     assert calls["n"] >= 6
     # same decisions; iterates equal up to rounding amplified by the finite differences
     np.testing.assert_array_equal(r1.trace_array("alpha"), r2.trace_array("alpha"))
@@ -398,7 +398,7 @@ def test_from_casadi_mx_fallback(monkeypatch):
     monkeypatch.setattr(_casadi, "_expand", lambda ca, f: (f, False))
     prob = ilqg_ld.Problem.from_casadi(*casadi_functions(), T, u_min=-0.3, u_max=0.3)
     assert prob.metadata()["kernels"] == "casadi"
-    res = ilqg_ld.solve(prob, X0, np.zeros((T, 2)), ilqg_ld.SolverOptions(max_iter=60))
+    res = ilqg_ld.solve(prob, X0, np.zeros((T, 2)), options=ilqg_ld.SolverOptions(max_iter=60))
     assert res.converged and abs(res.cost - 0.0417315) < 2e-7
     with pytest.raises(NotImplementedError, match="expandable to SX"):
         ilqg_ld.Problem.from_casadi(*casadi_functions(), T, backend="numba")
@@ -409,7 +409,7 @@ def test_verbosity_logs_through_logging(casadi_problems, caplog):
 
     with caplog.at_level(logging.INFO, logger="ilqg_ld"):
         ilqg_ld.solve(casadi_problems[None], X0, np.zeros((T, 2)),
-                      ilqg_ld.SolverOptions(verbosity=2))
+                      options=ilqg_ld.SolverOptions(verbosity=2))
     lines = [r.getMessage() for r in caplog.records if r.name == "ilqg_ld"]
     assert sum(m.startswith("iter") for m in lines) >= 7
     assert any("ilqg_ld.solve: Converged" in m for m in lines)

@@ -66,9 +66,11 @@ def test_bad_problem_arguments():
     with pytest.raises(TypeError, match="problem must be an ilqg_ld.Problem"):
         ilqg_ld.solve("problem", X0, np.zeros((T, 2)))
     with pytest.raises(TypeError, match="options must be an ilqg_ld.SolverOptions"):
-        ilqg_ld.solve(_prob(), X0, np.zeros((T, 2)), {"max_iter": 3})
+        ilqg_ld.solve(_prob(), X0, np.zeros((T, 2)), options={"max_iter": 3})
     with pytest.raises(TypeError):
         ilqg_ld.solve(_prob(), X0, np.zeros((T, 2)), max_iter=3)
+    with pytest.raises(TypeError, match="positional argument"):    # options is keyword-only
+        ilqg_ld.solve(_prob(), X0, np.zeros((T, 2)), ilqg_ld.SolverOptions())
 
 
 def test_from_casadi_rejects_wrong_functions():
@@ -126,7 +128,7 @@ def test_initial_divergence_retries_scaled_U0():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ilqg_ld.ConvergenceWarning)
         res = ilqg_ld.solve(_prob(dynamics=dyn), X0, np.full((T, 2), 100.0),
-                            ilqg_ld.SolverOptions(max_iter=3))
+                            options=ilqg_ld.SolverOptions(max_iter=3))
     assert "initial rollout of U0 diverged; started from" in res.message
     assert np.isfinite(res.cost)
 
