@@ -45,7 +45,8 @@ def run(repeats: int) -> dict:
         problem = reference_problem(bound, "casadi")
         for mode in ("parallel", "serial"):
             opts = ilqg_ld.SolverOptions(line_search=mode)
-            med, best, res = _median_time(lambda: ilqg_ld.solve(problem, X0, U0, options=opts), repeats)
+            med, best, res = _median_time(
+                lambda: ilqg_ld.solve(problem, X0, U0, options=opts), repeats)
             case[f"ilqg_ld_{mode}"] = {
                 "median_ms": med * 1e3, "min_ms": best * 1e3, "iterations": res.iterations,
                 "cost": res.cost, "status": res.status.value,

@@ -198,7 +198,8 @@ def test_lq_solved_in_one_iteration_with_exact_riccati_gains():
     A, B, Q, R, Qf, N = _lq()
     prob = _lq_problem(A, B, Q, R, Qf, N)
     x0 = np.array([1.0, -0.5, 0.3])
-    res = ilqg_ld.solve(prob, x0, np.zeros((N, 2)), options=ilqg_ld.SolverOptions(lambda_init=0.0))
+    newton = ilqg_ld.SolverOptions(lambda_init=0.0)
+    res = ilqg_ld.solve(prob, x0, np.zeros((N, 2)), options=newton)
     Kr, Pr = _riccati(A, B, Q, R, Qf, N)
     J_opt = 0.5 * x0 @ Pr[0] @ x0
     # one Newton step is exact: the first accepted iterate is the optimum (alpha = 1)
@@ -212,16 +213,16 @@ def test_lq_solved_in_one_iteration_with_exact_riccati_gains():
     for j in range(3):
         e = np.zeros(3)
         e[j] = h
-        Jp = ilqg_ld.solve(prob, x0 + e, np.zeros((N, 2)), options=ilqg_ld.SolverOptions(lambda_init=0.0)).cost
-        Jm = ilqg_ld.solve(prob, x0 - e, np.zeros((N, 2)), options=ilqg_ld.SolverOptions(lambda_init=0.0)).cost
+        Jp = ilqg_ld.solve(prob, x0 + e, np.zeros((N, 2)), options=newton).cost
+        Jm = ilqg_ld.solve(prob, x0 - e, np.zeros((N, 2)), options=newton).cost
         assert abs((Jp - Jm) / (2 * h) - res.Vx[0, j]) < 1e-7
         assert abs((Jp - 2 * res.cost + Jm) / h**2 - res.Vxx[0, j, j]) < 1e-4
     # K = du0*/dx0 by finite differences of the optimal first control
     for j in range(3):
         e = np.zeros(3)
         e[j] = h
-        up = ilqg_ld.solve(prob, x0 + e, np.zeros((N, 2)), options=ilqg_ld.SolverOptions(lambda_init=0.0)).U[0]
-        um = ilqg_ld.solve(prob, x0 - e, np.zeros((N, 2)), options=ilqg_ld.SolverOptions(lambda_init=0.0)).U[0]
+        up = ilqg_ld.solve(prob, x0 + e, np.zeros((N, 2)), options=newton).U[0]
+        um = ilqg_ld.solve(prob, x0 - e, np.zeros((N, 2)), options=newton).U[0]
         np.testing.assert_allclose((up - um) / (2 * h), res.K[0][:, j], atol=1e-8)
 
 
