@@ -34,7 +34,8 @@ def _median_time(fn, repeats):
 
 def run(repeats: int) -> dict:
     U0 = np.zeros((HORIZON, 2))
-    report = {"problem": "reference torque 2-link arm (ilqg.md §12), T=100, dt=0.01, U0=0",
+    report = {"problem": "reference torque 2-link arm (Li & Todorov 2004 parameters), "
+                         "T=100, dt=0.01, U0=0",
               "repeats": repeats, "python": platform.python_version(),
               "machine": platform.machine(), "cases": {}}
     for label, bound in (("unbounded", None), ("bounded_0.3", 0.3)):

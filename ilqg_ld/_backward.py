@@ -1,4 +1,8 @@
-"""Riccati backward pass with box-QP and noise terms (ilqg.md §4, §8.2), compiled with numba.
+"""Riccati backward pass with box-QP and noise terms, compiled with numba.
+
+Box-DDP gains and value update of Tassa, Mansard & Todorov (2014), regularisation of Tassa,
+Erez & Todorov (2012), control-dependent noise terms of Todorov & Li (2005); the
+state-dependent (D_i) noise terms are the project's generalisation.
 
 The matrices are tiny (n_x, n_u ≲ 10) and there are T of them in sequence, so explicit
 loops in one compiled function beat both NumPy (call overhead per step) and BLAS.
@@ -288,7 +292,7 @@ def _backward_kernel(A, B, lx, lu, lxx, lux, luu, lfx, lfxx, lcost, U, u_min, u_
         for i in range(m):
             kprev[i] = kt[i]
     # finiteness of everything the solver uses, and the gradient-test norm
-    # g = mean_t max_i |k_ti| / (|U_ti| + 1) (ilqg.md §7), without extra NumPy passes
+    # g = mean_t max_i |k_ti| / (|U_ti| + 1) (Tassa's iLQG.m), without extra NumPy passes
     total = dV1 + dV2 + v0
     g_sum = 0.0
     for t in range(T):
@@ -343,7 +347,7 @@ def _kernel_for(n, m):
     """The backward kernel compiled for fixed (n_x, n_u).
 
     With the dimensions as literal constants LLVM unrolls and vectorises the tiny inner
-    loops, which halves the time of a pass (latency-bound otherwise). The specialised copy
+    loops, which makes a pass markedly faster (latency-bound otherwise). The specialised copy
     is generated from this module's source, so there is a single implementation; it is
     cached on disk like the casadi kernels.
     """
@@ -382,7 +386,7 @@ def _empty_noise(T, n, m):
 
 
 def backward_pass(d, lcost, U, u_min, u_max, bounded, lam, reg_type, noise_terms, options):
-    """One Riccati sweep (ilqg.md §4) at regularisation ``lam``.
+    """One Riccati sweep (Tassa, Mansard & Todorov 2014) at regularisation ``lam``.
 
     Parameters
     ----------
@@ -473,7 +477,9 @@ def _adjoint_kernel(A, B, lx, lu, lfx, nc, nC, nD, Vxx, g):
 
 
 def adjoint_gradient(d, noise_terms=None, Vxx=None):
-    """Open-loop gradient ∇_U J by an adjoint sweep (ilqg.md §7).
+    """Open-loop gradient ∇_U J by an adjoint sweep.
+
+    It feeds the stationarity measure of :class:`Result` (a project choice).
 
     ``p_T = ℓ_f,x``; for t = T−1..0: ``g_t = ℓ_u + B_tᵀ p_{t+1}``, ``p_t = ℓ_x + A_tᵀ p_{t+1}``.
 

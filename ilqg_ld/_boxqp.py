@@ -1,4 +1,4 @@
-"""Projected-Newton box-QP (Tassa, Mansard & Todorov 2014; ilqg.md §4.1).
+"""Projected-Newton box-QP (Tassa, Mansard & Todorov 2014; Tassa's ``boxQP.m``).
 
 Minimises ``½ xᵀHx + gᵀx`` subject to ``lo ≤ x ≤ hi``. The kernel is compiled with numba
 because it runs once per time step inside the backward pass; :func:`box_qp` is the checked
@@ -30,7 +30,7 @@ class QPStatus(enum.IntEnum):
 
 
 # The small helpers are inlined at numba-IR level: as separate calls they cost more
-# than their arithmetic (m is 2-6), about 30 % of the backward pass.
+# than their arithmetic (m is 2-6).
 @njit(cache=True, error_model="numpy", inline="always")
 def chol_sub(H, free, L):
     """Cholesky factor of ``H[free][:, free]`` into ``L[:nf, :nf]`` (lower). False if not PD."""

@@ -1,17 +1,16 @@
 """casadi back end of :meth:`Problem.from_casadi`.
 
 :class:`CasadiModel` builds, once per problem, compiled casadi Functions evaluated through
-``Function.buffer()`` (preallocated NumPy buffers, ~10 µs call overhead):
+``Function.buffer()`` (preallocated NumPy buffers, low call overhead):
 
 * derivatives: A, B and the exact gradients/Hessians of the costs at every step, one
   ``map`` over the horizon plus the final-cost terms;
 * rollout: the closed-loop line-search rollout, ``map`` over α inside ``mapaccum`` over
   time, returning states, clipped controls and costs per step for all α at once;
+* batched dynamics/costs for the generic NumPy entry points.
 
 When every user Function is expandable to SX, the mapped Functions are expanded into one
-SX graph each, which removes the per-step call overhead of the casadi virtual machine
-(about 2x faster here).
-* batched dynamics/costs for the generic NumPy entry points.
+SX graph each, which removes the per-step call overhead of the casadi virtual machine.
 
 Memory layout: a casadi (rows, cols) dense matrix is column-major, so a time-first NumPy
 array ``X`` (T+1, n_x) in C order *is* the casadi matrix (n_x, T+1). Matrices per step are

@@ -1,7 +1,7 @@
 """Translate casadi SX Functions into numba-compiled kernels (optional back end).
 
-The casadi virtual machine costs about 2 ns per SX instruction, which makes the
-11-α line-search rollout of a small arm model cost ~0.2 ms. Here the instruction list of
+The casadi virtual machine interprets SX instructions one by one, and that per-instruction
+cost dominates the 11-α line-search rollout of a small arm model. Here the instruction list of
 each (expanded) SX Function is turned into straight-line Python source, compiled by numba,
 and wrapped in loops over time and α, which runs the same arithmetic at compiled speed.
 Results agree with the casadi evaluation to rounding (transcendental functions come from

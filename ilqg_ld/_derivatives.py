@@ -2,7 +2,8 @@
 
 Each function evaluates the user's vectorised callable **once** on a stacked batch of
 perturbed points of shape (n_points, T, ·), so the cost is one Python call per quantity and
-iteration whatever the horizon (ilqg.md §11).
+iteration whatever the horizon (a project choice: Python call overhead, not arithmetic,
+dominates at these sizes).
 
 Step sizes are relative, ``h = eps**(1/3) * max(1, |z|)`` for first derivatives (central
 differences, error O(h²) ≈ 1e-10 relative) and ``eps**(1/4) * max(1, |z|)`` for the second

@@ -1,4 +1,4 @@
-"""Batched closed-loop rollouts for the line search (ilqg.md §5).
+"""Batched closed-loop rollouts for the line search (Tassa, Erez & Todorov 2012).
 
 All step sizes α advance together: the T time steps are sequential, but each step
 processes an (n_alpha, n_x) array, so the NumPy path makes T dynamics calls per line search

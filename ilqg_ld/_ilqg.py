@@ -1,4 +1,4 @@
-"""iLQG / box-DDP main loop (ilqg.md §3, §5–§7).
+"""iLQG / box-DDP main loop (Tassa, Mansard & Todorov 2014; Tassa, Erez & Todorov 2012).
 
 One iteration: derivatives along the nominal trajectory (one batched call), backward pass
 with box-QP (compiled), gradient test, line search over all α in one batched rollout,
@@ -45,10 +45,11 @@ def _finite_derivs(d):
 
 
 def _noise_penalty(nt, Vxx, Xc, Uc, X, U):
-    """½ Σ_t Σ_i c_iᵀ V_xx,t+1 c_i on candidate rollouts (n_alpha,), ilqg.md §8.3.
+    """½ Σ_t Σ_i c_iᵀ V_xx,t+1 c_i on candidate rollouts (n_alpha,).
 
     The channels are evaluated through their first-order model about the nominal
-    trajectory, c_i(x̂, û) = c_i + C_i (û − ū) + D_i (x̂ − x̄).
+    trajectory, c_i(x̂, û) = c_i + C_i (û − ū) + D_i (x̂ − x̄). This expected-cost surrogate
+    for the noisy line search is a project choice (Todorov & Li 2005 do not specify one).
     """
     c, C, D = nt
     T = U.shape[0]
@@ -79,7 +80,7 @@ def solve(problem: Problem, x0, U0, *, options: SolverOptions | None = None) -> 
         Initial control sequence (finite), e.g. zeros or ``previous.shifted().U`` for a warm
         start; clipped into the bounds.
     options : SolverOptions, optional
-        Keyword-only. Defaults of the reference (``SolverOptions()``).
+        Keyword-only. Default ``SolverOptions()`` (Tassa's ``iLQG.m`` defaults).
 
     Returns
     -------
@@ -229,8 +230,9 @@ def _budget_used(ctx, s):
 
 
 def _iteration(ctx, s):
-    """One iteration (ilqg.md §3): derivatives, backward pass, gradient test, line search,
-    acceptance; appends its :class:`IterationRecord`. Returns the stop status or None."""
+    """One box-DDP iteration (Tassa, Mansard & Todorov 2014): derivatives, backward pass,
+    gradient test, line search, acceptance; appends its :class:`IterationRecord`. Returns the
+    stop status or None."""
     s.it += 1
     t0 = time.perf_counter()
     _linearize(ctx, s)
@@ -299,7 +301,7 @@ def _regularised_backward_pass(ctx, s):
 
 
 def _gradient_converged(o, bw, lam):
-    """The tolGrad test (ilqg.md §7) on a successful backward pass at regularisation λ."""
+    """The tolGrad test of Tassa's ``iLQG.m`` on a successful backward pass at regularisation λ."""
     # the λ condition guards against steps shrunk by regularisation; a pass that
     # predicts no decrease at all (k = 0, e.g. every control clamped at a bound) is
     # stationary whatever λ, and would otherwise end at lambda_max
@@ -314,9 +316,10 @@ def _stop_record(s, g_norm, n_clamped, retries, t_derivatives, t_backward):
 
 
 def _line_search(ctx, s):
-    """Closed-loop rollouts of the α groups in order until one passes ``z > z_min`` (§5).
+    """Closed-loop rollouts of the α groups in order until one passes ``z > z_min``
+    (Tassa, Erez & Todorov 2012).
 
-    Under noise the costs are the expected-cost surrogate (§8.3). Returns ``(accepted,
+    Under noise the costs are the expected-cost surrogate (a project choice). Returns ``(accepted,
     best)`` with ``best = (α, actual reduction, expected reduction, z, X, U, cost_per_step)``
     of the best candidate of the last group rolled out.
     """
@@ -348,7 +351,7 @@ def _reduction_ratio(s, dJ, expected):
     """z = actual / expected reduction; sign(actual) (warned once) if expected <= 0."""
     if expected > 0:
         return dJ / expected
-    # should not happen with a successful backward pass (ilqg.md §5): warn once
+    # should not happen: a successful backward pass predicts a decrease; warn once
     if not s.warned_expected:
         s.warned_expected = True
         logger.warning("ilqg_ld.solve: non-positive expected reduction %.3g at "
@@ -449,7 +452,7 @@ def _finish(ctx, s, status):
         stationarity, n_active = float("inf"), 0
     if problem.noise is not None and bw is not None:
         # expected cost of the returned policy u = U + K δx under the local model: the
-        # v⁰ recursion of ilqg.md §8.2 without the (not applied) feed-forward k
+        # v⁰ recursion of Todorov & Li (2005) without the (not applied) feed-forward k
         expected_cost = J + float(bw.noise_cost)
     else:
         expected_cost = J

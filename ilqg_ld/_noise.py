@@ -1,4 +1,4 @@
-"""Noise models for generalised iLQG (Todorov & Li 2005; ilqg.md §8).
+"""Noise models for generalised iLQG (Todorov & Li 2005).
 
 The plant is ``dx = f(x, u) dt + F(x, u) dω`` with p noise channels (columns of F). The
 solver only needs the *scaled, linearised* channels along a trajectory,
@@ -50,7 +50,7 @@ class NoiseModel:
 
     Notes
     -----
-    The line-search surrogate (ilqg.md §8.3) evaluates the channels on candidate rollouts
+    The line-search surrogate (a project choice) evaluates the channels on candidate rollouts
     through this first-order model, ``c_i(x̂, û) ≈ c_i + C_i δu + D_i δx``, which is exact
     for the matrix forms above and consistent to second order in the expected cost otherwise.
     """
@@ -81,12 +81,12 @@ class NoiseModel:
 
     @classmethod
     def motor(cls, sigma, dt, *, scaling: str = "brownian") -> "NoiseModel":
-        """Motor noise proportional to the command, ``u_eff = u ⊙ (1 + σ ε)`` (ilqg.md §8.4).
+        """Motor noise proportional to the command, ``u_eff = u ⊙ (1 + σ ε)`` (a project choice).
 
         With the continuous control Jacobian estimated as ``f_u ≈ B / dt`` from the discrete
         ``B`` along the trajectory, channel i is ``F^[i] = σ_i u_i b_i`` (``b_i`` = column i of
         ``f_u``), so ``c_i = s σ_i ū_i b_i`` and ``C_i = s σ_i b_i e_iᵀ``. The ``ū_i ∂b_i/∂u``
-        term is dropped (first derivatives only), as the reference allows for learned models;
+        term is dropped (first derivatives only, a project choice for learned models);
         it is exact for control-affine dynamics. With ``scaling="per_step"`` the command is
         perturbed once per step: ``x_{t+1} = Φ(x_t, u_t ⊙ (1 + σ ε_t))`` to first order.
 

@@ -1,7 +1,8 @@
 """Solver options: one frozen, validated dataclass.
 
-Defaults follow the reference specification (``shared/reference/ilqg.md``), which takes
-them from Tassa's public ``iLQG.m``/``boxQP.m`` (ICRA 2014 version).
+The algorithm's defaults are those of Tassa's public ``iLQG.m``/``boxQP.m`` (the version of
+Tassa, Mansard & Todorov 2014); the noise, divergence, budget and reporting options are
+project choices.
 """
 from __future__ import annotations
 
@@ -58,7 +59,7 @@ class SolverOptions:
     z_min : float, default=0.0
         Minimum ratio of actual to expected reduction for acceptance.
     expected_cost_line_search : bool, default=True
-        With noise, compare candidates by the expected-cost surrogate of ilqg.md §8.3
+        With noise, compare candidates by the expected-cost surrogate (a project choice)
         (deterministic cost plus ½ Σ cᵀ V_xx' c); ``False`` compares deterministic costs.
     divergence_limit : float, default=1e8
         A rollout with any |x| above this counts as diverged. Must be > 0.

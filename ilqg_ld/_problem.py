@@ -154,9 +154,9 @@ class Problem:
         backend : {"auto", "numba", "casadi"}, default="auto"
             How the derivative and rollout Functions are evaluated: ``"casadi"`` through
             casadi's virtual machine (``Function.buffer()``); ``"numba"`` by translating the
-            expanded SX instructions into numba-compiled loops (≈ 3x faster line search;
-            compiled here, in ``from_casadi``, once per model: seconds to tens of seconds
-            for a large graph, then loaded from the disk cache); ``"auto"`` uses numba when
+            expanded SX instructions into numba-compiled loops (a faster line search;
+            compiled here, in ``from_casadi``, once per model, which is slow for a large
+            graph, then loaded from the disk cache); ``"auto"`` uses numba when
             every Function expands to SX and the translation compiles, else casadi, with a
             logged warning naming the reason. ``"numba"`` raises ``NotImplementedError``
             naming the unsupported casadi operation instead of falling back.

@@ -1,8 +1,8 @@
-"""The solver's regression problem (ilqg.md §12) and its casadi + IPOPT oracle.
+"""The solver's regression problem (a project benchmark) and its casadi + IPOPT oracle.
 
-Torque-driven 2-link arm of Li & Todorov (2004), semi-implicit Euler, Δt = 0.01 s, T = 100,
-x0 = (π/4, π/2, 0, 0), hand target (0.20, 0.40) m,
-J = Σ ½ Δt |u|² + ½ 10⁴ |p(q_T) − p*|² + ½ 10² |q̇_T|². Used by the tests and by
+Torque-driven 2-link arm with the parameters of Li & Todorov (2004); the task is a project
+choice: semi-implicit Euler, Δt = 0.01 s, T = 100, x0 = (π/4, π/2, 0, 0), hand target
+(0.20, 0.40) m, J = Σ ½ Δt |u|² + ½ 10⁴ |p(q_T) − p*|² + ½ 10² |q̇_T|². Used by the tests and by
 ``benchmarks/solver_bench.py``; not part of the public API.
 """
 from __future__ import annotations

@@ -15,7 +15,7 @@ class ConvergenceWarning(UserWarning):
 
 
 class Status(enum.Enum):
-    """Why a solve stopped (ilqg.md §7). ``value`` is the reference's short name."""
+    """Why a solve stopped. ``value`` is a short name (tolGrad, tolFun as in Tassa's ``iLQG.m``)."""
 
     TOL_GRAD = "tolGrad"
     TOL_FUN = "tolFun"
@@ -127,7 +127,7 @@ class Result:
     expected_cost : float
         Expected total cost of the returned closed-loop policy ``policy`` under the noise
         model and the local (linearised) model, ``cost + ½ Σ_t Σ_i c_iᵀ V_xx,t+1 c_i``: the
-        v⁰₀ recursion of ilqg.md §8.2 with the feed-forward k (≈ 0 at convergence) not
+        v⁰₀ recursion of Todorov & Li (2005) with the feed-forward k (≈ 0 at convergence) not
         applied. Equal to ``cost`` without noise.
     iterations : int
         Number of iterations performed (accepted and rejected).

@@ -1,4 +1,4 @@
-"""Control-dependent noise (Todorov & Li 2005; ilqg.md §8): exact reductions and Monte Carlo."""
+"""Control-dependent noise (Todorov & Li 2005): exact reductions and Monte Carlo."""
 import dataclasses
 
 import numpy as np
@@ -44,7 +44,8 @@ def test_additive_noise_is_certainty_equivalent():
 
 
 def _linear_noisy_problem(seed=3, N=30):
-    # n = 3, m = 2, two control-multiplicative channels and two additive ones (ilqg.md §8.4)
+    # n = 3, m = 2, two control-multiplicative channels and two additive ones; linear
+    # dynamics, quadratic costs and no bounds make the local model exact (Todorov & Li 2005)
     rng = np.random.default_rng(seed)
     n, m, dt = 3, 2, 0.1
     A = np.eye(n) + dt * rng.standard_normal((n, n)) * 0.5

@@ -11,7 +11,8 @@ T = 100
 @pytest.fixture(scope="module")
 def ipopt():
     # the oracle is recomputed here (casadi + IPOPT, multiple shooting, exact Hessian, tol 1e-10)
-    # rather than trusting the constants 0.038306 / 0.041733 of ilqg.md §12
+    # rather than trusting the known optima 0.038306 / 0.041733 (IPOPT's optima of the
+    # reference problem, multiple shooting)
     out = {}
     for bound in (None, 0.3):
         sol = ipopt_multiple_shooting(bound, tol=1e-10)()
@@ -33,7 +34,7 @@ def _assert_monotone(res):
 def test_reference_unbounded_matches_ipopt(ipopt, casadi_problems):
     res = ilqg_ld.solve(casadi_problems[None], X0, np.zeros((T, 2)))
     J_ip = ipopt[None]["cost"]
-    assert abs(J_ip - 0.0383058977) < 1e-9            # the oracle agrees with ilqg.md §12
+    assert abs(J_ip - 0.0383058977) < 1e-9            # IPOPT's optimum, multiple shooting
     assert res.converged and res.status in (ilqg_ld.Status.TOL_GRAD, ilqg_ld.Status.TOL_FUN)
     assert f"{res.cost:.6g}" == f"{J_ip:.6g}"         # 6 significant digits
     assert abs(res.cost - J_ip) / J_ip < 1e-5
@@ -56,7 +57,7 @@ def test_reference_bounded_matches_ipopt(ipopt, casadi_problems, mode):
     J_ip = ipopt[0.3]["cost"]
     assert res.converged
     assert abs(res.cost - J_ip) / J_ip < 1e-5
-    assert abs(res.cost - 0.041732) < 2e-6            # ilqg.md §12 acceptance
+    assert abs(res.cost - 0.041732) < 2e-6            # optimum of Tassa's box-QP iLQG.m
     assert np.all(np.abs(res.U) <= 0.3)               # bounds hold exactly, no tolerance
     assert np.abs(res.U).max() == 0.3
     assert 50 <= res.n_active_bounds <= 80
