@@ -84,7 +84,7 @@ class TodorovLiParams(AnalyticArmParams):
     a_scale : float, default=0.56
         A(a, l) = 1 - exp(-(a / (a_scale N_f))^N_f).
     fl_beta, fl_omega, fl_rho : float, default=1.93, 1.03, 1.87
-        F_L(l) = exp(-|(l^beta - 1)/omega|^rho).
+        ``F_L(l) = exp(-|(l^beta - 1)/omega|^rho)``.
     fv_vmax, fv_cv0, fv_cv1 : float, default=-5.72, 1.38, 2.09
         Shortening branch (v <= 0): F_V = (vmax - v)/(vmax + (cv0 + cv1 l) v) [L0/s].
     fv_bv, fv_av0, fv_av1, fv_av2 : float, default=0.62, -3.12, 4.21, -2.67

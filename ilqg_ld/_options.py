@@ -61,7 +61,7 @@ class SolverOptions:
         With noise, compare candidates by the expected-cost surrogate of ilqg.md §8.3
         (deterministic cost plus ½ Σ cᵀ V_xx' c); ``False`` compares deterministic costs.
     divergence_limit : float, default=1e8
-        A rollout with any |x| above this counts as diverged. Must be > 0.
+        A rollout with any ``|x|`` above this counts as diverged. Must be > 0.
     time_limit : float or None, default=None
         Wall-clock budget [s]; the solve stops with ``Status.TIME_LIMIT`` once exceeded
         (checked once per iteration). Must be > 0.
