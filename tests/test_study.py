@@ -408,27 +408,30 @@ def test_load_study_errors_name_file_and_key(tmp_path):
 
 
 def test_readme_study_table_matches_the_defaults():
-    # README "Study files" table: every backticked default equals Study.default()'s value,
-    # so tuning a default without updating the documentation fails here.
+    # The documented "Study files" table (docs/user_guide/studies.rst, an RST list-table
+    # between the "begin/end study-defaults table" comments): every backticked default
+    # equals Study.default()'s value, so tuning a default without updating the
+    # documentation fails here.
     import re
     import tomllib
 
-    readme = (Path(scenarios.__file__).parents[1] / "README.md").read_text(encoding="utf-8")
-    section = readme.split("<!-- section:cli -->")[1].split("<!-- /section:cli -->")[0]
-    table = section.split("### Study files")[1].split("### Outputs")[0]
+    page = (Path(scenarios.__file__).parents[1] / "docs" / "user_guide" / "studies.rst")
+    page_text = page.read_text(encoding="utf-8")
+    assert page_text.count(".. begin study-defaults table") == 1, "studies.rst: no study table"
+    table = page_text.split(".. begin study-defaults table")[1].split(".. end study-defaults table")[0]
     defaults = Study.default().to_dict()
     checked = 0
     documented = set()
-    for m in re.finditer(r"^\| (?:`\[([\w.]+)\]` )?((?:`\w+`(?:, )?)+) \| ((?:`[^`]*`(?:, )?)+) \|",
-                         table, re.M):
+    for m in re.finditer(r"^   \* - (?:``\[([\w.]+)\]`` )?((?:``\w+``(?:, )?)+)\n"
+                         r"     - ((?:``[^`]*``(?:, )?)+)$", table, re.M):
         node = defaults
         for part in (m.group(1) or "").split(".") if m.group(1) else []:
             node = node[part]
-        keys = re.findall(r"`(\w+)`", m.group(2))
-        values = re.findall(r"`([^`]*)`", m.group(3))
+        keys = re.findall(r"``(\w+)``", m.group(2))
+        values = re.findall(r"``([^`]*)``", m.group(3))
         assert len(keys) == len(values), m.group(0)
         for key, text in zip(keys, values):
-            assert tomllib.loads(f"v = {text}")["v"] == node[key], f"README default of {key}: {text}"
+            assert tomllib.loads(f"v = {text}")["v"] == node[key], f"documented default of {key}: {text}"
             checked += 1
             documented.add(f"{m.group(1) + '.' if m.group(1) else ''}{key}")
     assert checked >= 30
