@@ -4,7 +4,7 @@ Build from the repository root::
 
     sphinx-build -W --keep-going -b html docs docs/_build/html
 
-Three kinds of pages are generated here, at build time, into git-ignored paths, so
+These pages are generated here, at build time, into git-ignored paths, so
 the documentation follows the code without hand-copied lists:
 
 - ``api/generated/*.rst``: one page per public package listing its ``__all__``
@@ -12,7 +12,9 @@ the documentation follows the code without hand-copied lists:
 - ``_generated/claims.rst``: the claims-benchmark tables, rendered from
   ``docs/results/claims.json``;
 - ``_generated/trial_record.rst``: the per-trial record schema, from the dataclass
-  ``scenarios.TrialRecord`` when it exists, otherwise the static version-1 table.
+  ``scenarios.TrialRecord`` when it exists, otherwise the static version-1 table;
+- ``_generated/readme_solver_example.py``: the README's solver example, shown on the
+  solver page.
 """
 from __future__ import annotations
 
@@ -332,10 +334,25 @@ def generate_trial_record_schema() -> None:
         ftype = p.type if p is not None and p.type else (
             f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type)))
         desc = " ".join(p.desc) if p is not None else ""
-        lines += [f"   * - ``{f.name}``", f"     - {_cell(ftype)}", f"     - {_cell(desc)}"]
+        ftype = _cell(str(ftype))
+        ftype = f"``{ftype}``" if "`" not in ftype and ftype.strip() else ftype
+        lines += [f"   * - ``{f.name}``", f"     - {ftype}", f"     - {_cell(desc)}"]
     _write(GENERATED / "trial_record.rst", "\n".join(lines) + "\n")
+
+
+def extract_readme_example() -> None:
+    """The README's solver example (the block tests/test_readme_example.py runs), for the
+    solver page to include verbatim."""
+    import re
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = re.search(r"<!-- section:solver -->(.*?)<!-- /section:solver -->", text, re.S)
+    block = re.findall(r"```python\n(.*?)```", section.group(1), re.S)[0] if section else \
+        "# (the README has no solver example)\n"
+    _write(GENERATED / "readme_solver_example.py", block)
 
 
 generate_api_pages()
 generate_results_page()
 generate_trial_record_schema()
+extract_readme_example()
