@@ -14,6 +14,7 @@ The arm has six muscles with commands in [0, 1]. The cost is the one the studies
        + w_e \\sum_k \\lVert u_k \\rVert^2 \\Delta t .
 """
 import casadi as ca
+import matplotlib.pyplot as plt
 import numpy as np
 
 import arm_models
@@ -73,6 +74,8 @@ for name, X in (("no field", X_null), ("2 N field", X_field)):
     err = np.linalg.norm(arm.hand_position(X[-1, :2]) - p_target)
     print(f"{name}: executed endpoint error {1e3 * err:.2f} mm")
 
+# The package's figures are headless ``Figure`` objects; pass a pyplot figure to show
+# one in a notebook or on this page.
 fig = plot_arm(arm, postures=np.array([x0[:2], q_target]), X=[X_null, X_field],
                targets=p_target, field=field, labels=["no field", "2 N field"],
-               title="Kawato arm: analytic iLQG reach")
+               title="Kawato arm: analytic iLQG reach", fig=plt.figure(figsize=(6, 6)))

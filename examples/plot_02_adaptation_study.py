@@ -8,6 +8,7 @@ it. The study is scaled down (5,000 babbling samples, 3/8/5 trials) so that the 
 runs in well under a minute once numba's kernels are compiled; the shipped default
 study (``ilqg-ld adapt``) uses 20,000 babbling samples and 5/20/10 trials.
 """
+import matplotlib.pyplot as plt
 import numpy as np
 
 import scenarios
@@ -51,4 +52,4 @@ field = [r for r in result.records if get(r, "phase") == "field"]
 gaps = np.array([get(r, "oracle_gap_m") for r in field])
 print(f"field gap: first {1e3 * gaps[0]:.1f} mm, last {1e3 * gaps[-1]:.1f} mm")
 
-fig = plot_learning_curves(result)
+fig = plot_learning_curves(result, fig=plt.figure(figsize=(8, 9)))
