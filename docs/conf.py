@@ -267,7 +267,8 @@ def _claims_tables(data: dict) -> str:
         for key, label, scale, unit, hold in CLAIM_ROWS:
             lo, hi = res["range"][key]
             held = res["holds_in_runs"][hold]
-            rng = f"{_fmt(lo * scale)} ... {_fmt(hi * scale)} {unit}"
+            fmt = (lambda v: f"{v:.4f}") if unit == "x" and hi < 10 else _fmt
+            rng = f"{fmt(lo * scale)} ... {fmt(hi * scale)} {unit}"
             mark = f"{held} of {n}" + ("" if held == n else " (**not met**)")
             out += [f"   * - {label}", f"     - {rng}", f"     - {mark}"]
         if not res.get("runs"):
