@@ -149,6 +149,16 @@ class PlantPrior:
         check_int(output, "output", low=0, high=1)
         return np.empty((0, self.n_in))
 
+    def config(self):
+        """JSON-able description: ``{"kind": "prior", "plant": name, "fd_step": float}``.
+
+        Returns
+        -------
+        dict
+        """
+        name = getattr(self.plant, "name", type(self.plant).__name__)
+        return {"kind": "prior", "plant": str(name), "fd_step": self.fd_step}
+
     def update(self, x, y):
         """Not supported: a PlantPrior is fixed (raises TypeError)."""
         raise TypeError("PlantPrior does not learn; use it as the consolidated slow model of "

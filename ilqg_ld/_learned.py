@@ -49,6 +49,7 @@ from .learners._lwpr import LWPR
 from .validation import as_float_array, check_choice, check_int, check_real, check_trailing_dim
 
 TARGETS = ("finite_difference", "exact")
+ROLLOUTS = ("compiled", "python")
 
 
 @runtime_checkable
@@ -68,6 +69,29 @@ class Learner(Protocol):
     any size measure). Optional: ``predict_conf(X) -> (Y, conf)`` with conf
     (n, n_out) a one-sigma uncertainty in output units, and
     ``max_activation(X) -> (n, n_out)`` (LWPR's w_max) for coverage.
+
+    Optional hooks (not protocol members, so ``isinstance(x, Learner)`` does
+    not require them):
+
+    ``kernel_view() -> KernelView | None``
+        The compiled form of ``predict``, for the compiled line-search rollout of
+        :meth:`LearnedDynamics.rollout_closed_loop`: None, or one of the frozen
+        views of ``ilqg_ld._kernel_view`` (``LWPRSumView``: a sum of one or two
+        LWPR models; ``GPView``: a GP plus an optional LWPR on an input subset;
+        ``SubsetView``: a view on some of the inputs, which composes into the
+        others). The view references the learner's current tables, is valid
+        until it next learns, and its compiled prediction must be bit-identical
+        to ``predict``. Learners without the hook (or returning None, or a view
+        no kernel runs) are rolled out by the Python step loop. :class:`ilqg_ld.LWPR`,
+        :class:`ilqg_ld.GaussianProcess` and :class:`ilqg_ld.InputSubset` return
+        their own view; :class:`ilqg_ld.TwoRateLearner` composes its parts'.
+    ``config() -> dict``
+        A JSON-able description ``{"kind": str, ...}`` of the learner and its
+        hyperparameters (LWPR: ``{"kind": "lwpr", "params": ...}``; GP:
+        ``"gp"``; ``arm_models.PlantPrior``: ``"prior"``; InputSubset:
+        ``"input_subset"`` with ``indices`` and the wrapped ``learner``;
+        TwoRateLearner: ``"two_rate"`` with ``slow``, ``fast``, ``learn_slow``),
+        from which :meth:`LearnedDynamics.config` builds its ``learner`` entry.
     """
 
     def update(self, x, y):
@@ -230,95 +254,6 @@ def default_fast_lwpr_options(plant) -> dict:
     return opts
 
 
-def _compiled_models(learner):
-    """The LWPR models whose predictions sum to ``learner.predict`` (for the compiled
-    rollout), or None if the learner is not made of LWPR models."""
-    from .learners._two_rate import TwoRateLearner
-
-    if isinstance(learner, LWPR):
-        return [learner]
-    if (isinstance(learner, TwoRateLearner) and isinstance(learner.slow, LWPR)
-            and isinstance(learner.fast, LWPR)):
-        # an empty fast model contributes exactly 0: leave it out (as predict does)
-        if learner._fast_is_empty():
-            return [learner.slow]
-        return [learner.slow, learner.fast]
-    return None
-
-
-def _fast_parts(learner):
-    """(the fast model of a TwoRateLearner, the input indices it sees), unwrapping an
-    InputSubset (all inputs otherwise)."""
-    from .learners._subset import InputSubset
-
-    fast = learner.fast
-    if isinstance(fast, InputSubset):
-        return fast.learner, tuple(fast.indices)
-    return fast, tuple(range(learner.n_in))
-
-
-def _compiled_gp(learner):
-    """(gp, fast LWPR or None, fast input indices) for a TwoRateLearner of a GaussianProcess
-    and an LWPR (optionally behind an InputSubset), for the compiled rollout; else None."""
-    from .learners._gp import GaussianProcess
-    from .learners._two_rate import TwoRateLearner
-
-    if not (isinstance(learner, TwoRateLearner) and isinstance(learner.slow, GaussianProcess)):
-        return None
-    fast, idx = _fast_parts(learner)
-    if not isinstance(fast, LWPR):
-        return None
-    return learner.slow, (None if learner._fast_is_empty() else fast), idx
-
-
-_PLACEHOLDERS: dict = {}
-
-
-def _placeholder_lwpr(n_in: int, n_out: int):
-    """A one-RF LWPR whose tables fill the kernel's fast-model arguments when there is no
-    fast model to add (it is never evaluated then)."""
-    key = (n_in, n_out)
-    if key not in _PLACEHOLDERS:
-        model = LWPR(n_in, n_out)
-        model.update(np.zeros(n_in), np.zeros(n_out))
-        _PLACEHOLDERS[key] = model
-    return _PLACEHOLDERS[key]
-
-
-def _rollout_gp(gp_parts, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
-    """The compiled closed-loop rollout of a GP (+ LWPR) model (see ``rollout_closed_loop``)."""
-    from .learners import _gp_rollout as R
-    from .learners._lwpr_rollout import _f64
-
-    gp, fast, idx = gp_parts
-    Ubar = _f64(Ubar)
-    T, nu = Ubar.shape
-    nx = 2 * gp.n_out
-    alphas = _f64(alphas).reshape(-1)
-    X = np.empty((alphas.size, T + 1, nx))
-    U = np.empty((alphas.size, T, nu))
-    model = fast if fast is not None else _placeholder_lwpr(len(idx), gp.n_out)
-    p, st = model._require_state()
-    threaded = alphas.size > 1 and alphas.size * T * gp.n_points >= R.PARALLEL_MIN_WORK
-    kernel = R.rollout_gp_closed_loop if threaded else R.rollout_gp_closed_loop_serial
-    kernel(_f64(x0), _f64(Xbar), Ubar, _f64(k), _f64(K), alphas,
-           _f64(np.broadcast_to(u_min, (nu,))), _f64(np.broadcast_to(u_max, (nu,))),
-           float(dt), *gp._tables(), fast is not None,
-           np.asarray(idx, dtype=np.int64), st["F"], st["Q"], st["cnt"], p["par"],
-           p["norm_in"], p["norm_out"], model._tables("step"), X, U)
-    return X, U
-
-
-def _lwpr_params(model) -> dict:
-    """JSON-able hyperparameters of an LWPR (without n_in/n_out)."""
-    out = {}
-    for key, value in model.get_params().items():
-        if key in ("n_in", "n_out"):
-            continue
-        out[key] = value.tolist() if isinstance(value, np.ndarray) else value
-    return out
-
-
 class LearnedDynamics:
     """A learner used as the forward model of an arm (see module docstring).
 
@@ -350,6 +285,12 @@ class LearnedDynamics:
     coverage_threshold : float, default=0.1
         w_max above which a state counts as covered by the model (only if the
         learner reports w_max).
+    rollout : {"compiled", "python"}, default="compiled"
+        How :meth:`rollout_closed_loop` runs: ``"compiled"`` uses the learner's
+        compiled form when it offers one (the ``kernel_view`` hook of
+        :class:`Learner`) and the plant allows it, else the Python step loop;
+        ``"python"`` always steps in Python (one batched ``predict`` per step).
+        Both give the same trajectories to rounding of the feedback product.
 
     Attributes
     ----------
@@ -357,19 +298,18 @@ class LearnedDynamics:
         State, control and learner input dimensions.
     n_updates : int
         Samples learned so far.
+    rollout : str
+        ``"compiled"`` or ``"python"`` (see Parameters).
     position_weight : float
         c of the position update q+ = q + dt qdot + c dt^2 qddot
         (``plant.position_weight(dt)``, 0 if the plant has none).
     """
 
     input_names_base = ("q1", "q2", "qdot1", "qdot2")
-    # run rollout_closed_loop through LWPR's compiled rollout kernel when possible;
-    # False forces the Python step loop (kept for other learners and for tests)
-    _compiled_rollout = True
 
     def __init__(self, plant, dt, learner=None, *, lwpr_options: Mapping[str, Any] | None = None,
                  target: str = "finite_difference", sensor_noise: float = 0.0, seed: int = 0,
-                 coverage_threshold: float = 0.1):
+                 coverage_threshold: float = 0.1, rollout: str = "compiled"):
         self.plant = plant
         self.dt = check_real(dt, "dt", low=0.0, low_open=True)
         self.n_x = int(plant.n_x)
@@ -392,6 +332,7 @@ class LearnedDynamics:
         self.seed = check_int(seed, "seed", low=0)
         self.coverage_threshold = check_real(coverage_threshold, "coverage_threshold",
                                              low=0.0, high=1.0)
+        self.rollout = check_choice(rollout, "rollout", ROLLOUTS)
         self._rng = np.random.default_rng(self.seed)
         if learner is None:
             opts = default_lwpr_options(plant)
@@ -579,15 +520,15 @@ class LearnedDynamics:
 
         u_t = clip(Ubar_t + alpha k_t + K_t (x_t - Xbar_t)), x_{t+1} = step(x_t, u_t),
         for all alphas at once. This is the ``rollout`` hook of :class:`ilqg_ld.Problem`.
-        For plants without activation state whose ``position_weight`` is 0 (the
-        Kawato arm's one explicit-Euler step) and an :class:`ilqg_ld.LWPR` learner
-        (or a :class:`ilqg_ld.TwoRateLearner` of two, or of a
-        :class:`ilqg_ld.GaussianProcess` and an LWPR, optionally behind an
-        :class:`ilqg_ld.InputSubset`) the whole rollout is one compiled call
-        (``ilqg_ld.learners._lwpr_rollout.rollout_euler_models``,
-        ``ilqg_ld.learners._gp_rollout.rollout_gp_closed_loop``);
-        otherwise one learner call per time step serves the whole batch. Both give
-        the same trajectories (to rounding of the feedback product, ~1e-15).
+        With ``rollout="compiled"`` (the default), for plants without activation
+        state whose ``position_weight`` is 0 (the Kawato arm's one explicit-Euler
+        step) and a learner whose ``kernel_view()`` (see :class:`Learner`) describes a
+        compiled form (an :class:`ilqg_ld.LWPR`, a :class:`ilqg_ld.GaussianProcess`,
+        a :class:`ilqg_ld.TwoRateLearner` of two LWPR models, or of a GP and an
+        LWPR, optionally behind an :class:`ilqg_ld.InputSubset`) the whole
+        rollout is one compiled call (``ilqg_ld._learned_rollout``); otherwise one
+        learner call per time step serves the whole batch. Both give the same
+        trajectories (to rounding of the feedback product, ~1e-15).
 
         Parameters
         ----------
@@ -609,18 +550,15 @@ class LearnedDynamics:
         X : ndarray, shape (n_alpha, T+1, n_x)
         U : ndarray, shape (n_alpha, T, n_u)
         """
-        if not self.n_act and not self.position_weight and self._compiled_rollout:
-            gp = _compiled_gp(self.learner)
-            if gp is not None:
-                return _rollout_gp(gp, x0, Xbar, Ubar, k, K, alphas, self.u_min, self.u_max,
-                                   self.dt)
-            compiled = _compiled_models(self.learner)
-            if compiled is not None:
-                # the whole line search in one compiled call (same numbers as the loop below)
-                from .learners._lwpr_rollout import rollout_euler_models
+        view = self.kernel_view()
+        if view is not None:
+            # the whole line search in one compiled call (same numbers as the loop below)
+            from ._learned_rollout import rollout_compiled
 
-                return rollout_euler_models(compiled, x0, Xbar, Ubar, k, K, alphas,
-                                     self.u_min, self.u_max, self.dt)
+            out = rollout_compiled(view, x0, Xbar, Ubar, k, K, alphas, self.u_min, self.u_max,
+                                   self.dt)
+            if out is not None:
+                return out
         X_ref, U_ref, k_ff = Xbar, Ubar, k
         alphas = np.asarray(alphas, dtype=np.float64).reshape(-1)
         X_ref = np.asarray(X_ref, dtype=np.float64)
@@ -655,6 +593,24 @@ class LearnedDynamics:
                     x = x_new
                 X[:, t + 1] = x
         return X, Uo
+
+    def kernel_view(self):
+        """The learner's kernel view that :meth:`rollout_closed_loop` would compile, or None.
+
+        None with ``rollout="python"``, for plants with activation state or a
+        nonzero ``position_weight`` (the compiled rollouts step (q, qdot) by
+        explicit Euler only), and for learners without the ``kernel_view`` hook
+        (see :class:`Learner`) or whose hook returns None.
+
+        Returns
+        -------
+        ilqg_ld._kernel_view.KernelView or None
+        """
+        if self.rollout != "compiled" or self.n_act or self.position_weight:
+            return None
+        from ._kernel_view import kernel_view_of
+
+        return kernel_view_of(self.learner)
 
     # ------------------------------------------------------------ confidence
     def confidence(self, X, U) -> np.ndarray:
@@ -858,6 +814,7 @@ class LearnedDynamics:
     def config(self) -> dict:
         """JSON-able description: inputs, target, noise, learner kind and its options.
 
+        Built from the learner's ``config()`` hook (see :class:`Learner`).
         ``learner`` is ``"lwpr"`` for an :class:`ilqg_ld.LWPR`, ``"two-rate-lwpr"``
         for a :class:`ilqg_ld.TwoRateLearner` of two LWPR models (then
         ``lwpr_options`` are the slow model's and ``fast_lwpr_options`` the fast
@@ -865,39 +822,36 @@ class LearnedDynamics:
         sees), ``"prior-lwpr"`` for one whose slow model is an
         :class:`arm_models.PlantPrior` (``lwpr_options`` None), ``"gp-lwpr"`` for one
         whose slow model is an :class:`ilqg_ld.GaussianProcess` (``gp_options``,
-        ``gp_hyperparameters``, ``gp_points`` (centres), ``gp_fitted_rows``), else the learner's
-        class name.
+        ``gp_hyperparameters``, ``gp_points`` (centers), ``gp_fitted_rows``), else the
+        learner's class name.
         """
-        from .learners._two_rate import TwoRateLearner
-
         learner = self.learner
         kind = type(learner).__name__
         options = self.lwpr_options
         extra = {}
-        if isinstance(learner, LWPR):
+        hook = getattr(learner, "config", None)
+        desc = hook() if callable(hook) else {}
+        if desc.get("kind") == "lwpr":
             kind = "lwpr"
             if options is None:
-                options = _lwpr_params(learner)
-        elif isinstance(learner, TwoRateLearner):
-            from .learners._gp import GaussianProcess
-
-            fast, fast_inputs = _fast_parts(learner)
-
-            slow = learner.slow
-            slow_kind = ("lwpr" if isinstance(slow, LWPR)
-                         else "prior" if type(slow).__name__ == "PlantPrior"  # FIXME(kernel hook)
-                         else "gp" if isinstance(slow, GaussianProcess) else None)
-            if slow_kind is not None and isinstance(fast, LWPR):
+                options = desc["params"]
+        elif desc.get("kind") == "two_rate":
+            slow, fast = desc["slow"], desc["fast"]
+            fast_inputs = range(self.n_in)
+            if fast.get("kind") == "input_subset":
+                fast_inputs, fast = fast["indices"], fast["learner"]
+            slow_kind = slow.get("kind")
+            if slow_kind in ("lwpr", "prior", "gp") and fast.get("kind") == "lwpr":
                 kind = {"lwpr": "two-rate-lwpr", "prior": "prior-lwpr", "gp": "gp-lwpr"}[slow_kind]
-                options = _lwpr_params(slow) if slow_kind == "lwpr" else None
-                extra = {"fast_lwpr_options": _lwpr_params(fast),
+                options = slow["params"] if slow_kind == "lwpr" else None
+                extra = {"fast_lwpr_options": fast["params"],
                          "fast_inputs": [self.input_names[i] for i in fast_inputs],
-                         "learn_slow": bool(learner.learn_slow)}
+                         "learn_slow": bool(desc["learn_slow"])}
                 if slow_kind == "gp":
-                    extra["gp_options"] = slow.get_params()
-                    extra["gp_hyperparameters"] = dict(slow.hyperparameters)
-                    extra["gp_points"] = int(slow.n_points)
-                    extra["gp_fitted_rows"] = int(slow.n_fitted)
+                    extra["gp_options"] = slow["params"]
+                    extra["gp_hyperparameters"] = slow["hyperparameters"]
+                    extra["gp_points"] = slow["n_points"]
+                    extra["gp_fitted_rows"] = slow["n_fitted"]
         return {
             "learner": kind,
             "inputs": list(self.input_names),

@@ -209,6 +209,7 @@ def test_compiled_rollout_equals_the_stepwise_rollout():
     K = 0.01 * rng.standard_normal((T, 6, 4))
     Xbar = plant.rollout(x0, Ubar, dt)
     alphas = np.array([1.0, 0.3, 0.0])
+    from ilqg_ld._kernel_view import GPView
     from ilqg_ld.learners import _gp_rollout as R
 
     one = R.PARALLEL_MIN_WORK
@@ -224,12 +225,12 @@ def test_compiled_rollout_equals_the_stepwise_rollout():
     for learned in (False, True):
         if learned:
             model.learn(X[:-1], U, X[1:])  # the fast model now predicts something
+        view = model.kernel_view()
+        assert isinstance(view, GPView) and view.fast_inputs == (0, 1)
+        assert (view.fast is None) == (not learned)  # no fast model: no placeholder either
         Xc, Uc = model.rollout_closed_loop(x0, Xbar, Ubar, k, K, alphas)
-        model._compiled_rollout = False
-        try:
-            Xp, Up = model.rollout_closed_loop(x0, Xbar, Ubar, k, K, alphas)
-        finally:
-            del model._compiled_rollout
+        python = ilqg_ld.LearnedDynamics(plant, dt, model.learner, rollout="python")
+        Xp, Up = python.rollout_closed_loop(x0, Xbar, Ubar, k, K, alphas)
         np.testing.assert_allclose(Xc, Xp, rtol=0, atol=1e-9)
         np.testing.assert_allclose(Uc, Up, rtol=0, atol=1e-12)
     assert sum(fast.num_rfs) > 0

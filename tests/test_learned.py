@@ -296,6 +296,43 @@ def test_two_rate_learner_linearize_config_and_defaults(kawato_model):
     assert ilqg_ld.LearnedDynamics(arm, DT).config()["learner"] == "lwpr"
 
 
+def test_config_is_composed_from_the_learners_descriptions():
+    """LearnedDynamics.config() reads the learners' config() hooks: an InputSubset's indices
+    become input names, and a learner without the hook is named by its class."""
+    arm = arm_models.KawatoArm()
+    fast = ilqg_ld.InputSubset(ilqg_ld.LWPR(2, 2, norm_out=[5.0, 5.0]), (0, 1), 10)
+    tr = ilqg_ld.TwoRateLearner(ilqg_ld.LWPR(10, 2, w_gen=0.3), fast)
+    desc = tr.config()
+    assert desc["kind"] == "two_rate" and desc["slow"]["params"]["w_gen"] == 0.3
+    assert desc["fast"] == {"kind": "input_subset", "indices": [0, 1], "n_in": 10,
+                            "learner": fast.learner.config()}
+    cfg = ilqg_ld.LearnedDynamics(arm, DT, tr).config()
+    assert cfg["learner"] == "two-rate-lwpr" and cfg["fast_inputs"] == ["q1", "q2"]
+    assert cfg["fast_lwpr_options"]["norm_out"] == [5.0, 5.0]
+    assert cfg["lwpr_options"]["w_gen"] == 0.3 and cfg["learn_slow"] is True
+
+    class Plain:  # a Learner without the config hook
+        n_in, n_out, num_rfs = 10, 2, [0, 0]
+
+        def update(self, x, y):
+            return np.zeros(2)
+
+        def partial_fit(self, X, Y):
+            return self
+
+        def predict(self, X):
+            return np.zeros((len(X), 2))
+
+        def predict_jacobian(self, X):
+            return np.zeros((len(X), 2)), np.zeros((len(X), 2, 10))
+
+    cfg = ilqg_ld.LearnedDynamics(arm, DT, Plain()).config()
+    assert cfg["learner"] == "Plain" and cfg["lwpr_options"] is None
+    assert "fast_inputs" not in cfg
+    cfg = ilqg_ld.LearnedDynamics(arm, DT, ilqg_ld.TwoRateLearner(Plain(), Plain())).config()
+    assert cfg["learner"] == "TwoRateLearner" and "fast_inputs" not in cfg
+
+
 def test_exact_target_is_the_plant_at_the_learner_inputs():
     # target="exact" learns plant.dynamics where the learner sees the step: at the force
     # activation abar on MuJoCo (not at a_k), at the state itself on the Kawato arm; the

@@ -1,10 +1,10 @@
 """Compiled closed-loop rollout of a learned LWPR model (the iLQG-LD line-search kernel).
 
-The compiled path (``LWPR._rollout_euler_closed_loop``, used by
-``LearnedDynamics.rollout_closed_loop``) is checked against the Python step loop
-it replaces (``LearnedDynamics._compiled_rollout = False``), against
-``LWPR.predict`` and explicit Euler computed independently, and end to end on a
-short adaptation study.
+The compiled path (the learner's ``kernel_view()`` run by
+``ilqg_ld._learned_rollout``, used by ``LearnedDynamics.rollout_closed_loop``) is
+checked against the Python step loop it replaces (``LearnedDynamics(...,
+rollout="python")``), against ``LWPR.predict`` and explicit Euler computed
+independently, and end to end on a short adaptation study.
 """
 from __future__ import annotations
 
@@ -59,11 +59,9 @@ def _plan_like(rng, gain):
 
 
 def _python_loop(model, *args):
-    model._compiled_rollout = False
-    try:
-        return model.rollout_closed_loop(*args)
-    finally:
-        del model._compiled_rollout  # back to the class default
+    python = ilqg_ld.LearnedDynamics(model.plant, model.dt, model.learner, rollout="python")
+    assert python.kernel_view() is None
+    return python.rollout_closed_loop(*args)
 
 
 @pytest.mark.parametrize("seed,gain", [(0, 0.05), (1, 0.5), (2, 2.0)])
@@ -102,17 +100,71 @@ def test_compiled_rollout_is_euler_on_predict(kawato_model):
 
 
 def test_compiled_rollout_shapes_are_checked(kawato_model):
+    from ilqg_ld._learned_rollout import rollout_lwpr_sum
+
     _, model, _ = kawato_model
     rng = np.random.default_rng(6)
     X, U, k, K = _plan_like(rng, 0.1)
-    lw = model.learner
     with pytest.raises(ValueError, match="K must have shape"):
-        lw._rollout_euler_closed_loop(X[0], X, U, k, K[:, :, :3], [1.0], 0.0, 1.0, DT)
-    with pytest.raises(ValueError, match="n_u=6"):
-        lw._rollout_euler_closed_loop(X[0], X, U[:, :5], k[:, :5], K[:, :5], [1.0], 0.0, 1.0,
-                                      DT)
+        model.rollout_closed_loop(X[0], X, U, k, K[:, :, :3], [1.0])
     with pytest.raises(ValueError, match="Xbar"):
-        lw._rollout_euler_closed_loop(X[0], X[:-5], U, k, K, [1.0], 0.0, 1.0, DT)
+        model.rollout_closed_loop(X[0], X[:-5], U, k, K, [1.0])
+    view = model.learner.kernel_view()
+    with pytest.raises(ValueError, match="n_u=6"):
+        rollout_lwpr_sum(view, X[0], X, U[:, :5], k[:, :5], K[:, :5], [1.0], 0.0, 1.0, DT)
+
+
+def test_rollout_dispatches_on_the_kernel_view(kawato_model):
+    """A learner with the kernel_view hook gets the compiled rollout, one without it (or a
+    rollout="python" adapter) the Python step loop; both give the same trajectories."""
+    from ilqg_ld._kernel_view import LWPRSumView
+
+    arm, model, _ = kawato_model
+    lw = model.learner
+    calls = []
+
+    class NoHook:  # the Learner protocol without the optional kernel_view hook
+        n_in, n_out = lw.n_in, lw.n_out
+        num_rfs = lw.num_rfs
+
+        def update(self, x, y):
+            raise AssertionError("not learning here")
+
+        partial_fit = update
+
+        def predict(self, X):
+            calls.append(len(X))
+            return lw.predict(X)
+
+        def predict_jacobian(self, X):
+            return lw.predict_jacobian(X)
+
+    class Hooked(NoHook):
+        def kernel_view(self):
+            return lw.kernel_view()
+
+    X, U, k, K = _plan_like(np.random.default_rng(9), 0.5)
+    alphas = np.array([1.0, 0.1])
+    view = model.kernel_view()
+    assert isinstance(view, LWPRSumView) and len(view.models) == 1
+    assert view.models[0].cnt is lw._require_state()[1]["cnt"]  # references, no copies
+    Xc, Uc = model.rollout_closed_loop(X[0], X, U, k, K, alphas)
+    plain = ilqg_ld.LearnedDynamics(arm, DT, NoHook())
+    assert plain.kernel_view() is None
+    Xp, Up = plain.rollout_closed_loop(X[0], X, U, k, K, alphas)
+    assert calls == [len(alphas)] * T  # the Python loop: one batched predict per step
+    np.testing.assert_allclose(Xc, Xp, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(Uc, Up, rtol=0, atol=1e-12)
+    del calls[:]
+    hooked = ilqg_ld.LearnedDynamics(arm, DT, Hooked())
+    assert isinstance(hooked.kernel_view(), LWPRSumView)
+    Xh, Uh = hooked.rollout_closed_loop(X[0], X, U, k, K, alphas)
+    assert calls == []  # one compiled call, no predict
+    np.testing.assert_array_equal(Xh, Xc)
+    np.testing.assert_array_equal(Uh, Uc)
+    assert ilqg_ld.LearnedDynamics(arm, DT, lw, rollout="python").kernel_view() is None
+    with pytest.raises(ValueError, match="rollout"):
+        ilqg_ld.LearnedDynamics(arm, DT, lw, rollout="numba")
 
 
 def test_adaptation_records_match_the_python_loop(monkeypatch):
@@ -125,8 +177,17 @@ def test_adaptation_records_match_the_python_loop(monkeypatch):
                              "loop": {**base["loop"], "trust_weight": 300.0},
                              "n_baseline": 1, "n_field": 2, "n_washout": 1})
     fast = scenarios.run_adaptation(study)
-    monkeypatch.setattr(ilqg_ld.LearnedDynamics, "_compiled_rollout", False)
+    init = ilqg_ld.LearnedDynamics.__init__
+
+    built = []
+
+    def python_rollout(self, *args, **kwargs):  # the study's models, with rollout="python"
+        init(self, *args, **{**kwargs, "rollout": "python"})
+        built.append(self)
+
+    monkeypatch.setattr(ilqg_ld.LearnedDynamics, "__init__", python_rollout)
     slow = scenarios.run_adaptation(study)
+    assert built and all(m.kernel_view() is None for m in built)
     timing = {"solve_time_s", "wall_time_s", "babble_time_s", "learn_time_s"}
     assert len(fast.records) == len(slow.records) == 4
     for a, b in zip(fast.records, slow.records):
@@ -279,7 +340,10 @@ def test_two_model_compiled_rollout_is_euler_on_slow_plus_fast(two_rate_model, s
     Xp, Up = _python_loop(model, X[0], X, U, k, K, alphas)
     np.testing.assert_allclose(Xc, Xp, rtol=0, atol=1e-12)
     np.testing.assert_allclose(Uc, Up, rtol=0, atol=1e-12)
+    # the compiled view is the sum of both models (the fast one is not empty)
+    view = model.kernel_view()
+    assert len(view.models) == 2 and view.models[1].cnt is tr.fast._require_state()[1]["cnt"]
     # the fast model matters: the slow model alone rolls out elsewhere
-    Xs, _ = tr.slow._rollout_euler_closed_loop(X[0], X, U, k, K, alphas, arm.u_min,
-                                               arm.u_max, DT)
+    Xs, _ = ilqg_ld.LearnedDynamics(arm, DT, tr.slow).rollout_closed_loop(X[0], X, U, k, K,
+                                                                          alphas)
     assert np.max(np.abs(Xs - Xc)) > 1e-4

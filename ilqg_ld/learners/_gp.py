@@ -297,6 +297,33 @@ class GaussianProcess:
             self._table_cache = tables
         return tables
 
+    def kernel_view(self):
+        """The compiled form of :meth:`predict` (the :class:`ilqg_ld.Learner` hook).
+
+        Returns
+        -------
+        ilqg_ld._kernel_view.GPView or None
+            The posterior-mean tables (no fast model); None before fitting.
+        """
+        from .._kernel_view import GPTables, GPView
+
+        if self.n_points == 0:
+            return None
+        return GPView(GPTables(*self._tables()), None, ())
+
+    def config(self):
+        """JSON-able description of the settings and the fitted model.
+
+        Returns
+        -------
+        dict
+            ``{"kind": "gp", "params": get_params(), "hyperparameters": ...,
+            "n_points": int, "n_fitted": int}``.
+        """
+        return {"kind": "gp", "params": self.get_params(),
+                "hyperparameters": dict(self.hyperparameters), "n_points": int(self.n_points),
+                "n_fitted": int(self.n_fitted)}
+
     def predict(self, X):
         """Posterior mean, shape (n, n_out) (or (n_out,) for one row X (n_in,))."""
         from . import _gp_rollout as R

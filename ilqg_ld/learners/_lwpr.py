@@ -66,8 +66,8 @@ import numbers
 import numpy as np
 
 from . import _lwpr_state
-from ._lwpr_state import _KERNELS, _alpha, _compact, _grow, _metric, _new_state, _vector
-from ..validation import as_float_array, check_choice, check_int, check_real
+from ._lwpr_state import _compact, _grow, _new_state
+from ..validation import as_float_array, check_int, check_real
 
 logger = logging.getLogger(__name__)
 
@@ -291,62 +291,7 @@ class LWPR:
     # -------------------------------------------------------------- validation
     def _validated(self):
         """Check every hyperparameter; return a dict of derived arrays."""
-        n = check_int(self.n_in, "n_in", low=1)
-        nout = check_int(self.n_out, "n_out", low=1)
-        for name in ("diag_only", "update_D", "meta"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
-        if not isinstance(self.kernel, str):
-            raise TypeError(f"kernel must be a str, got {type(self.kernel).__name__}")
-        check_choice(self.kernel.lower(), "kernel", _KERNELS)
-        meta_rate = check_real(self.meta_rate, "meta_rate", low=0.0, low_open=True)
-        penalty = check_real(self.penalty, "penalty", low=0.0)
-        w_gen = check_real(self.w_gen, "w_gen", low=0.0, high=1.0, low_open=True,
-                           high_open=True)
-        w_prune = check_real(self.w_prune, "w_prune", low=0.0, high=1.0, low_open=True)
-        lam = [check_real(getattr(self, nm), nm, low=0.0, high=1.0, low_open=True)
-               for nm in ("init_lambda", "final_lambda", "tau_lambda")]
-        init_S2 = check_real(self.init_S2, "init_S2", low=0.0, low_open=True)
-        add_thr = check_real(self.add_threshold, "add_threshold", low=0.0, low_open=True)
-        clip = 0.0
-        if self.robust_clip is not None:
-            clip = check_real(self.robust_clip, "robust_clip", low=0.0, low_open=True)
-        max_rfs = 0
-        if self.max_rfs is not None:
-            max_rfs = check_int(self.max_rfs, "max_rfs", low=1)
-
-        norm_in = _vector(self.norm_in, n, "norm_in")
-        norm_out = _vector(self.norm_out, nout, "norm_out")
-        init_D = _metric(self.init_D, n)
-        try:
-            L = np.linalg.cholesky(init_D)
-        except np.linalg.LinAlgError:
-            raise ValueError("init_D must be symmetric positive definite") from None
-        init_M = np.ascontiguousarray(L.T)  # upper triangular, D = M'M
-        init_alpha = _alpha(self.init_alpha, n)
-        diag_D = bool(self.diag_only) and np.count_nonzero(init_D - np.diag(np.diag(init_D))) == 0
-
-        K = _k()
-        par = np.zeros(K.N_PAR)
-        par[K.P_INIT_LAMBDA], par[K.P_FINAL_LAMBDA], par[K.P_TAU_LAMBDA] = lam
-        par[K.P_INIT_S2] = init_S2
-        par[K.P_ADD_THR] = add_thr
-        par[K.P_PENALTY] = penalty
-        par[K.P_W_GEN] = w_gen
-        par[K.P_W_PRUNE] = w_prune
-        par[K.P_META_RATE] = meta_rate
-        par[K.P_DIAG_ONLY] = float(bool(self.diag_only))
-        par[K.P_UPDATE_D] = float(bool(self.update_D))
-        par[K.P_META] = float(bool(self.meta))
-        par[K.P_KERNEL] = _KERNELS[self.kernel.lower()]
-        par[K.P_DIAG_D] = float(diag_D)
-        par[K.P_CLIP] = clip
-        par[K.P_MAX_RFS] = max_rfs
-        init = np.ascontiguousarray(np.stack([init_D, init_M, init_alpha]))
-        struct = (n, nout, self.kernel.lower(), bool(self.diag_only), norm_in.tobytes(),
-                  norm_out.tobytes())
-        return {"n": n, "nout": nout, "par": par, "init": init, "norm_in": norm_in,
-                "norm_out": norm_out, "struct": struct, "diag_D": diag_D}
+        return _lwpr_state.validated_params(self)
 
     def _pack(self):
         """Validated parameters bound to the (possibly new) learned state."""
@@ -684,16 +629,44 @@ class LWPR:
             cache[kind] = tables
         return tables
 
-    def _rollout_euler_closed_loop(self, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
-        """Closed-loop Euler rollouts for all ``alphas`` in one compiled call.
+    def kernel_view(self):
+        """The compiled form of :meth:`predict` (cutoff 0), for the adapter's compiled rollout.
 
-        The line-search kernel of ``LearnedDynamics.rollout_closed_loop``; see
-        :func:`ilqg_ld.learners._lwpr_rollout.rollout_euler` for the model layout, the
-        arguments (shapes, units) and the returned ``(X, U)``.
+        The :class:`ilqg_ld.Learner` hook (``ilqg_ld._kernel_view``): references to
+        this model's receptive-field store and its rollout tables, valid until the
+        next learning call, ``reset`` or hyperparameter change. A model that has
+        learned nothing is described by empty tables (it predicts 0), and asking
+        for its view leaves it untouched.
+
+        Returns
+        -------
+        ilqg_ld._kernel_view.LWPRSumView
+            The sum of one model: this one.
         """
-        from . import _lwpr_rollout
+        from .._kernel_view import LWPRSumView, LWPRTables
 
-        return _lwpr_rollout.rollout_euler(self, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
+        if self.__dict__.get("_state") is None:
+            n_in = check_int(self.n_in, "n_in", low=1)
+            return LWPRSumView((LWPRTables.empty(n_in, check_int(self.n_out, "n_out", low=1)),))
+        p, st = self._require_state()
+        return LWPRSumView((LWPRTables(F=st["F"], Q=st["Q"], cnt=st["cnt"], par=p["par"],
+                                       norm_in=p["norm_in"], norm_out=p["norm_out"],
+                                       step=self._tables("step")),))
+
+    def config(self):
+        """JSON-able description: ``{"kind": "lwpr", "params": hyperparameters}``.
+
+        Returns
+        -------
+        dict
+            ``params`` is :meth:`get_params` without ``n_in``/``n_out``, arrays as lists.
+        """
+        params = {}
+        for key, value in self.get_params().items():
+            if key in ("n_in", "n_out"):
+                continue
+            params[key] = value.tolist() if isinstance(value, np.ndarray) else value
+        return {"kind": "lwpr", "params": params}
 
     # ---------------------------------------------------------- introspection
     @property

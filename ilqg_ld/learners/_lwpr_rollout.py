@@ -1,5 +1,9 @@
 """Compiled closed-loop explicit-Euler rollouts through an LWPR forward model
-(or the sum of two, as in :class:`ilqg_ld.TwoRateLearner`).
+(or the sum of two, as in :class:`ilqg_ld.TwoRateLearner`): the numba kernels.
+
+The checked entry point that feeds them a model's tables is
+``ilqg_ld._learned_rollout.rollout_lwpr_sum`` (the adapter's rollout code,
+dispatched on the learner's kernel view, ``ilqg_ld._kernel_view``).
 
 The line search of iLQG on a learned model (``LearnedDynamics``) rolls the
 model out for several step sizes alpha at once.  Done from Python, every time
@@ -218,105 +222,3 @@ def rollout_euler_closed_loop_serial(*args):
     for p in range(args[5].shape[0]):
         _rollout_one(p, *args)
 
-
-def _f64(arr):
-    """C-contiguous writeable float64 (one compiled specialisation, no surprise recompiles)."""
-    arr = np.asarray(arr, dtype=np.float64)
-    if arr.flags.c_contiguous and arr.flags.writeable:
-        return arr
-    return np.array(arr, dtype=np.float64, order="C", copy=True)
-
-
-def rollout_euler_models(models, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
-    """As :func:`rollout_euler` for the sum of one or two LWPR models' predictions.
-
-    ``models`` is a sequence of one or two :class:`ilqg_ld.LWPR` with equal
-    n_in and n_out (e.g. the slow and fast models of a
-    :class:`ilqg_ld.TwoRateLearner`); qddot(z) = sum of their ``predict(z)``,
-    each bit-identical to ``predict`` and added in the given order.
-    """
-    if len(models) not in (1, 2):
-        raise ValueError(f"models must hold one or two LWPR models, got {len(models)}")
-    packs = [m._require_state()[0] for m in models]
-    if len(packs) == 2 and (packs[0]["n"], packs[0]["nout"]) != (packs[1]["n"], packs[1]["nout"]):
-        raise ValueError("models must have the same n_in and n_out")
-    return _rollout(models, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
-
-
-def rollout_euler(model, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
-    """Closed-loop explicit-Euler rollouts of a learned second-order model, one compiled call.
-
-    Checked wrapper of :func:`rollout_euler_closed_loop`, called as
-    ``LWPR._rollout_euler_closed_loop``. For a model with inputs z = (q, qdot, u)
-    and outputs qddot (n_out = n_q, n_in = 2 n_q + n_u), every alpha is rolled
-    out from x_0 = x0 with u_t = clip(Ubar_t + alpha k_t + K_t (x_t - Xbar_t),
-    u_min, u_max), q_{t+1} = q_t + dt qdot_t and qdot_{t+1} = qdot_t + dt
-    predict(z_t) (cutoff 0; each prediction is bit-identical to
-    ``LWPR.predict``). Shapes are checked; finiteness is not (a diverging
-    line-search candidate gives inf/NaN rows, which the line search rejects).
-
-    Parameters
-    ----------
-    model : ilqg_ld.LWPR
-        The learned model.
-    x0 : array_like, shape (2 n_q,)
-        Initial state (q [rad], qdot [rad/s]).
-    Xbar : array_like, shape (T+1, 2 n_q) or (T, 2 n_q)
-        Nominal states.
-    Ubar : array_like, shape (T, n_u)
-        Nominal controls.
-    k : array_like, shape (T, n_u)
-        Feed-forward corrections.
-    K : array_like, shape (T, n_u, 2 n_q)
-        Feedback gains.
-    alphas : array_like, shape (n_alpha,)
-        Step sizes.
-    u_min, u_max : float or array_like, shape (n_u,)
-        Control bounds (use +-inf for none).
-    dt : float
-        Time step [s].
-
-    Returns
-    -------
-    X : ndarray, shape (n_alpha, T+1, 2 n_q)
-    U : ndarray, shape (n_alpha, T, n_u)
-        The clipped controls applied.
-    """
-    return _rollout([model], x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
-
-
-def _rollout(models, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
-    p, st = models[0]._require_state()
-    p2, st2 = models[-1]._require_state()
-    n, nout = p["n"], p["nout"]
-    Ubar = _f64(Ubar)
-    if Ubar.ndim != 2:
-        raise ValueError(f"Ubar must have shape (T, n_u), got {Ubar.shape}")
-    T, nu = Ubar.shape
-    nx = 2 * nout
-    if n != nx + nu:
-        raise ValueError(f"the model has n_in={n} and n_out={nout}: it needs n_u={n - nx} "
-                         f"controls (inputs (q, qdot, u) with q of size n_out), got {nu}")
-    x0 = _f64(x0)
-    Xbar = _f64(Xbar)
-    k = _f64(k)
-    K = _f64(K)
-    alphas = _f64(alphas).reshape(-1)
-    u_min = _f64(np.broadcast_to(np.asarray(u_min, dtype=np.float64), (nu,)))
-    u_max = _f64(np.broadcast_to(np.asarray(u_max, dtype=np.float64), (nu,)))
-    if Xbar.ndim != 2 or Xbar.shape[0] not in (T, T + 1):
-        raise ValueError(f"Xbar must have shape ({T + 1}, {nx}) or ({T}, {nx}), got {Xbar.shape}")
-    for name, arr, want in (("x0", x0, (nx,)), ("Xbar", Xbar, (Xbar.shape[0], nx)),
-                            ("k", k, (T, nu)), ("K", K, (T, nu, nx))):
-        if arr.shape != want:
-            raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
-    na = alphas.shape[0]
-    X = np.empty((na, T + 1, nx))
-    U = np.empty((na, T, nu))
-    kernel = rollout_euler_closed_loop if na > 1 else rollout_euler_closed_loop_serial
-    kernel(x0, Xbar, Ubar, k, K, alphas, u_min, u_max, float(dt),
-           st["F"], st["Q"], st["cnt"], p["par"], p["norm_in"], p["norm_out"],
-           models[0]._tables("step"),
-           st2["F"], st2["Q"], st2["cnt"], p2["par"], p2["norm_in"],
-           p2["norm_out"], models[-1]._tables("step"), len(models), X, U)
-    return X, U

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..validation import as_float_array
+from ..validation import as_float_array, check_choice, check_int, check_real
 
 _KERNELS = {"gaussian": 0, "bisquare": 1}
 _MIN_CAP = 16
@@ -57,6 +57,67 @@ def _alpha(value, n):
     if np.any(arr < 0):
         raise ValueError("init_alpha must be >= 0 everywhere")
     return np.array(arr, dtype=np.float64)
+
+
+def validated_params(model):
+    """Check every hyperparameter of an LWPR model; return a dict of derived arrays
+    (``LWPR._validated``: the packed parameters, initial metric, normalisations)."""
+    n = check_int(model.n_in, "n_in", low=1)
+    nout = check_int(model.n_out, "n_out", low=1)
+    for name in ("diag_only", "update_D", "meta"):
+        if not isinstance(getattr(model, name), (bool, np.bool_)):
+            raise TypeError(f"{name} must be a bool, got {type(getattr(model, name)).__name__}")
+    if not isinstance(model.kernel, str):
+        raise TypeError(f"kernel must be a str, got {type(model.kernel).__name__}")
+    check_choice(model.kernel.lower(), "kernel", _KERNELS)
+    meta_rate = check_real(model.meta_rate, "meta_rate", low=0.0, low_open=True)
+    penalty = check_real(model.penalty, "penalty", low=0.0)
+    w_gen = check_real(model.w_gen, "w_gen", low=0.0, high=1.0, low_open=True,
+                       high_open=True)
+    w_prune = check_real(model.w_prune, "w_prune", low=0.0, high=1.0, low_open=True)
+    lam = [check_real(getattr(model, nm), nm, low=0.0, high=1.0, low_open=True)
+           for nm in ("init_lambda", "final_lambda", "tau_lambda")]
+    init_S2 = check_real(model.init_S2, "init_S2", low=0.0, low_open=True)
+    add_thr = check_real(model.add_threshold, "add_threshold", low=0.0, low_open=True)
+    clip = 0.0
+    if model.robust_clip is not None:
+        clip = check_real(model.robust_clip, "robust_clip", low=0.0, low_open=True)
+    max_rfs = 0
+    if model.max_rfs is not None:
+        max_rfs = check_int(model.max_rfs, "max_rfs", low=1)
+
+    norm_in = _vector(model.norm_in, n, "norm_in")
+    norm_out = _vector(model.norm_out, nout, "norm_out")
+    init_D = _metric(model.init_D, n)
+    try:
+        L = np.linalg.cholesky(init_D)
+    except np.linalg.LinAlgError:
+        raise ValueError("init_D must be symmetric positive definite") from None
+    init_M = np.ascontiguousarray(L.T)  # upper triangular, D = M'M
+    init_alpha = _alpha(model.init_alpha, n)
+    diag_D = bool(model.diag_only) and np.count_nonzero(init_D - np.diag(np.diag(init_D))) == 0
+
+    K = _kernels()
+    par = np.zeros(K.N_PAR)
+    par[K.P_INIT_LAMBDA], par[K.P_FINAL_LAMBDA], par[K.P_TAU_LAMBDA] = lam
+    par[K.P_INIT_S2] = init_S2
+    par[K.P_ADD_THR] = add_thr
+    par[K.P_PENALTY] = penalty
+    par[K.P_W_GEN] = w_gen
+    par[K.P_W_PRUNE] = w_prune
+    par[K.P_META_RATE] = meta_rate
+    par[K.P_DIAG_ONLY] = float(bool(model.diag_only))
+    par[K.P_UPDATE_D] = float(bool(model.update_D))
+    par[K.P_META] = float(bool(model.meta))
+    par[K.P_KERNEL] = _KERNELS[model.kernel.lower()]
+    par[K.P_DIAG_D] = float(diag_D)
+    par[K.P_CLIP] = clip
+    par[K.P_MAX_RFS] = max_rfs
+    init = np.ascontiguousarray(np.stack([init_D, init_M, init_alpha]))
+    struct = (n, nout, model.kernel.lower(), bool(model.diag_only), norm_in.tobytes(),
+              norm_out.tobytes())
+    return {"n": n, "nout": nout, "par": par, "init": init, "norm_in": norm_in,
+            "norm_out": norm_out, "struct": struct, "diag_D": diag_D}
 
 
 def _new_state(n, nout, struct, cap=_MIN_CAP):

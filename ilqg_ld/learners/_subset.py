@@ -103,3 +103,31 @@ class InputSubset:
         out = np.full((c.shape[0], self.n_in), np.nan)
         out[:, list(self.indices)] = c
         return out
+
+    def kernel_view(self):
+        """The wrapped learner's kernel view on the selected inputs (the Learner hook).
+
+        Returns
+        -------
+        ilqg_ld._kernel_view.SubsetView or None
+            The wrapped learner's view with :attr:`indices` and :attr:`n_in`;
+            None if it has none.
+        """
+        from .._kernel_view import SubsetView, kernel_view_of
+
+        view = kernel_view_of(self.learner)
+        return None if view is None else SubsetView(view, self.indices, self.n_in)
+
+    def config(self):
+        """JSON-able description: the selected inputs and the wrapped learner's ``config()``.
+
+        Returns
+        -------
+        dict
+            ``{"kind": "input_subset", "indices": [...], "n_in": int, "learner": ...}``
+            (``{"kind": <class name>}`` for a learner without ``config``).
+        """
+        hook = getattr(self.learner, "config", None)
+        inner = hook() if callable(hook) else {"kind": type(self.learner).__name__}
+        return {"kind": "input_subset", "indices": list(self.indices), "n_in": self.n_in,
+                "learner": inner}

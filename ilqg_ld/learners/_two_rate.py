@@ -334,6 +334,42 @@ class TwoRateLearner:
         """
         return self.predict_conf(X, return_w_max=True)[2]
 
+    def kernel_view(self):
+        """The compiled form of :meth:`predict`, composed from the two models' views.
+
+        The :class:`ilqg_ld.Learner` hook (``ilqg_ld._kernel_view``):
+        ``sum_view`` of both views, for two LWPR models on all inputs, or a GP
+        and an LWPR (optionally behind an :class:`ilqg_ld.InputSubset`); any
+        other pair has no compiled form. While the fast model has learned
+        nothing it is left out, as in :meth:`predict`.
+
+        Returns
+        -------
+        ilqg_ld._kernel_view.KernelView or None
+            None if the sum has no compiled form (the adapter then steps in Python).
+        """
+        from .._kernel_view import kernel_view_of, sum_view
+
+        return sum_view(kernel_view_of(self._slow), kernel_view_of(self._fast), self.n_in,
+                        fast_empty=self._fast_is_empty())
+
+    def config(self):
+        """JSON-able description of both models and the stage.
+
+        Returns
+        -------
+        dict
+            ``{"kind": "two_rate", "slow": ..., "fast": ..., "learn_slow": bool}``
+            with each model's own ``config()`` (``{"kind": <class name>}`` for a
+            model without one).
+        """
+        def part(model):
+            hook = getattr(model, "config", None)
+            return hook() if callable(hook) else {"kind": type(model).__name__}
+
+        return {"kind": "two_rate", "slow": part(self._slow), "fast": part(self._fast),
+                "learn_slow": bool(self.learn_slow)}
+
     # ---------------------------------------------------------- introspection
     @property
     def num_rfs(self):
