@@ -144,10 +144,18 @@ class PlantPrior:
         out = (Y, np.zeros_like(Y))
         return out + (np.ones_like(Y),) if return_w_max else out
 
-    def rf_centres(self, output=0):
+    def rf_centers(self, output=0):
         """No receptive fields: an empty (0, n_in) array."""
         check_int(output, "output", low=0, high=1)
         return np.empty((0, self.n_in))
+
+    def rf_centres(self, output=0):
+        """Deprecated alias of :meth:`rf_centers` (emits a DeprecationWarning)."""
+        import warnings
+
+        warnings.warn("PlantPrior.rf_centres is deprecated; use rf_centers", DeprecationWarning,
+                      stacklevel=2)
+        return self.rf_centers(output)
 
     def config(self):
         """JSON-able description: ``{"kind": "prior", "plant": name, "fd_step": float}``.

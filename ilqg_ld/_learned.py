@@ -45,6 +45,7 @@ from typing import Any, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
+from ._deprecation import renamed_property
 from .learners._lwpr import LWPR
 from .validation import as_float_array, check_choice, check_int, check_real, check_trailing_dim
 
@@ -296,8 +297,8 @@ class LearnedDynamics:
     ----------
     n_x, n_u, n_in : int
         State, control and learner input dimensions.
-    n_updates : int
-        Samples learned so far.
+    n_updates_ : int
+        Samples learned so far (``n_updates`` is its deprecated alias).
     rollout : str
         ``"compiled"`` or ``"python"`` (see Parameters).
     position_weight : float
@@ -348,7 +349,9 @@ class LearnedDynamics:
                     raise TypeError(f"learner must implement {meth}(); got {type(learner).__name__}")
             self.lwpr_options = None
         self.learner = learner
-        self.n_updates = 0
+        self.n_updates_ = 0
+
+    n_updates = renamed_property("n_updates_", "n_updates")
 
     # ------------------------------------------------------------------ layout
     @property
@@ -776,7 +779,7 @@ class LearnedDynamics:
         Z = self.inputs(X, U)
         Y = self.targets(X, X_next, qddot)
         self.learner.partial_fit(Z, Y)
-        self.n_updates += int(X.shape[0])
+        self.n_updates_ += int(X.shape[0])
         return int(X.shape[0])
 
     def prediction_error(self, X, U, X_next, qddot=None) -> float:

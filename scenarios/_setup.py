@@ -189,18 +189,18 @@ def fast_input_indices(learner, n_in: int, field_kind: str = "none") -> tuple[in
 
 
 def rf_centre_trajectories(learner, n_in: int) -> dict:
-    """``rf_centers_<k>`` (the learner's ``rf_centres(k)``; for a TwoRateLearner the
+    """``rf_centers_<k>`` (the learner's ``rf_centers(k)``; for a TwoRateLearner the
     slow model's) and, for a TwoRateLearner, ``fast_rf_centers_<k>`` (the fast
     model's, (0, n_in) while it has none), each (n_rf, n_in) in raw input units."""
     out = {}
-    if not hasattr(learner, "rf_centres"):
+    if not hasattr(learner, "rf_centers"):
         return out
     fast = getattr(learner, "fast", None)
     for k in range(2):
-        out[f"rf_centers_{k}"] = np.asarray(learner.rf_centres(k))
-        if fast is not None and hasattr(fast, "rf_centres"):
+        out[f"rf_centers_{k}"] = np.asarray(learner.rf_centers(k))
+        if fast is not None and hasattr(fast, "rf_centers"):
             has = int(np.asarray(fast.num_rfs)[k]) > 0
-            out[f"fast_rf_centers_{k}"] = (np.asarray(fast.rf_centres(k)) if has
+            out[f"fast_rf_centers_{k}"] = (np.asarray(fast.rf_centers(k)) if has
                                            else np.empty((0, n_in)))
     return out
 

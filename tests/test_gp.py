@@ -178,7 +178,7 @@ def test_unfitted_and_bad_settings():
     with pytest.raises(TypeError, match="n_hyper must be an integer"):
         GaussianProcess(3, 2, n_hyper=2.5)
     gp = GaussianProcess(3, 2)
-    assert gp.num_rfs == [0, 0] and gp.rf_centres(1).shape == (0, 3)
+    assert gp.num_rfs == [0, 0] and gp.rf_centers(1).shape == (0, 3)
     assert gp.get_params() == {"max_points": 1000, "n_fit": 20000, "n_hyper": 400,
                                "n_restarts": 3, "max_iter": 200, "seed": 0}
     with pytest.raises(ValueError, match="n_fit must be >= 2"):

@@ -40,7 +40,7 @@ def _interior_trajectory(arm, rng, T=20):
 def test_learned_model_predicts_babbling_better_than_zero(kawato_model):
     arm, model, data = kawato_model
     assert all(n > 0 for n in model.num_rfs)
-    assert model.n_updates == data.n_samples
+    assert model.n_updates_ == data.n_samples
     Y = (data.X_next[:, 2:4] - data.X[:, 2:4]) / DT
     nmse = np.mean((model.acceleration(data.X, data.U) - Y) ** 2) / np.var(Y)
     assert nmse < 0.6  # a real fit, far from predicting 0 (nMSE 1)
@@ -204,7 +204,7 @@ def test_sensor_noise_is_seeded(kawato_model):
 def test_bad_input_is_rejected_and_model_unchanged(kawato_model):
     arm, model, data = kawato_model
     before = model.acceleration(data.X[:20], data.U[:20])
-    n = model.n_updates
+    n = model.n_updates_
     bad = data.X[:5].copy()
     bad[2, 1] = np.nan
     with pytest.raises(ValueError, match="X"):
@@ -222,7 +222,7 @@ def test_bad_input_is_rejected_and_model_unchanged(kawato_model):
     with pytest.raises(ValueError, match="exact"):
         ilqg_ld.LearnedDynamics(arm, DT, target="exact").learn(data.X[:5], data.U[:5],
                                                                data.X_next[:5])
-    assert model.n_updates == n
+    assert model.n_updates_ == n
     np.testing.assert_array_equal(model.acceleration(data.X[:20], data.U[:20]), before)
 
 
@@ -331,6 +331,12 @@ def test_config_is_composed_from_the_learners_descriptions():
     assert "fast_inputs" not in cfg
     cfg = ilqg_ld.LearnedDynamics(arm, DT, ilqg_ld.TwoRateLearner(Plain(), Plain())).config()
     assert cfg["learner"] == "TwoRateLearner" and "fast_inputs" not in cfg
+
+
+def test_n_updates_is_a_deprecated_alias(kawato_model):
+    _, model, _ = kawato_model
+    with pytest.warns(DeprecationWarning, match="n_updates_"):
+        assert model.n_updates == model.n_updates_ > 0
 
 
 def test_exact_target_is_the_plant_at_the_learner_inputs():

@@ -72,7 +72,7 @@ def test_cross_protocol_final(reference, cross):
     assert model.num_rfs.tolist() == [40]
     assert abs(nmse(model, Xt, Yt) - 0.0322454657) < 1e-4
     assert abs(nmse(model, Xt, Yt, cutoff=0.0) - 0.03231) < 1e-4
-    assert model.n_pruned.tolist() == [0]
+    assert model.n_pruned_.tolist() == [0]
     assert np.mean(model.receptive_fields()["n_reg"]) == 2.0
     assert model.n_updates_ == 10000
 
@@ -109,13 +109,13 @@ def test_point_values(reference):
 
 def test_fit_reproduces_protocol(reference, cross):
     X, Y, Xt, _ = cross
-    model = ilqg_ld.LWPR(2, 1, **REF).fit(X, Y, n_epochs=20, random_state=0)
+    model = ilqg_ld.LWPR(2, 1, **REF).fit(X, Y, n_epochs=20, seed=0)
     np.testing.assert_array_equal(model.predict(Xt), reference[0].predict(Xt))
 
 
 def test_diag_only_variant(cross):
     X, Y, Xt, Yt = cross
-    model = ilqg_ld.LWPR(2, 1, **DIAG).fit(X, Y, n_epochs=20, random_state=0)
+    model = ilqg_ld.LWPR(2, 1, **DIAG).fit(X, Y, n_epochs=20, seed=0)
     assert model.num_rfs.tolist() == [48]
     assert abs(nmse(model, Xt, Yt) - 0.03550) < 1e-4
 
@@ -309,8 +309,8 @@ def test_pruning_removes_wider_rf():
     st["Q"][0, 1, K.QDG] = 0.1
     model.update(np.array([1.0]), np.array([0.0]))
     assert model.num_rfs.tolist() == [1]
-    assert model.n_pruned.tolist() == [1]
-    np.testing.assert_array_equal(model.rf_centres(), [[0.0]])
+    assert model.n_pruned_.tolist() == [1]
+    np.testing.assert_array_equal(model.rf_centers(), [[0.0]])
 
 
 def test_bisquare_pruning_swap_remove_stays_consistent():
@@ -319,7 +319,7 @@ def test_bisquare_pruning_swap_remove_stays_consistent():
     Y = np.sin(2 * X[:, :1]) * np.cos(2 * X[:, 1:])
     model = ilqg_ld.LWPR(2, 1, init_D=10.0, w_prune=0.7, w_gen=0.3, kernel="bisquare")
     model.partial_fit(X, Y)
-    assert model.n_pruned[0] > 0
+    assert model.n_pruned_[0] > 0
     rf = model.receptive_fields()
     assert len(rf["centre"]) == model.num_rfs[0]
     assert np.all(np.isfinite(model.predict(X[:100])))
@@ -332,7 +332,7 @@ def test_ten_seed_spread(cross):
     res = []
     for seed in range(0, 10000, 1000):
         model = ilqg_ld.LWPR(2, 1, **REF).fit(cross[0], cross[1], n_epochs=20,
-                                              random_state=seed)
+                                              seed=seed)
         res.append((nmse(model, Xt, Yt), int(model.num_rfs[0])))
     err = np.array([r[0] for r in res])
     rfs = [r[1] for r in res]
@@ -347,7 +347,7 @@ def test_ten_seed_spread(cross):
 def test_ten_seed_spread_diag_variant(cross):
     # lwpr.md 11.2: 0.0375 +- 0.0024 over 10 seeds, 46-52 RFs
     _, _, Xt, Yt = cross
-    res = [ilqg_ld.LWPR(2, 1, **DIAG).fit(cross[0], cross[1], n_epochs=20, random_state=s)
+    res = [ilqg_ld.LWPR(2, 1, **DIAG).fit(cross[0], cross[1], n_epochs=20, seed=s)
            for s in range(0, 10000, 1000)]
     err = np.array([nmse(m, Xt, Yt) for m in res])
     rfs = [int(m.num_rfs[0]) for m in res]

@@ -21,7 +21,7 @@ def data(cross_data):
 
 @pytest.fixture(scope="module")
 def trained(data):
-    return ilqg_ld.LWPR(2, 1, **REF).fit(data[0], data[1], n_epochs=20, random_state=0)
+    return ilqg_ld.LWPR(2, 1, **REF).fit(data[0], data[1], n_epochs=20, seed=0)
 
 
 def fresh(trained):
@@ -184,11 +184,27 @@ def test_bad_fit_options(trained, data):
     before = snapshot(m)
     for kwargs, exc, name in [({"n_epochs": 0}, ValueError, "n_epochs"),
                               ({"shuffle": "yes"}, TypeError, "shuffle"),
-                              ({"random_state": -1}, ValueError, "random_state"),
-                              ({"random_state": 1.5}, TypeError, "random_state")]:
+                              ({"seed": -1}, ValueError, "seed"),
+                              ({"seed": 1.5}, TypeError, "seed")]:
         with pytest.raises(exc, match=name):
             m.fit(data[0], data[1], **kwargs)
         assert_unchanged(before, m)
+
+
+def test_renamed_names_keep_deprecated_aliases(trained, data):
+    """random_state, rf_centres, n_pruned and n_refused_adds still work, with a warning."""
+    m = fresh(trained)
+    with pytest.warns(DeprecationWarning, match="seed"):
+        m.fit(data[0], data[1], n_epochs=2, random_state=3)
+    ref = fresh(trained).fit(data[0], data[1], n_epochs=2, seed=3)
+    np.testing.assert_array_equal(m.predict(data[2]), ref.predict(data[2]))
+    with pytest.warns(DeprecationWarning), pytest.raises(TypeError, match="seed only"):
+        m.fit(data[0], data[1], seed=1, random_state=3)
+    for old, new in (("n_pruned", "n_pruned_"), ("n_refused_adds", "n_refused_adds_")):
+        with pytest.warns(DeprecationWarning, match=new):
+            np.testing.assert_array_equal(getattr(m, old), getattr(m, new))
+    with pytest.warns(DeprecationWarning, match="rf_centers"):
+        np.testing.assert_array_equal(m.rf_centres(0), m.rf_centers(0))
 
 
 @pytest.mark.parametrize("method", ["predict", "predict_conf", "predict_jacobian"])
@@ -284,10 +300,10 @@ def test_rf_cap_policy(data):
     X, Y, Xt, Yt = data
     m = ilqg_ld.LWPR(2, 1, max_rfs=12, **REF).fit(X, Y, n_epochs=3)
     assert m.num_rfs.tolist() == [12]
-    assert m.n_refused_adds[0] > 0
+    assert m.n_refused_adds_[0] > 0
     assert np.all(np.isfinite(m.predict(Xt)))
     uncapped = ilqg_ld.LWPR(2, 1, **REF).fit(X, Y, n_epochs=3)
-    assert uncapped.num_rfs[0] > 12 and uncapped.n_refused_adds[0] == 0
+    assert uncapped.num_rfs[0] > 12 and uncapped.n_refused_adds_[0] == 0
 
 
 def test_capacity_growth_many_rfs():
@@ -400,7 +416,7 @@ def test_introspection(trained):
     rf = trained.receptive_fields()
     k = trained.num_rfs[0]
     assert rf["centre"].shape == (k, 2) and rf["D"].shape == (k, 2, 2)
-    np.testing.assert_array_equal(rf["centre"], trained.rf_centres())
+    np.testing.assert_array_equal(rf["centre"], trained.rf_centers())
     assert rf["trustworthy"].dtype == bool and rf["trustworthy"].all()
     assert np.all(rf["n_data"] > 0)
     # slope = local linear model: y_rf(x) = beta0 + slope . (x - mean_x)

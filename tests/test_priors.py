@@ -92,7 +92,7 @@ def test_plant_prior_rejects_learning_and_bad_input():
         arm_models.PlantPrior(object())
     with pytest.raises(ValueError, match="fd_step"):
         arm_models.PlantPrior(arm_models.KawatoArm(), fd_step=0.0)
-    assert prior.rf_centres(1).shape == (0, 10)
+    assert prior.rf_centers(1).shape == (0, 10)
     Y, conf, w = prior.predict_conf(np.zeros((3, 10)) + 0.5, return_w_max=True)
     assert Y.shape == (3, 2) and not conf.any() and np.all(w == 1.0)
 
@@ -113,9 +113,9 @@ def test_input_subset_sees_only_its_inputs():
     np.testing.assert_array_equal(Ys, Yr)
     np.testing.assert_array_equal(J[:, :, :2], Jr)
     assert J.shape == (20, 2, 10) and not np.any(J[:, :, 2:])
-    c = sub.rf_centres(0)
+    c = sub.rf_centers(0)
     assert c.shape == (int(ref.num_rfs[0]), 10) and np.all(np.isnan(c[:, 2:]))
-    np.testing.assert_array_equal(c[:, :2], ref.rf_centres(0))
+    np.testing.assert_array_equal(c[:, :2], ref.rf_centers(0))
     _, conf, w = sub.predict_conf(Z[:5], return_w_max=True)
     assert conf.shape == (5, 2) and w.shape == (5, 2)
     n_before = int(np.sum(sub.num_rfs))

@@ -119,7 +119,7 @@ def test_jacobian_matches_central_differences_and_conf(data, babbled):
     _, _, W = tr.predict_conf(Xq, return_w_max=True)
     np.testing.assert_array_equal(W, tr.slow.predict_conf(Xq, return_w_max=True)[2])
     np.testing.assert_array_equal(tr.max_activation(Xq), W)
-    np.testing.assert_array_equal(tr.rf_centres(1), tr.slow.rf_centres(1))
+    np.testing.assert_array_equal(tr.rf_centers(1), tr.slow.rf_centers(1))
     assert tr.receptive_fields(0)["centre"].shape == (tr.slow.num_rfs[0], N_IN)
 
 

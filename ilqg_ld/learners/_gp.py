@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._deprecation import renamed_method
 from ..validation import as_float_array, check_int, check_trailing_dim
 
 _JITTER = 1e-8  # added to the noise variance: keeps K's Cholesky factor well defined
@@ -474,7 +475,9 @@ class GaussianProcess:
             gp.n_points, gp.n_fitted = n_points, n_fitted
         return gp
 
-    def rf_centres(self, output=0):
+    def rf_centers(self, output=0):
         """No receptive fields: an empty (0, n_in) array."""
         check_int(output, "output", low=0, high=self.n_out - 1)
         return np.empty((0, self.n_in))
+
+    rf_centres = renamed_method("rf_centers", "rf_centres")

@@ -39,7 +39,7 @@ None of these changes the learned model or its predictions unless opted in.
    (``None``) by default; the library's (unguarded) update is then unchanged.
 5. **Opt-in cap on receptive fields** (``max_rfs``).  Policy: once an output
    has ``max_rfs`` RFs, a sample that would create a new RF is still used to
-   update the existing RFs, but no RF is created (``n_refused_adds``
+   update the existing RFs, but no RF is created (``n_refused_adds_``
    counts these events).  Pruning works as usual and frees room again.
 6. **Far from the data.**  Behaviour is the library's: with ``cutoff=0`` the
    prediction is the weighted extrapolation of the nearest RFs and ``conf``
@@ -67,6 +67,7 @@ import numpy as np
 
 from . import _lwpr_state
 from ._lwpr_state import _compact, _grow, _new_state
+from .._deprecation import renamed_method, renamed_property
 from ..validation import as_float_array, check_int, check_real
 
 logger = logging.getLogger(__name__)
@@ -167,7 +168,7 @@ class LWPR:
         Number of samples learned.
     num_rfs : ndarray of int, shape (n_out,)
         Number of receptive fields per output.
-    n_pruned, n_refused_adds : ndarray of int, shape (n_out,)
+    n_pruned_, n_refused_adds_ : ndarray of int, shape (n_out,)
         RFs pruned, and RF creations refused because of ``max_rfs``.
     input_mean_, input_var_ : ndarray, shape (n_in,)
         Running mean and variance of the raw inputs (informational).
@@ -454,11 +455,11 @@ class LWPR:
                              f"{X.shape[0]} and {Y.shape[0]}")
         return _kernel_array(X), _kernel_array(Y)
 
-    def fit(self, X, Y, n_epochs=1, shuffle=True, random_state=0):
+    def fit(self, X, Y, n_epochs=1, shuffle=True, seed=0, *, random_state=None):
         """Reset the model, then learn ``n_epochs`` passes over (X, Y).
 
         Epoch e (0-based) visits the rows in the order
-        ``numpy.random.default_rng(random_state + e).permutation(n_samples)``
+        ``numpy.random.default_rng(seed + e).permutation(n_samples)``
         when ``shuffle`` (this is the reference cross-function protocol), or
         in the given order otherwise.
 
@@ -472,8 +473,11 @@ class LWPR:
             Number of passes. Must be >= 1.
         shuffle : bool, default=True
             Visit each epoch in a seeded random order.
-        random_state : int, default=0
+        seed : int, default=0
             Seed of the per-epoch orders. Must be >= 0.
+        random_state : int, optional
+            Deprecated alias of ``seed`` (emits a DeprecationWarning); not
+            together with a non-default ``seed``.
 
         Returns
         -------
@@ -483,7 +487,14 @@ class LWPR:
         n_epochs = check_int(n_epochs, "n_epochs", low=1)
         if not isinstance(shuffle, (bool, np.bool_)):
             raise TypeError(f"shuffle must be a bool, got {type(shuffle).__name__}")
-        seed = check_int(random_state, "random_state", low=0)
+        if random_state is not None:
+            from .._deprecation import warn_renamed
+
+            warn_renamed("LWPR.fit(random_state=...)", "seed=...")
+            if seed != 0:
+                raise TypeError("pass seed only (random_state is its deprecated alias)")
+            seed = check_int(random_state, "random_state", low=0)
+        seed = check_int(seed, "seed", low=0)
         p = self._validated()
         X, Y = self._check_XY(X, Y, p)
         self.reset()
@@ -689,14 +700,17 @@ class LWPR:
         return st["cnt"][:, 0].copy()
 
     @property
-    def n_pruned(self):
+    def n_pruned_(self):
         """Number of pruned receptive fields per output, shape (n_out,)."""
         return self._fitted()["cnt"][:, 1].copy()
 
     @property
-    def n_refused_adds(self):
+    def n_refused_adds_(self):
         """Per output, how often ``max_rfs`` prevented adding an RF, shape (n_out,)."""
         return self._fitted()["cnt"][:, 2].copy()
+
+    n_pruned = renamed_property("n_pruned_", "n_pruned")
+    n_refused_adds = renamed_property("n_refused_adds_", "n_refused_adds")
 
     @property
     def input_mean_(self):
@@ -719,8 +733,8 @@ class LWPR:
                                  "update, partial_fit or fit first")
         return st
 
-    def rf_centres(self, output=0):
-        """Centres of the receptive fields of one output, in input units.
+    def rf_centers(self, output=0):
+        """Centers of the receptive fields of one output, in input units.
 
         Parameters
         ----------
@@ -732,7 +746,9 @@ class LWPR:
         ndarray, shape (num_rfs[output], n_in)
         """
         st = self._fitted()
-        return _lwpr_state.rf_centres(st, self._output(output, st))
+        return _lwpr_state.rf_centers(st, self._output(output, st))
+
+    rf_centres = renamed_method("rf_centers", "rf_centres")
 
     def receptive_fields(self, output=0):
         """Copies of the receptive-field state of one output (for inspection).

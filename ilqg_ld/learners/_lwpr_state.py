@@ -163,8 +163,8 @@ def _norms(st):
             np.frombuffer(st["struct"][5], dtype=np.float64))
 
 
-def rf_centres(st, k):
-    """Centres (num_rfs[k], n_in) of output ``k``'s receptive fields, in input units."""
+def rf_centers(st, k):
+    """Centers (num_rfs[k], n_in) of output ``k``'s receptive fields, in input units."""
     K = _kernels()
     norm_in, _ = _norms(st)
     return st["Q"][k, :st["cnt"][k, 0], K.QC] * norm_in

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._deprecation import renamed_method
 from ..validation import as_float_array, check_int, check_trailing_dim
 
 
@@ -97,12 +98,14 @@ class InputSubset:
         J[:, :, list(self.indices)] = Js
         return Y, J
 
-    def rf_centres(self, output=0):
-        """The wrapped learner's RF centres (n_rf, n_in); unused inputs are NaN."""
-        c = np.asarray(self.learner.rf_centres(output), dtype=np.float64)
+    def rf_centers(self, output=0):
+        """The wrapped learner's RF centers (n_rf, n_in); unused inputs are NaN."""
+        c = np.asarray(self.learner.rf_centers(output), dtype=np.float64)
         out = np.full((c.shape[0], self.n_in), np.nan)
         out[:, list(self.indices)] = c
         return out
+
+    rf_centres = renamed_method("rf_centers", "rf_centres")
 
     def kernel_view(self):
         """The wrapped learner's kernel view on the selected inputs (the Learner hook).

@@ -39,6 +39,7 @@ import os
 
 import numpy as np
 
+from .._deprecation import renamed_method
 from ..validation import as_float_array
 
 FORMAT = "ilqg_ld.TwoRateLearner"
@@ -380,8 +381,8 @@ class TwoRateLearner:
             out.append(np.asarray(n() if callable(n) else n, dtype=np.int64).reshape(-1))
         return out[0] + out[1]
 
-    def rf_centres(self, output=0):
-        """Receptive-field centres of the slow model (see ``LWPR.rf_centres``).
+    def rf_centers(self, output=0):
+        """Receptive-field centers of the slow model (see ``LWPR.rf_centers``).
 
         Parameters
         ----------
@@ -393,7 +394,9 @@ class TwoRateLearner:
         ndarray, shape (num_rfs_slow[output], n_in)
             Input units.
         """
-        return self._slow.rf_centres(output)
+        return self._slow.rf_centers(output)
+
+    rf_centres = renamed_method("rf_centers", "rf_centres")
 
     def receptive_fields(self, output=0):
         """Receptive-field state of the slow model (see ``LWPR.receptive_fields``).
