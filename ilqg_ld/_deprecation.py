@@ -3,8 +3,10 @@
 Renamed after 0.1.0 (issue 13, one spelling per concept): ``rf_centres`` ->
 ``rf_centers``; ``LWPR.fit(random_state=)`` -> ``seed``; learned counters end in
 ``_`` (``LearnedDynamics.n_updates`` -> ``n_updates_``, ``LWPR.n_pruned`` ->
-``n_pruned_``, ``LWPR.n_refused_adds`` -> ``n_refused_adds_``). The old names
-still work and emit a :class:`DeprecationWarning`.
+``n_pruned_``, ``LWPR.n_refused_adds`` -> ``n_refused_adds_``,
+``GaussianProcess.n_points``/``n_fitted``/``hyperparameters`` ->
+``n_points_``/``n_fitted_``/``hyperparameters_``). The old names still work
+(read-only) and emit a :class:`DeprecationWarning`.
 """
 from __future__ import annotations
 

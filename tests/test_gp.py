@@ -53,7 +53,7 @@ def test_projected_process_mean_is_its_formula_and_uses_every_fitted_row(fitted)
     from ilqg_ld.learners._gp import _projected_weights
 
     gp, X, Y = fitted  # 500 centres, weights fitted to all 600 rows
-    assert gp.n_points == 500 and gp.n_fitted == 600
+    assert gp.n_points_ == 500 and gp.n_fitted_ == 600
     # the weights against the direct (unstabilised) formula, noise large enough to be
     # well conditioned: w = (sn2 K_ZZ + K_ZX K_XZ)^-1 K_ZX Y
     rng = np.random.default_rng(11)
@@ -79,10 +79,10 @@ def test_fitting_more_rows_than_centres_is_more_accurate():
     Y, _ = _smooth(X)
     on_centres = GaussianProcess(3, 2, max_points=300, n_fit=300, n_hyper=150).partial_fit(X, Y)
     on_all = GaussianProcess(3, 2, max_points=300, n_hyper=150).partial_fit(X, Y)
-    assert (on_centres.n_fitted, on_all.n_fitted) == (300, 1500)
+    assert (on_centres.n_fitted_, on_all.n_fitted_) == (300, 1500)
     np.testing.assert_array_equal(on_centres._Z, on_all._Z)
     sub = GaussianProcess(3, 2, max_points=300, n_fit=800, n_hyper=150).partial_fit(X, Y)
-    assert sub.n_fitted == 800
+    assert sub.n_fitted_ == 800
     Zq = np.random.default_rng(13).uniform(-0.8, 0.8, (200, 3))
     Y_true, J_true = _smooth(Zq)
     err = {}
@@ -109,8 +109,8 @@ def test_confidence_bounds_the_full_posterior_and_grows_away_from_the_data():
     Y, conf, w = gp.predict_conf(Zq, return_w_max=True)
     np.testing.assert_allclose(Y, gp.predict(Zq))
     # full-data posterior standard deviation (same hyperparameters), computed directly
-    sn2 = (np.asarray(gp.hyperparameters["noise_std"]) / gp._scale)[0] ** 2
-    K = _kernel(gp._Z, gp._Z, gp._ell, gp._sf) + sn2 * np.eye(gp.n_points)
+    sn2 = (np.asarray(gp.hyperparameters_["noise_std"]) / gp._scale)[0] ** 2
+    K = _kernel(gp._Z, gp._Z, gp._ell, gp._sf) + sn2 * np.eye(gp.n_points_)
     Kq = _kernel(Zq, gp._Z, gp._ell, gp._sf)
     var_full = gp._sf**2 - np.sum(Kq * np.linalg.solve(K, Kq.T).T, axis=1)
     sd_full = np.sqrt(np.maximum(var_full, 0.0))[:, None] * gp._scale
@@ -129,10 +129,10 @@ def test_same_seed_same_model_other_seed_other_subset():
     a = GaussianProcess(3, 2, max_points=100, n_hyper=60, seed=5).partial_fit(X, Y)
     b = GaussianProcess(3, 2, max_points=100, n_hyper=60, seed=5).partial_fit(X, Y)
     c = GaussianProcess(3, 2, max_points=100, n_hyper=60, seed=6).partial_fit(X, Y)
-    assert a.hyperparameters == b.hyperparameters
+    assert a.hyperparameters_ == b.hyperparameters_
     np.testing.assert_array_equal(a.predict(X[:5]), b.predict(X[:5]))
     assert not np.array_equal(a._Z, c._Z)
-    assert a.n_points == 100 and a.hyperparameters["hyper_points"] == 60
+    assert a.n_points_ == 100 and a.hyperparameters_["hyper_points"] == 60
 
 
 def test_partial_fit_refits_on_every_row_seen():
@@ -141,11 +141,11 @@ def test_partial_fit_refits_on_every_row_seen():
     Y, _ = _smooth(X)
     gp = GaussianProcess(3, 2, max_points=500, n_hyper=120)
     gp.partial_fit(X[:60], Y[:60])
-    assert gp.n_points == 60
+    assert gp.n_points_ == 60
     gp.partial_fit(X[60:], Y[60:])
-    assert gp.n_points == 120
+    assert gp.n_points_ == 120
     y = gp.update(X[0], Y[0])
-    assert gp.n_points == 121 and y.shape == (2,)
+    assert gp.n_points_ == 121 and y.shape == (2,)
 
 
 @pytest.mark.parametrize("call, exc, match", [
@@ -159,10 +159,10 @@ def test_partial_fit_refits_on_every_row_seen():
 ])
 def test_bad_input_is_rejected_and_leaves_the_model_unchanged(fitted, call, exc, match):
     gp, X, _ = fitted
-    before = (gp.n_points, dict(gp.hyperparameters), gp.predict(X[:3]))
+    before = (gp.n_points_, dict(gp.hyperparameters_), gp.predict(X[:3]))
     with pytest.raises(exc, match=match):
         call(gp)
-    assert (gp.n_points, gp.hyperparameters) == before[:2]
+    assert (gp.n_points_, gp.hyperparameters_) == before[:2]
     np.testing.assert_array_equal(gp.predict(X[:3]), before[2])
 
 
@@ -172,7 +172,7 @@ def test_unfitted_and_bad_settings():
     empty = GaussianProcess(3, 2)
     with pytest.raises(ValueError, match="at least 2 rows"):
         empty.partial_fit(np.zeros((1, 3)), np.zeros((1, 2)))
-    assert empty.n_points == 0 and empty._X.shape == (0, 3)
+    assert empty.n_points_ == 0 and empty._X.shape == (0, 3)
     with pytest.raises(ValueError, match="max_points must be >= 2"):
         GaussianProcess(3, 2, max_points=1)
     with pytest.raises(TypeError, match="n_hyper must be an integer"):
@@ -261,10 +261,10 @@ def test_save_and_load_round_trip_atomic_and_checked(tmp_path, fitted):
     np.testing.assert_array_equal(back.predict(Zq), gp.predict(Zq))
     np.testing.assert_array_equal(back.predict_jacobian(Zq)[1], gp.predict_jacobian(Zq)[1])
     np.testing.assert_array_equal(back.predict_conf(Zq)[1], gp.predict_conf(Zq)[1])
-    assert back.hyperparameters == gp.hyperparameters and back.get_params() == gp.get_params()
+    assert back.hyperparameters_ == gp.hyperparameters_ and back.get_params() == gp.get_params()
     # an unfitted model round-trips too
     GaussianProcess(3, 2).save(tmp_path / "empty.npz")
-    assert GaussianProcess.load(tmp_path / "empty.npz").n_points == 0
+    assert GaussianProcess.load(tmp_path / "empty.npz").n_points_ == 0
     # foreign, corrupt and mismatched files fail clearly
     ilqg_ld.LWPR(3, 2).save(tmp_path / "lwpr.npz")
     with pytest.raises(ValueError, match="is not an ilqg_ld GaussianProcess file"):
@@ -285,10 +285,19 @@ def test_save_and_load_round_trip_atomic_and_checked(tmp_path, fitted):
     _lwpr_io.write_npz_atomic(tmp_path / "v1.npz", {**v1, "version": 1, "params": params_v1},
                               _lwpr_io.read_npz(path)[1])
     old = GaussianProcess.load(tmp_path / "v1.npz")
-    assert old.n_fit == old.max_points and old.n_fitted == old.n_points
+    assert old.n_fit == old.max_points and old.n_fitted_ == old.n_points_
     np.testing.assert_array_equal(old.predict(Zq), gp.predict(Zq))
     _lwpr_io.write_npz_atomic(tmp_path / "v9.npz", {**header, "version": 9}, arrays)
     with pytest.raises(ValueError, match="version 9; this ilqg_ld reads version 1 or 2"):
         GaussianProcess.load(tmp_path / "v9.npz")
     with pytest.raises(FileNotFoundError):
         GaussianProcess.load(tmp_path / "missing.npz")
+
+
+def test_renamed_attributes_keep_deprecated_aliases(fitted):
+    gp = fitted[0]
+    for old in ("n_points", "n_fitted", "hyperparameters"):
+        with pytest.warns(DeprecationWarning, match=old):
+            assert getattr(gp, old) == getattr(gp, old + "_")
+    with pytest.warns(DeprecationWarning, match="rf_centers"):
+        np.testing.assert_array_equal(gp.rf_centres(0), gp.rf_centers(0))

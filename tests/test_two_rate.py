@@ -261,7 +261,7 @@ def test_gp_base_and_input_subset_round_trip(tmp_path, data):
     assert [p.name for p in tmp_path.iterdir()] == ["gp_two_rate.npz"]
     back = ilqg_ld.TwoRateLearner.load(path)
     assert isinstance(back.slow, ilqg_ld.GaussianProcess) and back.fast.indices == (0, 2)
-    assert back.learn_slow is False and back.slow.n_fitted == 600
+    assert back.learn_slow is False and back.slow.n_fitted_ == 600
     Xq = X[2000:2050]
     np.testing.assert_array_equal(back.predict(Xq), tr.predict(Xq))
     np.testing.assert_array_equal(back.predict_jacobian(Xq)[1], tr.predict_jacobian(Xq)[1])

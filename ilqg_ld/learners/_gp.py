@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._deprecation import renamed_method
+from .._deprecation import renamed_method, renamed_property
 from ..validation import as_float_array, check_int, check_trailing_dim
 
 _JITTER = 1e-8  # added to the noise variance: keeps K's Cholesky factor well defined
@@ -141,15 +141,15 @@ class GaussianProcess:
     n_in, n_out : int
     num_rfs : list of int
         ``[0] * n_out``: a GP has no receptive fields.
-    hyperparameters : dict
+    hyperparameters_ : dict
         After fitting (one kernel shared by all outputs, on outputs scaled to
         unit variance): ``length_scales`` (n_in,) in input units,
         ``signal_std`` and ``noise_std`` per output in output units,
         ``neg_log_evidence`` (summed over outputs) on the ``hyper_points``
         rows of the hyperparameter subset.
-    n_points : int
+    n_points_ : int
         Centres of the posterior mean (0 before fitting).
-    n_fitted : int
+    n_fitted_ : int
         Rows the centres' weights were fitted to (0 before fitting).
 
     Notes
@@ -176,13 +176,13 @@ class GaussianProcess:
         self.num_rfs = [0] * self.n_out
         self._X = np.empty((0, self.n_in))
         self._Y = np.empty((0, self.n_out))
-        self.hyperparameters: dict = {}
-        self.n_points = 0
-        self.n_fitted = 0
+        self.hyperparameters_: dict = {}
+        self.n_points_ = 0
+        self.n_fitted_ = 0
 
     def __repr__(self):
         return (f"GaussianProcess(n_in={self.n_in}, n_out={self.n_out}, "
-                f"max_points={self.max_points}, n_fit={self.n_fit}, n_points={self.n_points})")
+                f"max_points={self.max_points}, n_fit={self.n_fit}, n_points={self.n_points_})")
 
     def get_params(self) -> dict:
         """Constructor settings (JSON-able)."""
@@ -274,12 +274,12 @@ class GaussianProcess:
                  "noise_std": (np.sqrt(sn2) * scale).tolist(),
                  "neg_log_evidence": float(best.fun), "hyper_points": int(Zh.shape[0])}
         return {"_Z": Z, "_Zh": Zh, "_mean": mean, "_scale": scale, "_alpha": alpha,
-                "_chol_sub": Ls, "_ell": ell, "_sf": sf, "hyperparameters": hyper,
-                "n_points": int(Z.shape[0]), "n_fitted": int(fit_rows.size)}
+                "_chol_sub": Ls, "_ell": ell, "_sf": sf, "hyperparameters_": hyper,
+                "n_points_": int(Z.shape[0]), "n_fitted_": int(fit_rows.size)}
 
     # ------------------------------------------------------------ prediction
     def _query(self, X):
-        if self.n_points == 0:
+        if self.n_points_ == 0:
             raise ValueError("the GaussianProcess has not been fitted (call partial_fit first)")
         X = as_float_array(X, "X")
         single = X.ndim == 1
@@ -308,7 +308,7 @@ class GaussianProcess:
         """
         from .._kernel_view import GPTables, GPView
 
-        if self.n_points == 0:
+        if self.n_points_ == 0:
             return None
         return GPView(GPTables(*self._tables()), None, ())
 
@@ -322,8 +322,8 @@ class GaussianProcess:
             "n_points": int, "n_fitted": int}``.
         """
         return {"kind": "gp", "params": self.get_params(),
-                "hyperparameters": dict(self.hyperparameters), "n_points": int(self.n_points),
-                "n_fitted": int(self.n_fitted)}
+                "hyperparameters": dict(self.hyperparameters_),
+                "n_points": int(self.n_points_), "n_fitted": int(self.n_fitted_)}
 
     def predict(self, X):
         """Posterior mean, shape (n, n_out) (or (n_out,) for one row X (n_in,))."""
@@ -331,7 +331,7 @@ class GaussianProcess:
 
         X, single = self._query(X)
         Y = np.empty((X.shape[0], self.n_out))
-        kernel = (R.gp_predict if X.shape[0] * self.n_points >= R.PARALLEL_MIN_WORK
+        kernel = (R.gp_predict if X.shape[0] * self.n_points_ >= R.PARALLEL_MIN_WORK
                   else R.gp_predict_serial)
         kernel(X, *self._tables(), Y)
         return Y[0] if single else Y
@@ -343,7 +343,7 @@ class GaussianProcess:
         X, single = self._query(X)
         Y = np.empty((X.shape[0], self.n_out))
         J = np.empty((X.shape[0], self.n_out, self.n_in))
-        kernel = (R.gp_predict_jacobian if X.shape[0] * self.n_points >= R.PARALLEL_MIN_WORK
+        kernel = (R.gp_predict_jacobian if X.shape[0] * self.n_points_ >= R.PARALLEL_MIN_WORK
                   else R.gp_predict_jacobian_serial)
         kernel(X, *self._tables(), Y, J)
         return (Y[0], J[0]) if single else (Y, J)
@@ -398,12 +398,12 @@ class GaussianProcess:
     def _members(self):
         """(JSON-able header, dict of arrays) of the file format (also a TwoRateLearner's part)."""
         header = {"format": FORMAT, "version": VERSION, "n_in": self.n_in, "n_out": self.n_out,
-                  "params": self.get_params(), "n_points": self.n_points,
-                  "n_fitted": self.n_fitted,
-                  "hyperparameters": self.hyperparameters,
-                  "signal_std_scaled": float(self._sf) if self.n_points else None}
+                  "params": self.get_params(), "n_points": self.n_points_,
+                  "n_fitted": self.n_fitted_,
+                  "hyperparameters": self.hyperparameters_,
+                  "signal_std_scaled": float(self._sf) if self.n_points_ else None}
         arrays = {"_X": self._X, "_Y": self._Y}
-        if self.n_points:
+        if self.n_points_:
             arrays.update({k: getattr(self, k) for k in _STATE})
         return header, arrays
 
@@ -471,8 +471,8 @@ class GaussianProcess:
             for key in _STATE:
                 setattr(gp, key, np.array(arrays[key], dtype=np.float64))
             gp._sf = sf
-            gp.hyperparameters = dict(header["hyperparameters"])
-            gp.n_points, gp.n_fitted = n_points, n_fitted
+            gp.hyperparameters_ = dict(header["hyperparameters"])
+            gp.n_points_, gp.n_fitted_ = n_points, n_fitted
         return gp
 
     def rf_centers(self, output=0):
@@ -481,3 +481,6 @@ class GaussianProcess:
         return np.empty((0, self.n_in))
 
     rf_centres = renamed_method("rf_centers", "rf_centres")
+    hyperparameters = renamed_property("hyperparameters_", "hyperparameters")
+    n_points = renamed_property("n_points_", "n_points")
+    n_fitted = renamed_property("n_fitted_", "n_fitted")
