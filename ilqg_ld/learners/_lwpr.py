@@ -39,7 +39,7 @@ None of these changes the learned model or its predictions unless opted in.
    (``None``) by default; the library's (unguarded) update is then unchanged.
 5. **Opt-in cap on receptive fields** (``max_rfs``).  Policy: once an output
    has ``max_rfs`` RFs, a sample that would create a new RF is still used to
-   update the existing RFs, but no RF is created (``n_refused_adds``
+   update the existing RFs, but no RF is created (``n_refused_adds_``
    counts these events).  Pruning works as usual and frees room again.
 6. **Far from the data.**  Behaviour is the library's: with ``cutoff=0`` the
    prediction is the weighted extrapolation of the nearest RFs and ``conf``
@@ -66,8 +66,9 @@ import numbers
 import numpy as np
 
 from . import _lwpr_state
-from ._lwpr_state import _KERNELS, _alpha, _compact, _grow, _metric, _new_state, _vector
-from ..validation import as_float_array, check_choice, check_int, check_real
+from ._lwpr_state import _compact, _grow, _new_state
+from .._deprecation import renamed_method, renamed_property
+from ..validation import as_float_array, check_int, check_real
 
 logger = logging.getLogger(__name__)
 
@@ -167,7 +168,7 @@ class LWPR:
         Number of samples learned.
     num_rfs : ndarray of int, shape (n_out,)
         Number of receptive fields per output.
-    n_pruned, n_refused_adds : ndarray of int, shape (n_out,)
+    n_pruned_, n_refused_adds_ : ndarray of int, shape (n_out,)
         RFs pruned, and RF creations refused because of ``max_rfs``.
     input_mean_, input_var_ : ndarray, shape (n_in,)
         Running mean and variance of the raw inputs (informational).
@@ -291,62 +292,7 @@ class LWPR:
     # -------------------------------------------------------------- validation
     def _validated(self):
         """Check every hyperparameter; return a dict of derived arrays."""
-        n = check_int(self.n_in, "n_in", low=1)
-        nout = check_int(self.n_out, "n_out", low=1)
-        for name in ("diag_only", "update_D", "meta"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
-        if not isinstance(self.kernel, str):
-            raise TypeError(f"kernel must be a str, got {type(self.kernel).__name__}")
-        check_choice(self.kernel.lower(), "kernel", _KERNELS)
-        meta_rate = check_real(self.meta_rate, "meta_rate", low=0.0, low_open=True)
-        penalty = check_real(self.penalty, "penalty", low=0.0)
-        w_gen = check_real(self.w_gen, "w_gen", low=0.0, high=1.0, low_open=True,
-                           high_open=True)
-        w_prune = check_real(self.w_prune, "w_prune", low=0.0, high=1.0, low_open=True)
-        lam = [check_real(getattr(self, nm), nm, low=0.0, high=1.0, low_open=True)
-               for nm in ("init_lambda", "final_lambda", "tau_lambda")]
-        init_S2 = check_real(self.init_S2, "init_S2", low=0.0, low_open=True)
-        add_thr = check_real(self.add_threshold, "add_threshold", low=0.0, low_open=True)
-        clip = 0.0
-        if self.robust_clip is not None:
-            clip = check_real(self.robust_clip, "robust_clip", low=0.0, low_open=True)
-        max_rfs = 0
-        if self.max_rfs is not None:
-            max_rfs = check_int(self.max_rfs, "max_rfs", low=1)
-
-        norm_in = _vector(self.norm_in, n, "norm_in")
-        norm_out = _vector(self.norm_out, nout, "norm_out")
-        init_D = _metric(self.init_D, n)
-        try:
-            L = np.linalg.cholesky(init_D)
-        except np.linalg.LinAlgError:
-            raise ValueError("init_D must be symmetric positive definite") from None
-        init_M = np.ascontiguousarray(L.T)  # upper triangular, D = M'M
-        init_alpha = _alpha(self.init_alpha, n)
-        diag_D = bool(self.diag_only) and np.count_nonzero(init_D - np.diag(np.diag(init_D))) == 0
-
-        K = _k()
-        par = np.zeros(K.N_PAR)
-        par[K.P_INIT_LAMBDA], par[K.P_FINAL_LAMBDA], par[K.P_TAU_LAMBDA] = lam
-        par[K.P_INIT_S2] = init_S2
-        par[K.P_ADD_THR] = add_thr
-        par[K.P_PENALTY] = penalty
-        par[K.P_W_GEN] = w_gen
-        par[K.P_W_PRUNE] = w_prune
-        par[K.P_META_RATE] = meta_rate
-        par[K.P_DIAG_ONLY] = float(bool(self.diag_only))
-        par[K.P_UPDATE_D] = float(bool(self.update_D))
-        par[K.P_META] = float(bool(self.meta))
-        par[K.P_KERNEL] = _KERNELS[self.kernel.lower()]
-        par[K.P_DIAG_D] = float(diag_D)
-        par[K.P_CLIP] = clip
-        par[K.P_MAX_RFS] = max_rfs
-        init = np.ascontiguousarray(np.stack([init_D, init_M, init_alpha]))
-        struct = (n, nout, self.kernel.lower(), bool(self.diag_only), norm_in.tobytes(),
-                  norm_out.tobytes())
-        return {"n": n, "nout": nout, "par": par, "init": init, "norm_in": norm_in,
-                "norm_out": norm_out, "struct": struct, "diag_D": diag_D}
+        return _lwpr_state.validated_params(self)
 
     def _pack(self):
         """Validated parameters bound to the (possibly new) learned state."""
@@ -509,11 +455,11 @@ class LWPR:
                              f"{X.shape[0]} and {Y.shape[0]}")
         return _kernel_array(X), _kernel_array(Y)
 
-    def fit(self, X, Y, n_epochs=1, shuffle=True, random_state=0):
+    def fit(self, X, Y, n_epochs=1, shuffle=True, seed=0, *, random_state=None):
         """Reset the model, then learn ``n_epochs`` passes over (X, Y).
 
         Epoch e (0-based) visits the rows in the order
-        ``numpy.random.default_rng(random_state + e).permutation(n_samples)``
+        ``numpy.random.default_rng(seed + e).permutation(n_samples)``
         when ``shuffle`` (this is the reference cross-function protocol), or
         in the given order otherwise.
 
@@ -527,8 +473,11 @@ class LWPR:
             Number of passes. Must be >= 1.
         shuffle : bool, default=True
             Visit each epoch in a seeded random order.
-        random_state : int, default=0
+        seed : int, default=0
             Seed of the per-epoch orders. Must be >= 0.
+        random_state : int, optional
+            Deprecated alias of ``seed`` (emits a DeprecationWarning); not
+            together with a non-default ``seed``.
 
         Returns
         -------
@@ -538,7 +487,14 @@ class LWPR:
         n_epochs = check_int(n_epochs, "n_epochs", low=1)
         if not isinstance(shuffle, (bool, np.bool_)):
             raise TypeError(f"shuffle must be a bool, got {type(shuffle).__name__}")
-        seed = check_int(random_state, "random_state", low=0)
+        if random_state is not None:
+            from .._deprecation import warn_renamed
+
+            warn_renamed("LWPR.fit(random_state=...)", "seed=...")
+            if seed != 0:
+                raise TypeError("pass seed only (random_state is its deprecated alias)")
+            seed = check_int(random_state, "random_state", low=0)
+        seed = check_int(seed, "seed", low=0)
         p = self._validated()
         X, Y = self._check_XY(X, Y, p)
         self.reset()
@@ -684,16 +640,44 @@ class LWPR:
             cache[kind] = tables
         return tables
 
-    def _rollout_euler_closed_loop(self, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt):
-        """Closed-loop Euler rollouts for all ``alphas`` in one compiled call.
+    def kernel_view(self):
+        """The compiled form of :meth:`predict` (cutoff 0), for the adapter's compiled rollout.
 
-        The line-search kernel of ``LearnedDynamics.rollout_closed_loop``; see
-        :func:`ilqg_ld.learners._lwpr_rollout.rollout_euler` for the model layout, the
-        arguments (shapes, units) and the returned ``(X, U)``.
+        The :class:`ilqg_ld.Learner` hook (``ilqg_ld._kernel_view``): references to
+        this model's receptive-field store and its rollout tables, valid until the
+        next learning call, ``reset`` or hyperparameter change. A model that has
+        learned nothing is described by empty tables (it predicts 0), and asking
+        for its view leaves it untouched.
+
+        Returns
+        -------
+        ilqg_ld._kernel_view.LWPRSumView
+            The sum of one model: this one.
         """
-        from . import _lwpr_rollout
+        from .._kernel_view import LWPRSumView, LWPRTables
 
-        return _lwpr_rollout.rollout_euler(self, x0, Xbar, Ubar, k, K, alphas, u_min, u_max, dt)
+        if self.__dict__.get("_state") is None:
+            n_in = check_int(self.n_in, "n_in", low=1)
+            return LWPRSumView((LWPRTables.empty(n_in, check_int(self.n_out, "n_out", low=1)),))
+        p, st = self._require_state()
+        return LWPRSumView((LWPRTables(F=st["F"], Q=st["Q"], cnt=st["cnt"], par=p["par"],
+                                       norm_in=p["norm_in"], norm_out=p["norm_out"],
+                                       step=self._tables("step")),))
+
+    def config(self):
+        """JSON-able description: ``{"kind": "lwpr", "params": hyperparameters}``.
+
+        Returns
+        -------
+        dict
+            ``params`` is :meth:`get_params` without ``n_in``/``n_out``, arrays as lists.
+        """
+        params = {}
+        for key, value in self.get_params().items():
+            if key in ("n_in", "n_out"):
+                continue
+            params[key] = value.tolist() if isinstance(value, np.ndarray) else value
+        return {"kind": "lwpr", "params": params}
 
     # ---------------------------------------------------------- introspection
     @property
@@ -716,14 +700,17 @@ class LWPR:
         return st["cnt"][:, 0].copy()
 
     @property
-    def n_pruned(self):
+    def n_pruned_(self):
         """Number of pruned receptive fields per output, shape (n_out,)."""
         return self._fitted()["cnt"][:, 1].copy()
 
     @property
-    def n_refused_adds(self):
+    def n_refused_adds_(self):
         """Per output, how often ``max_rfs`` prevented adding an RF, shape (n_out,)."""
         return self._fitted()["cnt"][:, 2].copy()
+
+    n_pruned = renamed_property("n_pruned_", "n_pruned")
+    n_refused_adds = renamed_property("n_refused_adds_", "n_refused_adds")
 
     @property
     def input_mean_(self):
@@ -746,8 +733,8 @@ class LWPR:
                                  "update, partial_fit or fit first")
         return st
 
-    def rf_centres(self, output=0):
-        """Centres of the receptive fields of one output, in input units.
+    def rf_centers(self, output=0):
+        """Centers of the receptive fields of one output, in input units.
 
         Parameters
         ----------
@@ -759,7 +746,9 @@ class LWPR:
         ndarray, shape (num_rfs[output], n_in)
         """
         st = self._fitted()
-        return _lwpr_state.rf_centres(st, self._output(output, st))
+        return _lwpr_state.rf_centers(st, self._output(output, st))
+
+    rf_centres = renamed_method("rf_centers", "rf_centres")
 
     def receptive_fields(self, output=0):
         """Copies of the receptive-field state of one output (for inspection).

@@ -39,6 +39,7 @@ import os
 
 import numpy as np
 
+from .._deprecation import renamed_method
 from ..validation import as_float_array
 
 FORMAT = "ilqg_ld.TwoRateLearner"
@@ -334,6 +335,42 @@ class TwoRateLearner:
         """
         return self.predict_conf(X, return_w_max=True)[2]
 
+    def kernel_view(self):
+        """The compiled form of :meth:`predict`, composed from the two models' views.
+
+        The :class:`ilqg_ld.Learner` hook (``ilqg_ld._kernel_view``):
+        ``sum_view`` of both views, for two LWPR models on all inputs, or a GP
+        and an LWPR (optionally behind an :class:`ilqg_ld.InputSubset`); any
+        other pair has no compiled form. While the fast model has learned
+        nothing it is left out, as in :meth:`predict`.
+
+        Returns
+        -------
+        ilqg_ld._kernel_view.KernelView or None
+            None if the sum has no compiled form (the adapter then steps in Python).
+        """
+        from .._kernel_view import kernel_view_of, sum_view
+
+        return sum_view(kernel_view_of(self._slow), kernel_view_of(self._fast), self.n_in,
+                        fast_empty=self._fast_is_empty())
+
+    def config(self):
+        """JSON-able description of both models and the stage.
+
+        Returns
+        -------
+        dict
+            ``{"kind": "two_rate", "slow": ..., "fast": ..., "learn_slow": bool}``
+            with each model's own ``config()`` (``{"kind": <class name>}`` for a
+            model without one).
+        """
+        def part(model):
+            hook = getattr(model, "config", None)
+            return hook() if callable(hook) else {"kind": type(model).__name__}
+
+        return {"kind": "two_rate", "slow": part(self._slow), "fast": part(self._fast),
+                "learn_slow": bool(self.learn_slow)}
+
     # ---------------------------------------------------------- introspection
     @property
     def num_rfs(self):
@@ -344,8 +381,8 @@ class TwoRateLearner:
             out.append(np.asarray(n() if callable(n) else n, dtype=np.int64).reshape(-1))
         return out[0] + out[1]
 
-    def rf_centres(self, output=0):
-        """Receptive-field centres of the slow model (see ``LWPR.rf_centres``).
+    def rf_centers(self, output=0):
+        """Receptive-field centers of the slow model (see ``LWPR.rf_centers``).
 
         Parameters
         ----------
@@ -357,7 +394,9 @@ class TwoRateLearner:
         ndarray, shape (num_rfs_slow[output], n_in)
             Input units.
         """
-        return self._slow.rf_centres(output)
+        return self._slow.rf_centers(output)
+
+    rf_centres = renamed_method("rf_centers", "rf_centres")
 
     def receptive_fields(self, output=0):
         """Receptive-field state of the slow model (see ``LWPR.receptive_fields``).
