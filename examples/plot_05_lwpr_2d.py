@@ -35,7 +35,7 @@ Y = (f(X) + 0.02 * rng.standard_normal(len(X)))[:, None]
 # ``fit`` runs epochs over the data (each epoch a seeded permutation); ``update`` and
 # ``partial_fit`` learn one sample or a stream of rows online.
 model = ilqg_ld.LWPR(2, 1, init_D=4.0, init_alpha=100.0, w_gen=0.2, diag_only=False, meta=True)
-model.fit(X, Y, n_epochs=5, random_state=0)
+model.fit(X, Y, n_epochs=5, seed=0)
 print("receptive fields:", model.num_rfs)
 
 # %%
