@@ -7,25 +7,26 @@ into what :class:`ilqg_ld.Problem` needs: a batched discrete step, a whole
 trajectory linearisation from one batched Jacobian call, and the model's
 confidence along a trajectory.
 
-What is learned (``experiments.md`` §2)
----------------------------------------
+What is learned
+---------------
 - Plants without activation state (``KawatoArm``): z = (q, qdot, u) in R^10 ->
-  qddot in R^2. Any force field acting on the arm is part of this map.
-- Plants with activation state (``TodorovLiArm``, ``MujocoArm``):
-  z = (q, qdot, abar) in R^10 -> qddot in R^2, and the first-order activation
-  dynamics a_{k+1} = plant.activation_step(a_k, u_k, dt) stay analytic. abar
-  is ``plant.force_activation(a_k, u_k, dt)``, the mean activation at which the
-  plant's step evaluates the muscle forces (a_k itself for one explicit-Euler
-  step, the Todorov-Li default; on MuJoCo at dt = 10 ms the activation moves
-  within the step's two substeps, so the step's mean acceleration depends on
-  u_k too and a model fed a_k cannot learn it: at random states and commands
-  the continuous qddot at a_k leaves 7 / 24 rad/s^2 RMS of it unexplained, at
-  abar 1.5 / 4.6). Plants without ``force_activation``
-  feed a_k. The 16-input alternative (q, qdot, a, u) -> (qddot, adot) is not
-  used: the activation dynamics are known muscle physiology, not part of what
-  the arm has to learn, and 10 inputs keep LWPR small.
+  qddot in R^2, the map of Mitrovic, Klanke & Vijayakumar (2008, 2010). Any
+  force field acting on the arm is part of this map.
+- Plants with activation state (``TodorovLiArm``, ``MujocoArm``), a project
+  choice: z = (q, qdot, abar) in R^10 -> qddot in R^2, and the first-order
+  activation dynamics a_{k+1} = plant.activation_step(a_k, u_k, dt) stay
+  analytic. abar is ``plant.force_activation(a_k, u_k, dt)``, the mean
+  activation at which the plant's step evaluates the muscle forces (a_k itself
+  for one explicit-Euler step, the Todorov-Li default; on MuJoCo at dt = 10 ms
+  the activation moves within the step's two substeps, so the step's mean
+  acceleration depends on u_k too and a model fed a_k cannot learn it; abar
+  explains far more of it). Plants without ``force_activation`` feed a_k. The
+  16-input alternative (q, qdot, a, u) -> (qddot, adot) is not used: the
+  activation dynamics are known muscle physiology, not part of what the arm
+  has to learn, and 10 inputs keep LWPR small.
 
-The discrete model is Euler, like the plans of the papers (``ilqg.md`` §1):
+The discrete model is Euler, like the plans of the iLQG-LD papers (Mitrovic,
+Klanke & Vijayakumar 2008, 2010):
 qdot+ = qdot + dt f(z) and q+ = q + dt qdot + c dt^2 f(z), where
 c = ``plant.position_weight(dt)`` says how the plant's integrator moves the
 positions within a step (0 for one explicit-Euler step, the Kawato and
@@ -160,8 +161,9 @@ class Learner(Protocol):
 def default_lwpr_options(plant) -> dict:
     """LWPR settings suited to a 2-link, 6-muscle arm (documented defaults).
 
-    The choices follow the LWPR documentation's advice (``experiments.md`` §2,
-    ``lwpr.md`` §12):
+    The iLQG-LD papers give no LWPR settings; these are project choices that
+    follow the tuning advice of the LWPR library documentation (Klanke,
+    Vijayakumar & Schaal 2008, LWPR C library v1.2.6):
 
     - ``norm_in``: the expected range of each input, so that the metric is
       comparable across inputs: 1 rad for joint angles, 4 rad/s for joint
@@ -171,14 +173,12 @@ def default_lwpr_options(plant) -> dict:
       then every command/activation) on the normalised inputs, with
       ``update_D`` off: fixed receptive fields, narrow along the angles and the
       commands, on which the accelerations depend most nonlinearly (moment
-      arms, muscle force-length curves), wider along the velocities. About
-      1000 fields per output after 2e4 babbling samples. Together with sparse,
-      low babbling commands from 50 interleaved babbling arms
+      arms, muscle force-length curves), wider along the velocities. Together
+      with sparse, low babbling commands from 50 interleaved babbling arms
       (``scenarios.BabbleSettings``: ``u_exponent = 2``, ``p_silent = 0.5``,
-      ``n_parallel = 50``) this took the babbled Kawato model's relative error
-      along the optimal reach from 0.91 / 0.87 / 1.61 to 0.15 / 0.30 / 0.49
-      (qddot / dqddot/dx / dqddot/du, default study) compared with the old
-      uniform ``init_D = 4`` (about 300 fields per output).
+      ``n_parallel = 50``) this makes the babbled Kawato model's values and
+      derivatives along the optimal reach much more accurate than a uniform
+      ``init_D = 4``, at the price of more fields per output.
     - ``diag_only`` on, Gaussian kernel; predictions and Jacobians use
       ``cutoff = 0`` (set in :class:`LearnedDynamics`), which keeps the model
       smooth and its Jacobian consistent with its rollouts.
@@ -229,9 +229,8 @@ def default_fast_lwpr_options(plant) -> dict:
       error, from the exploratory reaches (``scenarios.LoopSettings``
       ``explore_trials``) and every trial. Narrow fields let it correct the
       babbled model near the task's path, where babbling's wide fields are
-      biased (default study, seeds 0-2 at 2 N and seed 0 at 1.5 / 3 N, with the
-      exploratory reaches: final oracle gap 28-42 % of the first field trial's
-      instead of 64-125 %, the aftereffect's sign in 5 of 5 runs instead of 3).
+      biased: a smaller final oracle gap and a more reliable aftereffect sign
+      than with the slow model's widths (a project choice).
     - ``norm_out = 5`` rad/s^2 (instead of 30): the order of the residual, so
       that the regression's relative precision suits it.
 
@@ -531,7 +530,7 @@ class LearnedDynamics:
         LWPR, optionally behind an :class:`ilqg_ld.InputSubset`) the whole
         rollout is one compiled call (``ilqg_ld._learned_rollout``); otherwise one
         learner call per time step serves the whole batch. Both give the same
-        trajectories (to rounding of the feedback product, ~1e-15).
+        trajectories (to rounding of the feedback product).
 
         Parameters
         ----------

@@ -10,6 +10,9 @@ import pytest
 
 import ilqg_ld
 
+# settings of the cross-function protocol of the official LWPR C library v1.2.6
+# (its matlab/test_lwpr_2D.m: full metric, meta learning), the source of the
+# reference figures below
 REF = dict(init_D=25.0, init_alpha=250.0, w_gen=0.2, diag_only=False, meta=True,
            meta_rate=250.0)
 

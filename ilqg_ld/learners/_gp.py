@@ -13,14 +13,13 @@ row is a centre. Values, Jacobians dy/dz and predictive standard deviations are
 analytic.
 
 Why it is here: the arm's forward map (q, qdot, u) -> qddot is smooth over
-the whole task region (fitted length scales of radians in q2 and far longer in
-the other inputs), and iLQG's fixed point depends on the model's derivatives.
-LWPR's local linear models, narrow enough to follow the map's curvature, get
-those derivatives wrong by 20-40 % along the reach; a GP with 1,000 centres fitted to
-20,000 babbling samples gets them to under 1 % (README, section ld). It is a batch
-learner: every ``partial_fit`` refits on all rows seen, so use it as the
-consolidated slow model of a :class:`ilqg_ld.TwoRateLearner` whose fast LWPR
-learns online.
+the whole task region (long fitted length scales), and iLQG's fixed point
+depends on the model's derivatives. LWPR's local linear models, narrow enough
+to follow the map's curvature, get those derivatives markedly wrong along the
+reach; a GP fitted to the babbling data gets them much closer. Using it as
+the smooth base model is a project choice. It is a batch learner: every
+``partial_fit`` refits on all rows seen, so use it as the consolidated slow
+model of a :class:`ilqg_ld.TwoRateLearner` whose fast LWPR learns online.
 """
 from __future__ import annotations
 

@@ -88,8 +88,7 @@ def _jacobian_row(p, X, Zs, inv_ell, w, mean, Y, J):
 # one thread. Rows are independent, so both give the same numbers; the threaded build only
 # pays when every thread gets milliseconds of work (PARALLEL_MIN_WORK): a replan's 50-row
 # Jacobian or one-alpha rollout otherwise waits at the threads' barrier, which on a busy
-# machine costs more than the work (measured: warm replans 15 ms median with two threads,
-# 4 ms with one, on two shared cores).
+# machine costs more than the work.
 PARALLEL_MIN_WORK = 200_000  # rows x training points (x steps for rollouts)
 
 

@@ -2,9 +2,10 @@
 
 Vijayakumar, D'Souza & Schaal, *Neural Computation* 17(12):2602-2634 (2005);
 Klanke, Vijayakumar & Schaal, *JMLR* 9:623-626 (2008).  The per-sample update
-follows the operation order of the official C library (``src/lwpr_aux.c``)
-exactly, as specified in ``shared/reference/lwpr.md``; the compiled kernels are
-in ``_lwpr_kernels.py`` and the file format in ``_lwpr_io.py``.
+follows the operation order of the official C library exactly
+(``lwpr_update`` / ``lwpr_aux_update_one`` in ``src/lwpr.c`` and
+``src/lwpr_aux.c``); the compiled kernels are in ``_lwpr_kernels.py`` and the
+file format in ``_lwpr_io.py``.
 
 Deliberate differences from the reference library
 -------------------------------------------------
@@ -20,7 +21,7 @@ None of these changes the learned model or its predictions unless opted in.
    learning call, ``reset`` or hyperparameter change, and evaluate
    beta0 + slope.(x - mean_x), i.e. the library's slope-cache path;
    ``predict``/``predict_conf`` project through the PLS directions as the
-   library does.  The two agree to rounding (~1e-15 relative).
+   library does.  The two agree to rounding.
 3. **Diagonal distances.**  When every distance metric is diagonal
    (``diag_only`` with a diagonal ``init_D``), q = d'Dd uses only the diagonal.
    Only exact-zero products are dropped, so results are bit-identical.
@@ -87,7 +88,7 @@ def _kernel_array(arr):
 
 def _k():
     # the compiled kernels import numba: load them on first use only, then keep
-    # the module in a global (an import statement per call costs ~1 us)
+    # the module in a global (an import statement per call has a fixed cost)
     global _KERNELS_MODULE
     if _KERNELS_MODULE is None:
         from . import _lwpr_kernels
@@ -121,7 +122,8 @@ class LWPR:
         (d I), a vector (diagonal) or a symmetric positive definite matrix.
         Larger values mean narrower RFs. With ``diag_only`` use a diagonal
         init_D: as in the library, off-diagonal entries then stay frozen while
-        the diagonal adapts (lwpr.md pitfall 9).
+        the diagonal adapts and D is no longer M'M (the C library's
+        ``lwpr_aux_update_distance_metric`` recomputes only D_nn = M_nn^2).
     init_alpha : float or array_like, shape (n_in, n_in), default=50.0
         Learning rates of the metric's Cholesky factor M. A scalar fills every
         element (as in the library); a vector fills the diagonal only.
@@ -176,7 +178,8 @@ class LWPR:
     Notes
     -----
     Algorithm: Vijayakumar, D'Souza & Schaal (2005), sections 2-3; operation
-    order and constants of the C library (lwpr.md section 4). Module notes
+    order and constants of the LWPR C library v1.2.6 (``lwpr_aux_update_one``
+    in ``src/lwpr_aux.c``). Module notes
     list every deliberate difference from the library.
 
     Examples
@@ -616,10 +619,10 @@ class LWPR:
 
         ``kind`` is ``"jacobian"`` (``_lwpr_predict._rf_tables``: slopes, centres,
         metrics) or ``"step"`` (``_lwpr_rollout._step_tables``, the rollout's
-        layout). They cost about as much as a 50-row Jacobian batch of a
-        1000-RF model, and a replan asks for them several times between two
-        learning calls. Any learning call, ``reset`` or hyperparameter change
-        drops them (the model's predictions never depend on them being stale).
+        layout). Building them is a pass over every RF, and a replan asks for
+        them several times between two learning calls. Any learning call,
+        ``reset`` or hyperparameter change drops them (the model's predictions
+        never depend on them being stale).
         """
         p, st = self._require_state()
         cache = self.__dict__.get("_table_cache")

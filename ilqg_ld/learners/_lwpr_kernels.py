@@ -22,9 +22,9 @@ array     shape                           fields (index constants below)
 
 Everything here works on normalised inputs/outputs (x / norm_in, y / norm_out);
 only the prediction kernels scale their results back.  The update follows the
-operation order of the official LWPR C library v1.2.6 (``src/lwpr_aux.c``) as
-specified in ``shared/reference/lwpr.md`` section 4, including its hard-coded
-constants.  Deliberate differences (all documented in ``_lwpr.py``):
+operation order of the official LWPR C library v1.2.6 (``lwpr_aux_update_one``
+in ``src/lwpr_aux.c``), including its hard-coded constants.  Deliberate
+differences (all documented in ``_lwpr.py``):
 
 * the activations of all RFs are computed in one pass before any RF is
   updated (the library interleaves them; an RF's update never touches another
@@ -59,7 +59,7 @@ N_PAR = 16
 
 KERNEL_GAUSSIAN, KERNEL_BISQUARE = 0, 1
 
-# hard-coded constants of the reference library (lwpr.md section 2)
+# hard-coded constants of the LWPR C library v1.2.6 (not parameters there)
 W_UPDATE = 0.001        # RF is updated only if w > W_UPDATE
 NO_PRED_CONF = 1e20     # confidence when no RF contributes
 
@@ -73,7 +73,11 @@ OK, BAD_X, BAD_Y, FULL, WS_SMALL = 0, 1, 2, 3, 4
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _kernel(q, kernel):
-    """Activation w and its first two q-derivatives (lwpr.md section 3)."""
+    """Activation w and its first two q-derivatives.
+
+    Gaussian exp(-q/2), or BiSquare (1 - q/4)^2 for q < 4 (else 0) as coded in
+    the LWPR C library v1.2.6 (its header documents (1 - q/2)^2).
+    """
     if kernel == KERNEL_GAUSSIAN:
         w = np.exp(-0.5 * q)
         return w, -0.5 * w, 0.25 * w
@@ -164,7 +168,11 @@ def _init_rf(F, V, S, I, Q, k, i, xn, yn, tmpl, par, init):
 
 @njit(cache=True, error_model="numpy")
 def _rf_prediction(V, S, F, I, k, i, xn, z, s, xu):
-    """(y_rf, R') of RF i at normalised input xn, with the R' rule (lwpr.md 6)."""
+    """(y_rf, R') of RF i at normalised input xn.
+
+    R' rule of the LWPR C library v1.2.6: the last PLS direction is used only
+    once its sample count n exceeds 2 n_in.
+    """
     n = xn.shape[0]
     nreg = I[k, i, INREG]
     if V[k, i, VN, nreg - 1] <= 2.0 * n:
@@ -308,7 +316,12 @@ def _update_metric_diag(F, V, Q, k, i, n, nreg, w, wW, dwdq, ddwdqdq, dJ1dw, e2,
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv, e, par, ws):
-    """Distance-metric update of one RF (lwpr.md section 4.4)."""
+    """Distance-metric update of one RF.
+
+    The gradient step on M (D = M'M) of Vijayakumar, D'Souza & Schaal (2005),
+    in the form and order of ``lwpr_aux_update_distance_metric`` (LWPR C
+    library v1.2.6), with its optional incremental delta-bar-delta meta step.
+    """
     n = xn.shape[0]
     nreg = I[k, i, INREG]
     diag_only = par[P_DIAG_ONLY] != 0.0
@@ -451,7 +464,12 @@ def _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv, e, par, ws):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, var_ref):
-    """Update RF i of output k with one sample (lwpr.md 4.2-4.6); returns y_rf."""
+    """Update RF i of output k with one sample; returns y_rf.
+
+    Weighted means, incremental PLS, distance metric, a new PLS direction, then
+    counts and forgetting, in the order of ``lwpr_aux_update_one`` (LWPR C
+    library v1.2.6).
+    """
     n = xn.shape[0]
 
     nreg = I[k, i, INREG]
@@ -476,7 +494,7 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
         elif var_ref >= 0.0:
             yn = _clip(yn, y_ref, var_ref, clip)
 
-    # 4.2 weighted means (old V[k, i, VSW, 0], old lambda[0])
+    # weighted means (old V[k, i, VSW, 0], old lambda[0])
     swl = V[k, i, VSW, 0] * V[k, i, VLAM, 0]
     inv_fac = 1.0 / (swl + w)
     for j in range(n):
@@ -489,7 +507,7 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
     S[k, i, SB0] = beta0
     r = yn - beta0
 
-    # C1: projections with old U, P, keeping every residual z_j
+    # PLS projections with the old U, P, keeping every residual z_j
     for a in range(n):
         ws[0 + 0, a] = ws[n, a]
     for j in range(nreg):
@@ -500,7 +518,7 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
         if j < nreg - 1:
             for a in range(n):
                 ws[0 + j + 1, a] = ws[0 + j, a] - F[k, i, FP, j, a] * acc
-    # C2-C4
+    # cumulative predictions and CV residuals (old beta), activation sums, targets
     yres = 0.0
     for j in range(nreg):
         yres = V[k, i, VBETA, j] * V[k, i, VS, j] + yres
@@ -509,7 +527,7 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
     ws[n + 3, 0] = r
     for j in range(nreg - 1):
         ws[n + 3, j + 1] = ws[n + 2, j]
-    # C5-C6
+    # sufficient statistics, U, beta, P per direction; then SSp
     ws2 = 0.0
     for j in range(nreg):
         lam_slow = 0.9 + 0.1 * V[k, i, VLAM, j]
@@ -534,9 +552,9 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
             F[k, i, FP, j, a] = inv * F[k, i, FSSX, j, a]
         ws2 += wsj * wsj * inv
     S[k, i, SSP] = V[k, i, VLAM, nreg - 1] * S[k, i, SSP] + ws2
-    # C7: re-project with the new U, P
+    # re-project with the new U, P
     _project_rf(ws[n], F, k, i, nreg, V[k, i, VS], ws[n + 4])
-    # C8: R' rule (old n of the last direction)
+    # residual with the R' rule (old n of the last direction)
     ypred = 0.0
     if V[k, i, VN, nreg - 1] > 2.0 * n:
         for j in range(nreg):
@@ -545,23 +563,24 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
     else:
         for j in range(nreg - 1):
             ypred += V[k, i, VBETA, j] * V[k, i, VS, j]
-        # nIn = 1: R' = 0, where the C code reads ws[n + 2, -1]; use r (pitfall 14)
+        # nIn = 1: R' = 0, where the C library reads e_cv[-1] (out of bounds, unused
+        # before the metric gate opens); taking r is a project choice
         e_cv_r = ws[n + 2, nreg - 2] if nreg >= 2 else r
     e = r - ypred
-    # C9
+    # error accumulation, once n_1 (1 - lambda_1) > 0.1
     if V[k, i, VN, 0] * (1.0 - V[k, i, VLAM, 0]) > 0.1:
         S[k, i, SSE2] = S[k, i, SSE2] * V[k, i, VLAM, nreg - 1] + w * e * e
         for j in range(nreg):
             V[k, i, VSE, j] = V[k, i, VSE, j] * V[k, i, VLAM, j] + w * ws[n + 2, j] * ws[n + 2, j]
     y_rf = ypred + beta0
-    # C10
+    # trustworthy once the old n_1 > 2 n_in; never reset
     if V[k, i, VN, 0] > 2.0 * n:
         I[k, i, ITRUST] = 1
 
     if par[P_UPDATE_D] != 0.0:
         _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv_r, e, par, ws)
 
-    # 4.5 add a PLS direction
+    # add a PLS direction
     if nreg < n:
         mse_r = V[k, i, VSE, nreg - 1] / V[k, i, VSW, nreg - 1] + 1e-10
         mse_r1 = V[k, i, VSE, nreg - 2] / V[k, i, VSW, nreg - 2] + 1e-10
@@ -584,7 +603,7 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
             nreg += 1
             I[k, i, INREG] = nreg
             S[k, i, SSP] = 0.0
-    # 4.6 counts and forgetting
+    # counts and forgetting
     tau = par[P_TAU_LAMBDA]
     lfin = par[P_FINAL_LAMBDA]
     for j in range(nreg):
@@ -598,7 +617,7 @@ def _scan(xn, Q, F, k, nrf, diag, kern, dx, Dd, wbuf):
     """Activations (w, w', w'') of all RFs of output k into wbuf; returns the top two.
 
     The running top-2 uses strict comparisons over *all* RFs, including those
-    below the update threshold (lwpr.md 4.1).
+    below the update threshold, as in the LWPR C library v1.2.6.
     """
     w_max = 0.0
     w_sec = 0.0
@@ -647,7 +666,7 @@ def _scan(xn, Q, F, k, nrf, diag, kern, dx, Dd, wbuf):
 @njit(cache=True, error_model="numpy")
 def _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out, yp, ws,
                    wbuf):
-    """One full update(x, y) of all outputs (lwpr.md section 4)."""
+    """One full update(x, y) of all outputs (``lwpr_update`` of the LWPR C library v1.2.6)."""
     n = x.shape[0]
     nout = y.shape[0]
     # model statistics of the raw input (informational)
@@ -678,7 +697,7 @@ def _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out
                                                par[P_W_GEN], ws)
         # activations of every RF first, with the pre-update metrics: an RF's
         # update never changes another RF's D, so this equals the library's
-        # interleaved loop, and the tight scan runs several times faster
+        # interleaved loop, and the tight scan is faster
         i_max, i_sec, w_max, w_sec = _scan(xn, Q, F, k, nrf, diag, kern, dx, Dd, wbuf)
         for i in range(nrf):
             w = wbuf[0, i]
@@ -692,7 +711,7 @@ def _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out
             else:
                 S[k, i, SW] = 0.0
         yp[k] = (yp_sum / sw if sw > 0.0 else 0.0) * norm_out[k]
-        # 4.7 add XOR prune
+        # add XOR prune
         if w_max <= par[P_W_GEN]:
             if max_rfs <= 0 or nrf < max_rfs:
                 tmpl = -1

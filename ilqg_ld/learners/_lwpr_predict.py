@@ -1,8 +1,9 @@
 """Compiled LWPR prediction kernels: batched predict, confidence and Jacobian.
 
-Pure functions of the receptive-field store described in ``_lwpr_kernels``
-(lwpr.md sections 6-8); nothing in the model is written.  Results are in raw
-(un-normalised) units.
+Pure functions of the receptive-field store described in ``_lwpr_kernels``,
+computing what ``lwpr_predict`` (with confidence) and ``lwpr_predict_J`` of
+the LWPR C library v1.2.6 compute; nothing in the model is written.  Results
+are in raw (un-normalised) units.
 """
 from __future__ import annotations
 
@@ -91,11 +92,12 @@ def _predict_slopes(X, F, V, S, I, Q, cnt, kern, diag, norm_in, norm_out, cutoff
 @njit(cache=True, error_model="numpy")
 def predict_batch(X, F, V, S, I, Q, cnt, par, norm_in, norm_out, cutoff, want_conf,
                   Y, C, Wmax):
-    """Predictions (lwpr.md 6) and, if want_conf, confidences (7) of raw rows X.
+    """Predictions and, if want_conf, confidences of raw rows X (``lwpr_predict``).
 
     Without confidences each RF's local model is evaluated through its slope
     (computed once per call, as the library's slope cache would hold it); with
-    confidences through the PLS projections, which sigma^2 needs (lwpr.md 7).
+    confidences through the PLS projections, which each RF's sigma^2 needs
+    (as in the C library v1.2.6).
     """
     npt, n = X.shape
     nout = cnt.shape[0]
@@ -166,8 +168,7 @@ def predict_batch(X, F, V, S, I, Q, cnt, par, norm_in, norm_out, cutoff, want_co
 # rows innermost (vectorised over rows); below it the per-row loop is faster
 JAC_BATCH_ROWS = 16
 # rows x receptive fields from which a Jacobian batch is split over threads: below it the
-# threads' barrier costs more than the work on a busy machine (a fast model of ~30 fields
-# took 5 ms per 50-row batch with two threads against 0.02 ms on one)
+# threads' barrier costs more than the work on a busy machine
 PARALLEL_MIN_WORK = 20_000
 
 
@@ -290,7 +291,7 @@ def _jacobian_diag_rows_parallel(X, C, Dg, MX, G, B0, T, cnt, kern, norm_in, nor
 
 @njit(cache=True, error_model="numpy")
 def predict_jacobian_batch(X, F, Q, cnt, par, tables, norm_in, norm_out, cutoff, Y, J):
-    """Predictions and Jacobians dy/dx (raw units) of raw rows X (lwpr.md 8).
+    """Predictions and Jacobians dy/dx (raw units) of raw rows X (``lwpr_predict_J``).
 
     Each RF's local model is evaluated as beta0 + g.(x - mean_x) with its slope
     g taken from ``tables`` = :func:`_rf_tables` of the current store (the

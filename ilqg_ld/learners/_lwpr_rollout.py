@@ -28,7 +28,7 @@ are the same as the RF-major loop of ``predict_batch``.  When every output holds
 the same RF layout (same centres and metric diagonals, as LWPR builds them for
 outputs trained on the same inputs with ``update_D`` off), the activations are
 computed once per step for all outputs: the same operations on the same
-numbers, so again bit-identical, at about two thirds of the cost.
+numbers, so again bit-identical, and cheaper.
 """
 from __future__ import annotations
 
