@@ -217,7 +217,7 @@ def build_model(study, plant):
     kw = dict(dt=study.dt, q_low=lo, q_high=hi, hold_s=ls.babble_hold_s,
               episode_s=bs.episode_s, u_exponent=bs.u_exponent, p_silent=bs.p_silent,
               n_parallel=bs.n_parallel)
-    two_rate = ls.kind in ("two-rate-lwpr", "prior-lwpr", "gp-lwpr")
+    two_rate = ls.two_rate
     if ls.kind == "prior-lwpr":
         # the known arm: nothing to babble, the fast model learns from the reaches only
         data_config, t_babble, t_learn = {"n_samples": 0, "prior": "PlantPrior"}, 0.0, 0.0

@@ -40,8 +40,12 @@ from ._study_tables import (
     BabbleSettings,
     CostWeights,
     FieldSpec,
+    GpLwprSettings,
     LearnerSettings,
     LoopSettings,
+    LwprSettings,
+    PriorLwprSettings,
+    TwoRateLwprSettings,
     _check_keys,
     _empty_mapping,
     _freeze_mapping,
@@ -59,6 +63,10 @@ __all__ = [
     "FieldSpec",
     "CostWeights",
     "LearnerSettings",
+    "LwprSettings",
+    "TwoRateLwprSettings",
+    "PriorLwprSettings",
+    "GpLwprSettings",
     "BabbleSettings",
     "LoopSettings",
     "Study",
@@ -133,8 +141,10 @@ class Study:
         (reaching).
     n_baseline, n_field, n_washout : int, default=5, 20, 10
         Trials per phase (>= 0 each; an adaptation study needs >= 1 in total).
-    learner : LearnerSettings
-        Learner, babbling and update settings.
+    learner : LearnerSettings, default=GpLwprSettings()
+        Learner, babbling and update settings: one class per ``learner.kind``
+        (:class:`LwprSettings`, :class:`TwoRateLwprSettings`,
+        :class:`PriorLwprSettings`, :class:`GpLwprSettings`).
     loop : LoopSettings
         Learning passes, warm-start and trust-region settings of the trial loop.
     solver : mapping, default={}
@@ -157,7 +167,7 @@ class Study:
     n_baseline: int = 5
     n_field: int = 20
     n_washout: int = 10
-    learner: LearnerSettings = _field(default_factory=LearnerSettings)
+    learner: LearnerSettings = _field(default_factory=GpLwprSettings)
     loop: LoopSettings = _field(default_factory=LoopSettings)
     solver: Mapping[str, Any] = _field(default_factory=_empty_mapping)
     seed: int = 0

@@ -16,11 +16,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from dataclasses import field as _field
 from types import MappingProxyType
-from typing import Any
+from typing import Any, ClassVar
 
 from ilqg_ld.validation import check_choice, check_int, check_real
 
-__all__ = ["FieldSpec", "CostWeights", "BabbleSettings", "LearnerSettings", "LoopSettings"]
+__all__ = ["FieldSpec", "CostWeights", "BabbleSettings", "LearnerSettings", "LwprSettings",
+           "TwoRateLwprSettings", "PriorLwprSettings", "GpLwprSettings", "LoopSettings"]
 
 FIELD_KINDS = ("none", "constant", "curl", "custom")
 LEARNERS = ("lwpr", "two-rate-lwpr", "prior-lwpr", "gp-lwpr")
@@ -89,11 +90,13 @@ def _pair(value, name: str) -> tuple[float, float]:
     return (check_real(value[0], f"{name}[0]"), check_real(value[1], f"{name}[1]"))
 
 
-def _check_keys(d, cls, prefix: str) -> None:
+def _check_keys(d, cls, prefix: str, allowed=None) -> None:
+    """Reject a non-mapping ``d`` and keys that are not fields of ``cls`` (or in ``allowed``)."""
     if not isinstance(d, Mapping):
         where = prefix.rstrip(".") or "study"
         raise TypeError(f"{where} must be a table (mapping), got {type(d).__name__}")
-    allowed = [f.name for f in dataclasses.fields(cls)]
+    if allowed is None:
+        allowed = [f.name for f in dataclasses.fields(cls)]
     for key in d:
         if key not in allowed:
             hint = difflib.get_close_matches(str(key), allowed, n=1)
@@ -354,30 +357,44 @@ def _check_bool(value, name: str) -> None:
         raise TypeError(f"{name} must be a bool (true or false), got {type(value).__name__}")
 
 
-# --------------------------------------------------------------------------- LearnerSettings
+# --------------------------------------------------------------------------- learner settings
+#: the kind-specific keys of a ``[learner]`` table and the value each kind that does not
+#: use the key writes (``to_dict``) and accepts (``from_dict``) for it
+KIND_KEYS: dict[str, Any] = {"lwpr": {}, "fast_lwpr": {}, "gp": {}, "fast_inputs": "auto"}
+
+
 @dataclass(frozen=True)
 class LearnerSettings:
-    """How the internal model is learned (``experiments.md`` §2, §3, §5).
+    """How the internal model is learned (``experiments.md`` §2, §3, §5): the settings
+    every learner kind shares, and the base of one frozen class per kind.
+
+    ``learner.kind`` picks the class: :class:`LwprSettings` (``"lwpr"``),
+    :class:`TwoRateLwprSettings` (``"two-rate-lwpr"``), :class:`PriorLwprSettings`
+    (``"prior-lwpr"``) or :class:`GpLwprSettings` (``"gp-lwpr"``, the default).
+    Each class has only the keys its kind uses, so an invalid combination (e.g.
+    a ``gp`` table with kind ``"lwpr"``) cannot be built. Build them directly or
+    with :meth:`LearnerSettings.from_dict`, which reads the TOML/dict form (the
+    same for every kind: ``to_dict`` writes every key, the unused ones as
+    ``{}`` / ``"auto"``, and ``from_dict`` accepts those) and names the key of a
+    combination the kind does not allow.
+
+    The kinds: ``"gp-lwpr"``: an ``ilqg_ld.TwoRateLearner`` whose slow model is
+    an ``ilqg_ld.GaussianProcess`` fitted to the babbling data (smooth, with
+    derivatives within about 1 % of the arm's along the reach), then frozen,
+    plus a fast LWPR (with forgetting) that learns the residual of every
+    executed sample (the force field); its plans need no trust region
+    (``loop.trust_weight = 0``). ``"two-rate-lwpr"``: the same with a slow LWPR
+    learned from babbling -- the papers' LWPR-only iLQG-LD, whose derivatives
+    are 20-40 % off along the reach; use it with ``loop.trust_weight = 300``
+    (``studies/lwpr_adaptation.toml``). ``"lwpr"``: one LWPR model learns the
+    babbling data and every executed sample (it degrades the babbled Jacobian
+    along the repeated path; also with ``trust_weight = 300``).
+    ``"prior-lwpr"``: the *known-arm* case, no babbling: the slow model is
+    ``arm_models.PlantPrior`` (the plant's own unperturbed accelerations) and
+    the fast LWPR learns only the perturbation (``studies/prior_adaptation.toml``).
 
     Parameters
     ----------
-    kind : {"gp-lwpr", "two-rate-lwpr", "lwpr", "prior-lwpr"}, default="gp-lwpr"
-        The online learner. ``"gp-lwpr"`` (the default): an
-        ``ilqg_ld.TwoRateLearner`` whose slow model is an
-        ``ilqg_ld.GaussianProcess`` fitted to the babbling data (smooth, with
-        derivatives within about 1 % of the arm's along the reach), then frozen,
-        plus a fast LWPR (with forgetting) that learns the residual of every
-        executed sample (the force field); its plans need no trust region
-        (``loop.trust_weight = 0``). ``"two-rate-lwpr"``: the same with a slow
-        LWPR learned from babbling -- the papers' LWPR-only iLQG-LD, whose
-        derivatives are 20-40 % off along the reach; use it with
-        ``loop.trust_weight = 300`` (``studies/lwpr_adaptation.toml``).
-        ``"lwpr"``: one LWPR model learns the babbling data and every executed
-        sample (it degrades the babbled Jacobian along the repeated path;
-        also with ``trust_weight = 300``). ``"prior-lwpr"``: the *known-arm*
-        case, no babbling: the slow model is ``arm_models.PlantPrior`` (the
-        plant's own unperturbed accelerations) and the fast LWPR learns only
-        the perturbation (``studies/prior_adaptation.toml``).
     n_babble : int, default=20000
         Motor-babbling samples (one per time step ``dt``) used to build the
         initial model on the unperturbed plant. Must be >= 1.
@@ -393,47 +410,32 @@ class LearnerSettings:
     sensor_noise : float, default=0.0
         Standard deviation of additive Gaussian noise on the training target
         [rad/s^2]. Must be >= 0.
-    lwpr : mapping, default={}
-        Overrides of the LWPR keyword arguments of
-        ``ilqg_ld._learned.default_lwpr_options`` (e.g. ``init_D``, ``w_gen``);
-        for ``"two-rate-lwpr"`` those of the slow model. The values actually
-        used are reported in the results' ``config["model"]``.
-    fast_lwpr : mapping, default={}
-        Overrides of ``ilqg_ld._learned.default_fast_lwpr_options`` for the
-        fast model of ``"two-rate-lwpr"`` / ``"prior-lwpr"`` / ``"gp-lwpr"`` (must be empty for
-        ``"lwpr"``; for a subset of inputs, vectors such as ``init_D`` are
-        given for all inputs and sliced).
-    gp : mapping, default={}
-        Overrides of the ``ilqg_ld.GaussianProcess`` settings of ``"gp-lwpr"``
-        (``max_points``, ``n_fit``, ``n_hyper``, ``n_restarts``, ``max_iter``; integers);
-        its seed is the study's. Must be empty for the other kinds.
-    fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
-        Which learner inputs the fast model sees (``ilqg_ld.InputSubset``):
-        all of (q, qdot, u|a), the joint angles only (a constant hand field's
-        torque J(q)^T F depends on q alone) or angles and velocities (also
-        velocity fields such as curl fields). ``"auto"``: ``"all"`` for
-        ``"two-rate-lwpr"``; for ``"prior-lwpr"`` and ``"gp-lwpr"`` ``"q"``, or
-        ``"q_qdot"`` when the study's field is a curl field.
-        Must be ``"auto"`` or ``"all"`` for ``"lwpr"``.
     babble : BabbleSettings
         Babbling box, episode length and command distribution
         (TOML table ``[learner.babble]``).
+
+    Attributes
+    ----------
+    kind : str
+        The learner kind of the class (a class attribute, not a field).
+    two_rate : bool
+        Whether the learner is an ``ilqg_ld.TwoRateLearner`` (slow + fast model).
     """
 
-    kind: str = "gp-lwpr"
+    kind: ClassVar[str] = ""
+    two_rate: ClassVar[bool] = False
     n_babble: int = 20000
     babble_hold_s: tuple[float, float] = (0.05, 0.2)
     update_mode: str = "after_trial"
     target: str = "finite_difference"
     sensor_noise: float = 0.0
-    lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
-    fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
-    gp: Mapping[str, Any] = _field(default_factory=_empty_mapping)
-    fast_inputs: str = "auto"
     babble: BabbleSettings = _field(default_factory=BabbleSettings)
 
     def __post_init__(self):
-        check_choice(self.kind, "learner.kind", LEARNERS)
+        if not self.kind:
+            raise TypeError("LearnerSettings is the base of the per-kind learner settings: build "
+                            "LwprSettings, TwoRateLwprSettings, PriorLwprSettings or "
+                            "GpLwprSettings, or LearnerSettings.from_dict({'kind': ...})")
         _set(self, "n_babble", check_int(self.n_babble, "learner.n_babble", low=1))
         lo, hi = _pair(self.babble_hold_s, "learner.babble_hold_s")
         if not 0.0 < lo <= hi:
@@ -444,41 +446,25 @@ class LearnerSettings:
         check_choice(self.update_mode, "learner.update_mode", UPDATE_MODES)
         check_choice(self.target, "learner.target", TRAINING_TARGETS)
         _set(self, "sensor_noise", check_real(self.sensor_noise, "learner.sensor_noise", low=0.0))
-        _set(self, "lwpr", _freeze_mapping(self.lwpr, "learner.lwpr"))
-        _set(self, "fast_lwpr", _freeze_mapping(self.fast_lwpr, "learner.fast_lwpr"))
-        if self.fast_lwpr and self.kind == "lwpr":
-            raise ValueError(f"learner.fast_lwpr is only used with kind='two-rate-lwpr', "
-                             f"'prior-lwpr' or 'gp-lwpr', got kind='lwpr' and fast_lwpr keys "
-                             f"{sorted(self.fast_lwpr)}")
-        if self.lwpr and self.kind == "prior-lwpr":
-            raise ValueError(f"learner.lwpr is not used with kind='prior-lwpr' (its slow model is "
-                             f"the plant's own; use learner.fast_lwpr), got keys "
-                             f"{sorted(self.lwpr)}")
-        _set(self, "gp", _freeze_mapping(self.gp, "learner.gp"))
-        if self.gp and self.kind != "gp-lwpr":
-            raise ValueError(f"learner.gp is only used with kind='gp-lwpr', got kind="
-                             f"{self.kind!r} and gp keys {sorted(self.gp)}")
-        for key, value in self.gp.items():
+        for key in ("lwpr", "fast_lwpr", "gp"):
+            if hasattr(self, key):
+                _set(self, key, _freeze_mapping(getattr(self, key), f"learner.{key}"))
+        for key, value in getattr(self, "gp", {}).items():
             if key not in GP_KEYS:
                 raise ValueError(f"unknown key 'learner.gp.{key}' (expected one of "
                                  f"{sorted(GP_KEYS)})")
             check_int(value, f"learner.gp.{key}", low=GP_KEYS[key])
-        if self.lwpr and self.kind == "gp-lwpr":
-            raise ValueError(f"learner.lwpr is not used with kind='gp-lwpr' (its slow model is a "
-                             f"GaussianProcess: use learner.gp; the fast model: "
-                             f"learner.fast_lwpr), got keys {sorted(self.lwpr)}")
-        check_choice(self.fast_inputs, "learner.fast_inputs", FAST_INPUTS)
-        if self.kind == "lwpr" and self.fast_inputs not in ("auto", "all"):
-            raise ValueError(f"learner.fast_inputs must be 'auto' or 'all' for kind='lwpr' (no "
-                             f"fast model), got {self.fast_inputs!r}")
+        if hasattr(self, "fast_inputs"):
+            check_choice(self.fast_inputs, "learner.fast_inputs", FAST_INPUTS)
         if not isinstance(self.babble, BabbleSettings):
             raise TypeError(f"learner.babble must be a BabbleSettings, got "
                             f"{type(self.babble).__name__} (use LearnerSettings.from_dict for "
                             f"plain mappings)")
 
     def to_dict(self) -> dict:
-        """JSON-able form (lists for tuples, plain dicts for ``lwpr``, ``fast_lwpr``, ``gp``,
-        ``babble``)."""
+        """JSON-able form, the same keys for every kind (lists for tuples, plain dicts
+        for ``lwpr``, ``fast_lwpr``, ``gp``, ``babble``; a key the kind does not use is
+        written as in :data:`KIND_KEYS`)."""
         return {
             "kind": self.kind,
             "n_babble": self.n_babble,
@@ -486,10 +472,7 @@ class LearnerSettings:
             "update_mode": self.update_mode,
             "target": self.target,
             "sensor_noise": self.sensor_noise,
-            "lwpr": _thaw(self.lwpr),
-            "fast_lwpr": _thaw(self.fast_lwpr),
-            "gp": _thaw(self.gp),
-            "fast_inputs": self.fast_inputs,
+            **{key: _thaw(getattr(self, key, unused)) for key, unused in KIND_KEYS.items()},
             "babble": self.babble.to_dict(),
         }
 
@@ -500,19 +483,169 @@ class LearnerSettings:
         Parameters
         ----------
         d : mapping
-            Keys as in :meth:`to_dict`; ``babble`` may be a mapping (built with
-            :meth:`BabbleSettings.from_dict`) or a BabbleSettings.
+            Keys as in :meth:`to_dict`; ``kind`` (default: the class's own, or
+            ``"gp-lwpr"`` on ``LearnerSettings``) picks the class. A key the kind
+            does not use must have its unused value (:data:`KIND_KEYS`);
+            ``babble`` may be a mapping (built with :meth:`BabbleSettings.from_dict`)
+            or a BabbleSettings.
         prefix : str, default="learner."
             Dotted path of this table in error messages.
+
+        Returns
+        -------
+        LearnerSettings
+            An instance of the kind's class.
         """
-        _check_keys(d, cls, prefix)
+        names = [f.name for f in dataclasses.fields(cls) if f.name != "babble"]
+        allowed = ["kind", *names, *(k for k in KIND_KEYS if k not in names), "babble"]
+        _check_keys(d, cls, prefix, allowed=allowed)
         kwargs = dict(d)
+        kind = kwargs.pop("kind", cls.kind or DEFAULT_LEARNER)
+        try:
+            check_choice(kind, "learner.kind", LEARNERS)
+            sub = LEARNER_CLASSES[kind]
+            if cls is not LearnerSettings and sub is not cls:
+                raise ValueError(f"learner.kind must be {cls.kind!r} for {cls.__name__}, "
+                                 f"got {kind!r}")
+            own = {f.name for f in dataclasses.fields(sub)}
+            for key in [k for k in kwargs if k in KIND_KEYS and k not in own]:
+                _check_unused(kind, key, kwargs.pop(key))
+        except (TypeError, ValueError) as exc:
+            raise _reprefix(exc, "learner.", prefix) from None
         if "babble" in kwargs:
             kwargs["babble"] = BabbleSettings.from_dict(kwargs["babble"], prefix=f"{prefix}babble.")
         try:
-            return cls(**kwargs)
+            return sub(**kwargs)
         except (TypeError, ValueError) as exc:
             raise _reprefix(exc, "learner.", prefix) from None
+
+
+_UNUSED_REASON = {
+    ("lwpr", "fast_lwpr"): "is only used with kind='two-rate-lwpr', 'prior-lwpr' or 'gp-lwpr'",
+    ("lwpr", "fast_inputs"): "must be 'auto' or 'all' for kind='lwpr' (no fast model)",
+    ("prior-lwpr", "lwpr"): ("is not used with kind='prior-lwpr' (its slow model is the plant's "
+                             "own; use learner.fast_lwpr)"),
+    ("gp-lwpr", "lwpr"): ("is not used with kind='gp-lwpr' (its slow model is a "
+                          "GaussianProcess: use learner.gp; the fast model: learner.fast_lwpr)"),
+}
+
+
+def _check_unused(kind: str, key: str, value) -> None:
+    """Accept ``value`` for a key ``kind`` does not use only if it is the unused value
+    (an empty table; ``fast_inputs`` ``"auto"`` or ``"all"``)."""
+    name = f"learner.{key}"
+    if key == "fast_inputs":
+        check_choice(value, name, FAST_INPUTS)
+        if value in ("auto", "all"):
+            return
+        got = repr(value)
+    else:
+        value = _freeze_mapping(value, name)
+        if not value:
+            return
+        got = f"keys {sorted(value)}"
+    reason = _UNUSED_REASON.get((kind, key), "is only used with kind='gp-lwpr'")
+    raise ValueError(f"{name} {reason}, got kind={kind!r} and {key} {got}")
+
+
+@dataclass(frozen=True)
+class LwprSettings(LearnerSettings):
+    """``learner.kind = "lwpr"``: one ``ilqg_ld.LWPR`` learns the babbling data and
+    every executed sample (see :class:`LearnerSettings` for the shared keys).
+
+    Parameters
+    ----------
+    lwpr : mapping, default={}
+        Overrides of the LWPR keyword arguments of
+        ``ilqg_ld._learned.default_lwpr_options`` (e.g. ``init_D``, ``w_gen``).
+        The values actually used are reported in the results' ``config["model"]``.
+    """
+
+    kind: ClassVar[str] = "lwpr"
+    lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+
+
+@dataclass(frozen=True)
+class TwoRateLwprSettings(LearnerSettings):
+    """``learner.kind = "two-rate-lwpr"``: an ``ilqg_ld.TwoRateLearner`` of a slow
+    LWPR learned from babbling and a fast LWPR learning every executed sample.
+
+    Parameters
+    ----------
+    lwpr : mapping, default={}
+        Overrides of ``ilqg_ld._learned.default_lwpr_options`` for the slow model.
+    fast_lwpr : mapping, default={}
+        Overrides of ``ilqg_ld._learned.default_fast_lwpr_options`` for the fast
+        model (for a subset of inputs, vectors such as ``init_D`` are given for
+        all inputs and sliced).
+    fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
+        Which learner inputs the fast model sees (``ilqg_ld.InputSubset``): all
+        of (q, qdot, u|a), the joint angles only (a constant hand field's torque
+        J(q)^T F depends on q alone) or angles and velocities (also velocity
+        fields such as curl fields). ``"auto"``: ``"all"``.
+    """
+
+    kind: ClassVar[str] = "two-rate-lwpr"
+    two_rate: ClassVar[bool] = True
+    lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    fast_inputs: str = "auto"
+
+
+@dataclass(frozen=True)
+class PriorLwprSettings(LearnerSettings):
+    """``learner.kind = "prior-lwpr"``: the known arm, no babbling; the slow model is
+    ``arm_models.PlantPrior`` and a fast LWPR learns only the perturbation.
+
+    Parameters
+    ----------
+    fast_lwpr : mapping, default={}
+        Overrides of ``ilqg_ld._learned.default_fast_lwpr_options`` for the fast
+        model (vectors such as ``init_D`` are given for all inputs and sliced).
+    fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
+        Which learner inputs the fast model sees (see
+        :class:`TwoRateLwprSettings`). ``"auto"``: ``"q"``, or ``"q_qdot"`` when
+        the study's field is a curl field.
+    """
+
+    kind: ClassVar[str] = "prior-lwpr"
+    two_rate: ClassVar[bool] = True
+    fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    fast_inputs: str = "auto"
+
+
+@dataclass(frozen=True)
+class GpLwprSettings(LearnerSettings):
+    """``learner.kind = "gp-lwpr"`` (the default): a slow ``ilqg_ld.GaussianProcess``
+    fitted to babbling, then frozen, and a fast LWPR learning every executed sample.
+
+    Parameters
+    ----------
+    gp : mapping, default={}
+        Overrides of the ``ilqg_ld.GaussianProcess`` settings (``max_points``,
+        ``n_fit``, ``n_hyper``, ``n_restarts``, ``max_iter``; integers); its
+        seed is the study's.
+    fast_lwpr : mapping, default={}
+        Overrides of ``ilqg_ld._learned.default_fast_lwpr_options`` for the fast
+        model (vectors such as ``init_D`` are given for all inputs and sliced).
+    fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
+        Which learner inputs the fast model sees (see
+        :class:`TwoRateLwprSettings`). ``"auto"``: ``"q"``, or ``"q_qdot"`` when
+        the study's field is a curl field.
+    """
+
+    kind: ClassVar[str] = "gp-lwpr"
+    two_rate: ClassVar[bool] = True
+    gp: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    fast_inputs: str = "auto"
+
+
+DEFAULT_LEARNER = "gp-lwpr"
+#: learner.kind -> its settings class
+LEARNER_CLASSES: dict[str, type[LearnerSettings]] = {
+    c.kind: c for c in (LwprSettings, TwoRateLwprSettings, PriorLwprSettings, GpLwprSettings)
+}
 
 
 # --------------------------------------------------------------------------- LoopSettings

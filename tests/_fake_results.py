@@ -36,7 +36,7 @@ def _path(start, target, bow, n, sigma=None):
 def fake_adaptation(n_baseline=2, n_field=4, n_washout=3, n_steps=20, n_rf=(12, 9), seed=0):
     rng = np.random.default_rng(seed)
     study = scenarios.Study(n_baseline=n_baseline, n_field=n_field, n_washout=n_washout,
-                            dt=0.5 / n_steps, learner=scenarios.LearnerSettings(n_babble=100))
+                            dt=0.5 / n_steps, learner=scenarios.GpLwprSettings(n_babble=100))
     n = n_steps + 1
     start, target = np.array([-0.05, 0.40]), np.array([0.10, 0.52])
     null = _path(start, target, 0.10, n)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import scenarios
-from scenarios import BabbleSettings, CostWeights, FieldSpec, LearnerSettings, LoopSettings, Study
+from scenarios import (BabbleSettings, CostWeights, FieldSpec, GpLwprSettings, LearnerSettings,
+                       LoopSettings, LwprSettings, PriorLwprSettings, Study, TwoRateLwprSettings)
 
 STUDIES = Path(scenarios.__file__).parent / "studies"
 
@@ -63,7 +64,7 @@ def test_plant_name_is_normalised():
 
 def test_frozen_and_mappings_read_only():
     s = Study(plant_options={"l2": 0.3},
-              learner=LearnerSettings(kind="two-rate-lwpr", lwpr={"init_D": [1.0, 2.0]}))
+              learner=TwoRateLwprSettings(lwpr={"init_D": [1.0, 2.0]}))
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.dt = 0.02
     with pytest.raises(TypeError):
@@ -74,8 +75,8 @@ def test_frozen_and_mappings_read_only():
 
 def test_to_dict_is_json_and_round_trips():
     s = Study(name="x", plant_options={"l2": 0.35}, targets_deg=[(80, 40), (60, 50)],
-              field=FieldSpec("curl", 0.3), learner=LearnerSettings(kind="two-rate-lwpr", n_babble=500,
-                                                                lwpr={"w_gen": 0.2}),
+              field=FieldSpec("curl", 0.3), learner=TwoRateLwprSettings(n_babble=500,
+                                                            lwpr={"w_gen": 0.2}),
               seed=7)
     d = json.loads(json.dumps(s.to_dict()))
     assert Study.from_dict(d) == s
@@ -87,10 +88,10 @@ def test_toml_round_trip(tmp_path):
               plant_options={"frame_skip": 2, "flag": True, "name": "a"},
               targets_deg=[(70, 50), (60, 80)], dt=0.02, horizon_s=0.6,
               weights=CostWeights(2e4, 50, 1e-3), field=FieldSpec.parse("constant:-1.5"),
-              learner=LearnerSettings(kind="lwpr", n_babble=123, babble_hold_s=(0.1, 0.1),
-                                      update_mode="online",
-                                      target="exact", sensor_noise=0.5,
-                                      lwpr={"init_D": [[1, 2], [3, 4]], "meta": False}),
+              learner=LwprSettings(n_babble=123, babble_hold_s=(0.1, 0.1),
+                                   update_mode="online",
+                                   target="exact", sensor_noise=0.5,
+                                   lwpr={"init_D": [[1, 2], [3, 4]], "meta": False}),
               seed=3)
     path = tmp_path / "s.toml"
     scenarios.dump_study(s, path)
@@ -106,7 +107,7 @@ def test_babble_and_loop_tables_round_trip(tmp_path):
                               explore_trials=0, explore_noise=0.0, explore_hold_s=0.05,
                               derivatives="plant"),
                  LoopSettings(warm_alphas=None)):
-        s = Study(learner=LearnerSettings(n_babble=300, babble=bs), loop=loop)
+        s = Study(learner=GpLwprSettings(n_babble=300, babble=bs), loop=loop)
         d = json.loads(json.dumps(s.to_dict()))
         assert d["learner"]["babble"] == {"margin_deg": 10.0, "episode_s": 0.5, "u_exponent": 2.0,
                                           "p_silent": 0.6, "clip_to_limits": False,
@@ -377,7 +378,7 @@ def test_nested_must_be_dataclasses_in_constructor():
     with pytest.raises(TypeError, match="loop must be a LoopSettings"):
         Study(loop={"passes": 3})
     with pytest.raises(TypeError, match="learner.babble must be a BabbleSettings"):
-        LearnerSettings(babble={"p_silent": 0.1})
+        GpLwprSettings(babble={"p_silent": 0.1})
 
 
 def test_babble_and_loop_errors_name_the_file_and_key(tmp_path):
@@ -464,19 +465,39 @@ def test_learner_kind_and_fast_lwpr_round_trip(tmp_path):
     with pytest.raises(ValueError, match="learner.fast_lwpr is only used with kind='two-rate-lwpr', "):
         Study.default().replace(learner={"kind": "lwpr", "fast_lwpr": {"w_gen": 0.3}})
     with pytest.raises(TypeError, match="learner.fast_lwpr must be a table"):
-        LearnerSettings(fast_lwpr=[1, 2])
+        GpLwprSettings(fast_lwpr=[1, 2])
     prior = Study.default().replace(learner={"kind": "prior-lwpr", "fast_inputs": "q_qdot"})
     assert Study.from_dict(prior.to_dict()) == prior
     with pytest.raises(ValueError, match="learner.fast_inputs must be one of"):
-        LearnerSettings(fast_inputs="u")
+        GpLwprSettings(fast_inputs="u")
     with pytest.raises(ValueError, match="learner.fast_inputs must be 'auto' or 'all' for kind='lwpr'"):
-        LearnerSettings(kind="lwpr", fast_inputs="q")
+        LearnerSettings.from_dict({"kind": "lwpr", "fast_inputs": "q"})
     with pytest.raises(ValueError, match="learner.lwpr is not used with kind='prior-lwpr'"):
-        LearnerSettings(kind="prior-lwpr", lwpr={"w_gen": 0.3})
+        LearnerSettings.from_dict({"kind": "prior-lwpr", "lwpr": {"w_gen": 0.3}})
     with pytest.raises(ValueError, match=r"learner.fast_lwpr.w_gen must be finite"):
-        LearnerSettings(fast_lwpr={"w_gen": float("nan")})
+        GpLwprSettings(fast_lwpr={"w_gen": float("nan")})
     with pytest.raises(ValueError, match="learner.kind must be one of"):
-        LearnerSettings(kind="gp")
+        LearnerSettings.from_dict({"kind": "gp"})
+
+
+def test_learner_settings_one_class_per_kind():
+    classes = {"lwpr": LwprSettings, "two-rate-lwpr": TwoRateLwprSettings,
+               "prior-lwpr": PriorLwprSettings, "gp-lwpr": GpLwprSettings}
+    for kind, cls in classes.items():
+        ls = LearnerSettings.from_dict({"kind": kind})
+        assert type(ls) is cls and ls.kind == kind and ls == cls()
+        assert LearnerSettings.from_dict(ls.to_dict()) == ls  # unused keys written as {} / auto
+        assert set(ls.to_dict()) == set(GpLwprSettings().to_dict())
+    assert type(Study().learner) is GpLwprSettings
+    with pytest.raises(TypeError, match="gp"):  # the key does not exist on the kind's class
+        LwprSettings(gp={"n_fit": 3})
+    with pytest.raises(ValueError, match="learner.gp is only used with kind='gp-lwpr'.*'lwpr'"):
+        LearnerSettings.from_dict({"kind": "lwpr", "gp": {"n_fit": 3}})
+    with pytest.raises(TypeError, match="base of the per-kind"):
+        LearnerSettings()
+    with pytest.raises(ValueError, match="learner.kind must be 'lwpr' for LwprSettings"):
+        LwprSettings.from_dict({"kind": "gp-lwpr"})
+    assert type(Study.default().replace(learner={"kind": "lwpr"}).learner) is LwprSettings
 
 
 def test_auto_fast_inputs_follow_the_learner_and_the_field():
@@ -484,11 +505,11 @@ def test_auto_fast_inputs_follow_the_learner_and_the_field():
     # (q, qdot) in a curl field (F = B v); the LWPR-only learner's fast model sees all inputs
     from scenarios._setup import fast_input_indices
 
-    gp, prior = LearnerSettings(kind="gp-lwpr"), LearnerSettings(kind="prior-lwpr")
-    lwpr2 = LearnerSettings(kind="two-rate-lwpr")
+    gp, prior = GpLwprSettings(), PriorLwprSettings()
+    lwpr2 = TwoRateLwprSettings()
     assert fast_input_indices(gp, 10, "constant") == (0, 1) == fast_input_indices(gp, 10)
     assert fast_input_indices(gp, 10, "curl") == (0, 1, 2, 3)
     assert fast_input_indices(prior, 10, "curl") == (0, 1, 2, 3)
     assert fast_input_indices(lwpr2, 10, "curl") == tuple(range(10))
-    pinned = LearnerSettings(kind="gp-lwpr", fast_inputs="q")
+    pinned = GpLwprSettings(fast_inputs="q")
     assert fast_input_indices(pinned, 10, "curl") == (0, 1)  # an explicit choice is kept
