@@ -559,6 +559,8 @@ class LwprSettings(LearnerSettings):
         Overrides of the LWPR keyword arguments of
         ``ilqg_ld._learned.default_lwpr_options`` (e.g. ``init_D``, ``w_gen``).
         The values actually used are reported in the results' ``config["model"]``.
+    n_babble, babble_hold_s, update_mode, target, sensor_noise, babble
+        The settings every kind shares (see :class:`LearnerSettings`).
     """
 
     kind: ClassVar[str] = "lwpr"
@@ -566,12 +568,31 @@ class LwprSettings(LearnerSettings):
 
 
 @dataclass(frozen=True)
-class TwoRateLwprSettings(LearnerSettings):
+class _TwoRateSettings(LearnerSettings):
+    """The keys of the two-rate kinds' fast LWPR (documented on :class:`TwoRateLwprSettings`).
+
+    Parameters
+    ----------
+    fast_lwpr, fast_inputs
+        The fast model's LWPR overrides and inputs.
+    n_babble, babble_hold_s, update_mode, target, sensor_noise, babble
+        The settings every kind shares (see :class:`LearnerSettings`).
+    """
+
+    two_rate: ClassVar[bool] = True
+    fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+    fast_inputs: str = "auto"
+
+
+@dataclass(frozen=True)
+class TwoRateLwprSettings(_TwoRateSettings):
     """``learner.kind = "two-rate-lwpr"``: an ``ilqg_ld.TwoRateLearner`` of a slow
     LWPR learned from babbling and a fast LWPR learning every executed sample.
 
     Parameters
     ----------
+    n_babble, babble_hold_s, update_mode, target, sensor_noise, babble
+        The settings every kind shares (see :class:`LearnerSettings`).
     lwpr : mapping, default={}
         Overrides of ``ilqg_ld._learned.default_lwpr_options`` for the slow model.
     fast_lwpr : mapping, default={}
@@ -586,36 +607,29 @@ class TwoRateLwprSettings(LearnerSettings):
     """
 
     kind: ClassVar[str] = "two-rate-lwpr"
-    two_rate: ClassVar[bool] = True
     lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
-    fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
-    fast_inputs: str = "auto"
 
 
 @dataclass(frozen=True)
-class PriorLwprSettings(LearnerSettings):
+class PriorLwprSettings(_TwoRateSettings):
     """``learner.kind = "prior-lwpr"``: the known arm, no babbling; the slow model is
     ``arm_models.PlantPrior`` and a fast LWPR learns only the perturbation.
 
     Parameters
     ----------
-    fast_lwpr : mapping, default={}
-        Overrides of ``ilqg_ld._learned.default_fast_lwpr_options`` for the fast
-        model (vectors such as ``init_D`` are given for all inputs and sliced).
-    fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
-        Which learner inputs the fast model sees (see
-        :class:`TwoRateLwprSettings`). ``"auto"``: ``"q"``, or ``"q_qdot"`` when
-        the study's field is a curl field.
+    fast_lwpr, fast_inputs
+        The fast model's settings, as for :class:`TwoRateLwprSettings` except that
+        ``fast_inputs = "auto"`` is ``"q"``, or ``"q_qdot"`` when the study's field
+        is a curl field.
+    n_babble, babble_hold_s, update_mode, target, sensor_noise, babble
+        The settings every kind shares (see :class:`LearnerSettings`).
     """
 
     kind: ClassVar[str] = "prior-lwpr"
-    two_rate: ClassVar[bool] = True
-    fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
-    fast_inputs: str = "auto"
 
 
 @dataclass(frozen=True)
-class GpLwprSettings(LearnerSettings):
+class GpLwprSettings(_TwoRateSettings):
     """``learner.kind = "gp-lwpr"`` (the default): a slow ``ilqg_ld.GaussianProcess``
     fitted to babbling, then frozen, and a fast LWPR learning every executed sample.
 
@@ -625,20 +639,14 @@ class GpLwprSettings(LearnerSettings):
         Overrides of the ``ilqg_ld.GaussianProcess`` settings (``max_points``,
         ``n_fit``, ``n_hyper``, ``n_restarts``, ``max_iter``; integers); its
         seed is the study's.
-    fast_lwpr : mapping, default={}
-        Overrides of ``ilqg_ld._learned.default_fast_lwpr_options`` for the fast
-        model (vectors such as ``init_D`` are given for all inputs and sliced).
-    fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
-        Which learner inputs the fast model sees (see
-        :class:`TwoRateLwprSettings`). ``"auto"``: ``"q"``, or ``"q_qdot"`` when
-        the study's field is a curl field.
+    fast_lwpr, fast_inputs
+        As for :class:`PriorLwprSettings` (the same fast model and ``"auto"`` inputs).
+    n_babble, babble_hold_s, update_mode, target, sensor_noise, babble
+        The keys of every kind (:class:`LearnerSettings`).
     """
 
     kind: ClassVar[str] = "gp-lwpr"
-    two_rate: ClassVar[bool] = True
     gp: Mapping[str, Any] = _field(default_factory=_empty_mapping)
-    fast_lwpr: Mapping[str, Any] = _field(default_factory=_empty_mapping)
-    fast_inputs: str = "auto"
 
 
 DEFAULT_LEARNER = "gp-lwpr"
