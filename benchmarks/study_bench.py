@@ -64,8 +64,8 @@ def main(argv=None):
     t0 = time.perf_counter()
     res = scenarios.run_adaptation(study)
     t_study = time.perf_counter() - t0
-    warm = [r["solve_time_s"] for r in res.records[1:]]
-    it_warm = [r["iterations"] for r in res.records[1:]]
+    warm = [r.solve_time_s for r in res.records[1:]]
+    it_warm = [r.iterations for r in res.records[1:]]
     import numba
 
     n_threads = numba.get_num_threads()
@@ -75,9 +75,9 @@ def main(argv=None):
             loop={"warm_tol_fun": 1e-7, "warm_line_search": "parallel"}))
     finally:
         numba.set_num_threads(n_threads)
-    warm_base = [r["solve_time_s"] for r in base.records[1:]]
-    cost_change = max(abs(a["cost"] / b["cost"] - 1.0) for a, b in zip(res.records, base.records))
-    gap_change = max(abs(a["oracle_gap_m"] - b["oracle_gap_m"])
+    warm_base = [r.solve_time_s for r in base.records[1:]]
+    cost_change = max(abs(a.cost / b.cost - 1.0) for a, b in zip(res.records, base.records))
+    gap_change = max(abs(a.oracle_gap_m - b.oracle_gap_m)
                      for a, b in zip(res.records, base.records))
 
     # linearisation along the last executed reach of the study
@@ -128,8 +128,8 @@ def main(argv=None):
             "num_rfs_after_babbling": res.config["babble"]["num_rfs"],
         },
         "replan": {
-            "first_plan_s": res.records[0]["solve_time_s"],
-            "first_plan_iterations": res.records[0]["iterations"],
+            "first_plan_s": res.records[0].solve_time_s,
+            "first_plan_iterations": res.records[0].iterations,
             "warm_median_s": float(np.median(warm)), "warm_max_s": float(np.max(warm)),
             "warm_median_iterations": float(np.median(it_warm)),
             "warm_median_s_per_iteration": float(np.median(np.asarray(warm)
@@ -137,7 +137,7 @@ def main(argv=None):
             "loop_settings": res.config["loop"],
             "numba_threads": n_threads,
             "baseline_warm_median_s": float(np.median(warm_base)),
-            "baseline_warm_median_iterations": float(np.median([r["iterations"] for r in
+            "baseline_warm_median_iterations": float(np.median([r.iterations for r in
                                                                 base.records[1:]])),
             "baseline_over_default": float(np.median(warm_base) / np.median(warm)),
             "max_relative_cost_change_vs_baseline": float(cost_change),

@@ -2,6 +2,9 @@
 
 Studies are data: :class:`scenarios.Study` (a frozen dataclass, loadable from
 TOML) describes plant, task, cost, field schedule, learner settings and seed.
+The runners return a :class:`scenarios.StudyResult` (one
+:class:`scenarios.TrialRecord` per trial), which saves to and loads from an
+output folder.
 """
 from __future__ import annotations
 
@@ -22,9 +25,8 @@ _EXPORTS = {
     "PLANT_DEFAULTS": "._study",
     "study_to_toml": "._study_toml",
     "dump_study": "._study_toml",
-    "write_outputs": "._results",
-    "load_results": "._results",
-    "LoadedResults": "._results",
+    "StudyResult": "._results",
+    "TrialRecord": "._records",
     "run_reaching": "._reaching",
     "run_adaptation": "._adaptation",
 }

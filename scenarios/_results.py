@@ -1,6 +1,7 @@
-"""Writing and reading study outputs: ``results.json``, ``trajectories.npz``, figures.
+"""Study results (:class:`StudyResult`) and their output folders: ``results.json``,
+``trajectories.npz``, ``study.toml``, figures.
 
-Layout of an output folder (``write_outputs``)::
+Layout of an output folder (:meth:`StudyResult.save`)::
 
     out_dir/
         trajectories.npz   arrays of the run (float64, no pickles)
@@ -13,7 +14,12 @@ place with ``os.replace``, so a reader never sees a half-written file. An old
 ``results.json`` is removed before anything else is written: if
 ``results.json`` exists, the run that wrote it finished, and the
 ``trajectories.npz`` next to it belongs to it (its SHA-256 is recorded in
-``results.json`` and checked by :func:`load_results`).
+``results.json`` and checked by :meth:`StudyResult.load`).
+
+Version 1 of ``results.json``: ``records`` is a list of tables (the
+non-None fields of :class:`scenarios.TrialRecord`), ``reference`` a table of
+such records (or tables or lists of them), ``config`` the run's
+configuration, ``summary`` the text of :meth:`StudyResult.summary`.
 """
 from __future__ import annotations
 
@@ -34,22 +40,23 @@ import numpy as np
 
 from ilqg_ld.io import atomic_write_bytes, atomic_write_text
 
+from ._records import TrialRecord
+
 __all__ = [
     "RESULTS_FORMAT",
     "RESULTS_VERSION",
-    "LoadedResults",
-    "write_outputs",
-    "load_results",
+    "StudyResult",
 ]
 
 log = logging.getLogger(__name__)
 
 RESULTS_FORMAT = "ilqg-ld/results"
 RESULTS_VERSION = 1
+RESULT_KINDS = ("adaptation", "reaching")
 RESULTS_NAME = "results.json"
 TRAJECTORIES_NAME = "trajectories.npz"
 STUDY_NAME = "study.toml"
-#: every figure write_outputs may draw (both kinds), removed before a new run is written
+#: every figure StudyResult.save may draw (both kinds), removed before a new run is written
 FIGURE_NAMES = ("hand_paths", "learning_curves", "activations", "receptive_fields", "reaching")
 
 
@@ -79,6 +86,8 @@ def _jsonable(obj, where: str, nonfinite: list):
             nonfinite.append(where)
             return None
         return v
+    if isinstance(obj, TrialRecord):  # its None fields are left out
+        return _jsonable(obj.to_dict(), where, nonfinite)
     if isinstance(obj, Mapping):
         return {str(k): _jsonable(v, f"{where}.{k}", nonfinite) for k, v in obj.items()}
     if isinstance(obj, np.ndarray):
@@ -90,66 +99,6 @@ def _jsonable(obj, where: str, nonfinite: list):
     if isinstance(obj, os.PathLike):
         return os.fspath(obj)
     raise TypeError(f"{where}: cannot store a {type(obj).__name__} in results.json")
-
-
-def _result_kind(result) -> str:
-    config = getattr(result, "config", {}) or {}
-    kind = config.get("kind")
-    if kind in ("adaptation", "reaching"):
-        return kind
-    name = type(result).__name__.lower()
-    if "reach" in name:
-        return "reaching"
-    return "adaptation"
-
-
-def _check_result(result) -> None:
-    missing = [a for a in ("config", "records", "trajectories") if not hasattr(result, a)]
-    if missing:
-        raise TypeError(
-            f"result must be an AdaptationResult or ReachingResult (with config, records, "
-            f"reference, trajectories), got {type(result).__name__} lacking {', '.join(missing)}"
-        )
-    if not isinstance(result.config, Mapping):
-        raise TypeError(f"result.config must be a dict, got {type(result.config).__name__}")
-    if not isinstance(result.records, (list, tuple)):
-        raise TypeError(f"result.records must be a list of dicts, got {type(result.records).__name__}")
-    if not isinstance(result.trajectories, Mapping):
-        raise TypeError(
-            f"result.trajectories must be a dict of arrays, got {type(result.trajectories).__name__}"
-        )
-
-
-def results_document(result) -> dict:
-    """The ``results.json`` content of ``result`` (without the trajectories entry).
-
-    Parameters
-    ----------
-    result : AdaptationResult or ReachingResult
-
-    Returns
-    -------
-    dict
-        Plain JSON data: ``format``, ``version``, ``kind``, ``config``,
-        ``records``, ``reference`` and ``summary``.
-    """
-    _check_result(result)
-    nonfinite: list[str] = []
-    doc = {
-        "format": RESULTS_FORMAT,
-        "version": RESULTS_VERSION,
-        "kind": _result_kind(result),
-        "config": _jsonable(dict(result.config), "config", nonfinite),
-        "records": _jsonable(list(result.records), "records", nonfinite),
-        "reference": _jsonable(dict(getattr(result, "reference", {}) or {}), "reference", nonfinite),
-    }
-    summary = getattr(result, "summary", None)
-    if callable(summary):
-        doc["summary"] = str(summary())
-    if nonfinite:
-        shown = ", ".join(nonfinite[:5]) + (" ..." if len(nonfinite) > 5 else "")
-        log.warning("results.json: %d non-finite value(s) stored as null: %s", len(nonfinite), shown)
-    return doc
 
 
 def _npz_bytes(trajectories: Mapping[str, Any]) -> tuple[bytes, dict]:
@@ -167,152 +116,320 @@ def _npz_bytes(trajectories: Mapping[str, Any]) -> tuple[bytes, dict]:
     return buf.getvalue(), shapes
 
 
-# --------------------------------------------------------------------------- writing
-def write_outputs(result, out_dir, *, figures: bool = True,
-                  command: list[str] | None = None) -> dict[str, Path]:
-    """Write a study result to ``out_dir``: trajectories, study file, figures, results.json.
-
-    Parameters
-    ----------
-    result : AdaptationResult or ReachingResult
-        What ``scenarios.run_adaptation`` / ``scenarios.run_reaching`` returned
-        (anything with ``config``, ``records``, ``reference``, ``trajectories``
-        and ``summary()`` works, including :class:`LoadedResults`).
-    out_dir : str or path-like
-        Output folder; created if needed. Files of an earlier run there are
-        replaced, and its figures removed (also with ``figures=False``).
-    figures : bool, default=True
-        Also draw the PNG figures (needs matplotlib).
-    command : list of str, optional
-        The command line that produced the run, stored as ``"command"``
-        (the CLI passes its argv).
-
-    Returns
-    -------
-    dict of str to Path
-        The files written, by role: ``"results"``, ``"trajectories"``,
-        ``"study"`` (if the config is a complete study) and one entry per figure.
-
-    Notes
-    -----
-    ``results.json`` is written last and atomically, after the old one has
-    been removed, so an interrupted call never leaves a results file that is
-    corrupt or that disagrees with the ``trajectories.npz`` beside it.
-    """
-    _check_result(result)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"out_dir {os.fspath(out)!r} exists and is not a folder")
-    doc = results_document(result)  # fail on bad data before touching any file
-    if command is not None:
-        if not all(isinstance(a, str) for a in command):
-            raise TypeError("command must be a list of strings")
-        doc["command"] = list(command)
-    npz, shapes = _npz_bytes(result.trajectories)
-    out.mkdir(parents=True, exist_ok=True)
-    _silent_unlink(out / RESULTS_NAME)
-    for name in FIGURE_NAMES:  # figures of an earlier run would not match the new results
-        _silent_unlink(out / f"{name}.png")
-
-    written: dict[str, Path] = {}
-    written["trajectories"] = atomic_write_bytes(out / TRAJECTORIES_NAME, npz)
-    study_text = _study_toml(result.config)
-    if study_text is not None:
-        written["study"] = atomic_write_text(out / STUDY_NAME, study_text)
-    if figures:
-        from .plotting import save_study_figures
-
-        written.update(save_study_figures(result, out, kind=doc["kind"]))
-    doc["trajectories"] = {
-        "file": TRAJECTORIES_NAME,
-        "sha256": hashlib.sha256(npz).hexdigest(),
-        "shapes": shapes,
-    }
-    text = json.dumps(doc, indent=1, allow_nan=False) + "\n"
-    written["results"] = atomic_write_text(out / RESULTS_NAME, text)
-    return written
+# --------------------------------------------------------------------------- the result
+def _check_references(value, where: str):
+    """``value`` (a record, a list of records or a mapping of them) with lists as tuples."""
+    if isinstance(value, TrialRecord):
+        return value
+    if isinstance(value, Mapping):
+        return {str(k): _check_references(v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return tuple(_check_references(v, f"{where}[{i}]") for i, v in enumerate(value))
+    raise TypeError(f"{where} must be a TrialRecord, a list or a mapping of them, "
+                    f"got {type(value).__name__}")
 
 
-def _study_toml(config: Mapping) -> str | None:
-    """TOML of the study embedded in ``config`` (None if it is not a complete study)."""
-    from ._study import Study
-    from ._study_toml import study_to_toml
-
-    keys = {f.name for f in dataclasses.fields(Study)}
-    if not keys <= set(config):
-        return None
-    try:
-        return study_to_toml(Study.from_dict({k: config[k] for k in keys}))
-    except (TypeError, ValueError) as exc:
-        log.warning("not writing study.toml: config is not a valid study (%s)", exc)
-        return None
+def _read_references(value, where: str):
+    """The references of ``results.json``: a record is a table with a ``cost``."""
+    if isinstance(value, list):
+        return tuple(_read_references(v, f"{where}[{i}]") for i, v in enumerate(value))
+    if isinstance(value, dict) and "cost" not in value:
+        return {k: _read_references(v, f"{where}.{k}") for k, v in value.items()}
+    return TrialRecord.from_dict(value, where)
 
 
-# --------------------------------------------------------------------------- reading
 @dataclass(frozen=True)
-class LoadedResults:
-    """A results folder read back by :func:`load_results`.
+class StudyResult:
+    """Outcome of a study run (:func:`scenarios.run_adaptation`,
+    :func:`scenarios.run_reaching`) or one read back with :meth:`load`.
 
     Attributes
     ----------
-    path : Path
-        The ``results.json`` file.
     kind : {"adaptation", "reaching"}
-    version : int
-        Results format version of the file.
+        Which runner produced it.
+    study : scenarios.Study or None
+        The study that was run (None for a loaded run whose study cannot be
+        rebuilt from its config, e.g. a custom field set from Python).
     config : dict
-        Full configuration of the run (study, package version, plant and
-        learner settings used).
-    records : list of dict
-        Per-trial (adaptation) or per target and planner (reaching) records.
-    reference : dict
-        Records of the analytic reference planners.
+        ``study.to_dict()`` plus what the run used and found: package version,
+        plant parameters (``plant_config``), learner settings actually used
+        (``model``), update mode, training target, integrator, babbling report
+        (``babble``), the exploratory reaches' report (``explore``; one per
+        target for reaching), the loop settings (``loop``), the input/output
+        names of the receptive fields, and (adaptation) the field actually
+        applied (``field_applied``), ``q_target_rad``, ``n_trials``;
+        ``wall_time_s`` [s].
+    records : tuple of TrialRecord
+        Adaptation: one per trial, in order. Reaching: two per target, in
+        target order, the analytic planner's then the learned planner's (after
+        its practice trials).
+    references : mapping
+        The analytic planners executed on the plant. Adaptation:
+        ``{"null": record, "oracle": {phase: record}, "field_ignoring":
+        {phase: record}}`` (the null-field plan; the plan that knows the field;
+        the null-field plan executed in the field). Reaching:
+        ``{"analytic": (record per target)}``.
     trajectories : dict of str to ndarray
-        Arrays of ``trajectories.npz`` (empty if not loaded).
-    summary_text : str
-        The run's summary as printed by the CLI.
+        Adaptation: ``X`` (n_trials, T+1, n_x), ``U`` (n_trials, T, n_u),
+        ``hand``, ``plan_hand`` (n_trials, T+1, 2) [m], ``null_hand``,
+        ``oracle_hand``, ``field_ignoring_hand`` (T+1, 2), ``null_X``,
+        ``null_U``, ``start_hand``, ``target_hand`` (2,), ``t`` (T+1,) [s].
+        Reaching: ``analytic_hand``, ``learned_hand`` (n_targets, T+1, 2),
+        ``analytic_X``, ``learned_X`` (n_targets, T+1, n_x), ``analytic_U``,
+        ``learned_U`` (n_targets, T, n_u), ``start_hand`` (2,),
+        ``target_hand`` (n_targets, 2), ``t``. Both: ``rf_centers_<k>``
+        (n_rf_k, n_in) in raw input units (the slow model's for a two-rate
+        learner, whose fast model's are ``fast_rf_centers_<k>``). Empty if
+        loaded without trajectories.
     """
 
-    path: Path
     kind: str
-    version: int
+    study: Any
     config: dict
-    records: list
-    reference: dict
-    trajectories: dict
-    summary_text: str = ""
+    records: tuple
+    references: Mapping
+    trajectories: dict = dataclasses.field(default_factory=dict, repr=False)
 
+    def __post_init__(self):
+        from ._study import Study
+
+        if self.kind not in RESULT_KINDS:
+            raise ValueError(f"kind must be one of {list(RESULT_KINDS)}, got {self.kind!r}")
+        if self.study is not None and not isinstance(self.study, Study):
+            raise TypeError(f"study must be a scenarios.Study, got {type(self.study).__name__}")
+        if not isinstance(self.config, Mapping):
+            raise TypeError(f"config must be a dict, got {type(self.config).__name__}")
+        if not isinstance(self.records, (list, tuple)):
+            raise TypeError(f"records must be a tuple of TrialRecord, got "
+                            f"{type(self.records).__name__}")
+        for i, r in enumerate(self.records):
+            if not isinstance(r, TrialRecord):
+                raise TypeError(f"records[{i}] must be a TrialRecord, got {type(r).__name__}")
+        object.__setattr__(self, "records", tuple(self.records))
+        if not isinstance(self.references, Mapping):
+            raise TypeError(f"references must be a mapping, got {type(self.references).__name__}")
+        object.__setattr__(self, "references", _check_references(self.references, "references"))
+        if not isinstance(self.trajectories, Mapping):
+            raise TypeError(f"trajectories must be a dict of arrays, got "
+                            f"{type(self.trajectories).__name__}")
+
+    # ------------------------------------------------------------------ views
     def summary(self) -> str:
-        """The stored summary of the run."""
-        return self.summary_text
+        """A few lines. Adaptation: first and last trial of each phase (gap to the
+        oracle, deviation, endpoint error; cost / oracle cost). Reaching: one line
+        per target (endpoint errors, cost ratio)."""
+        name, plant = self.config.get("name", "study"), self.config.get("plant")
+        mm = 1e3
+        if self.kind == "reaching":
+            lines = [f"{name}: reaching on {plant}"]
+            by: dict = {}
+            for r in self.records:
+                by.setdefault(r.target_index, {})[r.planner] = r
+            for i, d in sorted(by.items()):
+                a, l = d["analytic"], d["learned"]
+                lines.append(f"  target {i + 1}: analytic end {mm * a.endpoint_error_m:.1f} mm, "
+                             f"learned end {mm * l.endpoint_error_m:.1f} mm, "
+                             f"cost ratio {l.cost_ratio:.3f}")
+            return "\n".join(lines)
+        lines = [f"{name}: {len(self.records)} trials on {plant} "
+                 f"({self.config.get('field_applied')})"]
+        for phase in ("baseline", "field", "washout"):
+            rs = [r for r in self.records if r.phase == phase]
+            if not rs:
+                continue
+            a, b = rs[0], rs[-1]
+            lines.append(
+                f"  {phase:8s} trial {a.trial:>2}: gap {mm * a.oracle_gap_m:6.1f} mm, "
+                f"dev {mm * a.deviation_m:+6.1f} mm, end {mm * a.endpoint_error_m:5.1f} mm"
+                f" | trial {b.trial:>2}: gap {mm * b.oracle_gap_m:6.1f} mm, "
+                f"dev {mm * b.deviation_m:+6.1f} mm, end {mm * b.endpoint_error_m:5.1f} mm,"
+                f" cost/oracle {b.cost / b.oracle_cost:.3f}")
+        return "\n".join(lines)
+
+    def records_table(self) -> dict[str, np.ndarray]:
+        """The records as columns: name -> 1-D array, one row per record.
+
+        Every :class:`TrialRecord` field that is set in some record is a
+        column; tuple fields are split into ``<name>_0``, ``<name>_1``, ...
+        Numbers are float64 (NaN where a record has None) or int64 (if set in
+        every record), strings are str arrays (``""`` for None).
+        """
+        table: dict[str, np.ndarray] = {}
+        for f in dataclasses.fields(TrialRecord):
+            values = [getattr(r, f.name) for r in self.records]
+            if self.records and all(v is None for v in values):
+                continue
+            if f.type.startswith("tuple["):
+                width = max(len(v) for v in values if v is not None) if self.records else 0
+                for j in range(width):
+                    col = [None if v is None or j >= len(v) else v[j] for v in values]
+                    table[f"{f.name}_{j}"] = _column(col)
+            else:
+                table[f.name] = _column(values)
+        return table
+
+    # ------------------------------------------------------------------ files
+    def to_document(self) -> dict:
+        """The ``results.json`` content (without the trajectories entry): plain JSON
+        data ``format``, ``version``, ``kind``, ``config``, ``records``,
+        ``reference`` and ``summary``; non-finite floats become null (logged)."""
+        nonfinite: list[str] = []
+        doc = {
+            "format": RESULTS_FORMAT,
+            "version": RESULTS_VERSION,
+            "kind": self.kind,
+            "config": _jsonable(dict(self.config), "config", nonfinite),
+            "records": _jsonable(list(self.records), "records", nonfinite),
+            "reference": _jsonable(dict(self.references), "reference", nonfinite),
+            "summary": self.summary(),
+        }
+        if nonfinite:
+            shown = ", ".join(nonfinite[:5]) + (" ..." if len(nonfinite) > 5 else "")
+            log.warning("results.json: %d non-finite value(s) stored as null: %s",
+                        len(nonfinite), shown)
+        return doc
+
+    def save(self, out_dir, *, figures: bool = True,
+             command: list[str] | None = None) -> dict[str, Path]:
+        """Write the result to ``out_dir``: trajectories, study file, figures, results.json.
+
+        Parameters
+        ----------
+        out_dir : str or path-like
+            Output folder; created if needed. Files of an earlier run there are
+            replaced, and its figures removed (also with ``figures=False``).
+        figures : bool, default=True
+            Also draw the PNG figures (needs matplotlib).
+        command : list of str, optional
+            The command line that produced the run, stored as ``"command"``
+            (the CLI passes its argv).
+
+        Returns
+        -------
+        dict of str to Path
+            The files written, by role: ``"results"``, ``"trajectories"``,
+            ``"study"`` (unless the study cannot be written as TOML) and one
+            entry per figure.
+
+        Notes
+        -----
+        ``results.json`` is written last and atomically, after the old one has
+        been removed, so an interrupted call never leaves a results file that is
+        corrupt or that disagrees with the ``trajectories.npz`` beside it.
+        """
+        out = Path(out_dir)
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"out_dir {os.fspath(out)!r} exists and is not a folder")
+        doc = self.to_document()  # fail on bad data before touching any file
+        if command is not None:
+            if not all(isinstance(a, str) for a in command):
+                raise TypeError("command must be a list of strings")
+            doc["command"] = list(command)
+        npz, shapes = _npz_bytes(self.trajectories)
+        study_text = self._study_toml()
+        out.mkdir(parents=True, exist_ok=True)
+        _silent_unlink(out / RESULTS_NAME)
+        for name in FIGURE_NAMES:  # figures of an earlier run would not match the new results
+            _silent_unlink(out / f"{name}.png")
+
+        written: dict[str, Path] = {}
+        written["trajectories"] = atomic_write_bytes(out / TRAJECTORIES_NAME, npz)
+        if study_text is not None:
+            written["study"] = atomic_write_text(out / STUDY_NAME, study_text)
+        if figures:
+            from .plotting import save_study_figures  # lazily: plotting imports matplotlib
+
+            written.update(save_study_figures(self, out))
+        doc["trajectories"] = {
+            "file": TRAJECTORIES_NAME,
+            "sha256": hashlib.sha256(npz).hexdigest(),
+            "shapes": shapes,
+        }
+        text = json.dumps(doc, indent=1, allow_nan=False) + "\n"
+        written["results"] = atomic_write_text(out / RESULTS_NAME, text)
+        return written
+
+    def _study_toml(self) -> str | None:
+        from ._study_toml import study_to_toml
+
+        if self.study is None:
+            return None
+        try:
+            return study_to_toml(self.study)
+        except (TypeError, ValueError) as exc:
+            log.warning("not writing study.toml: the study cannot be written as TOML (%s)", exc)
+            return None
+
+    @classmethod
+    def load(cls, path, *, trajectories: bool = True) -> "StudyResult":
+        """Read a results folder (or its ``results.json``) written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or path-like
+            An output folder or a ``results.json`` file.
+        trajectories : bool, default=True
+            Also load ``trajectories.npz`` (checked against the SHA-256 stored in
+            ``results.json``).
+
+        Returns
+        -------
+        StudyResult
+
+        Raises
+        ------
+        FileNotFoundError
+            If there is no results file (e.g. the run was interrupted).
+        ValueError
+            If the file is corrupt, not an ilqg-ld results file, of an unsupported
+            version, or its trajectories do not match; the message names the file.
+        """
+        p = Path(path)
+        if p.is_dir():
+            p = p / RESULTS_NAME
+        doc = _read_document(p)
+        where = os.fspath(p)
+        try:
+            records = tuple(TrialRecord.from_dict(r, f"records[{i}]")
+                            for i, r in enumerate(doc["records"]))
+            references = _read_references(doc["reference"], "reference")
+        except ValueError as exc:
+            raise ValueError(f"{where}: corrupt results file: {exc}") from None
+        if doc["kind"] not in RESULT_KINDS:
+            raise ValueError(f"{where}: corrupt results file: kind {doc['kind']!r} is not one "
+                             f"of {list(RESULT_KINDS)}")
+        arrays = _load_trajectories(p, doc) if trajectories else {}
+        return cls(kind=doc["kind"], study=_study_of(doc["config"], where),
+                   config=doc["config"], records=records, references=references,
+                   trajectories=arrays)
 
 
-def load_results(path, *, trajectories: bool = True) -> LoadedResults:
-    """Read a results folder (or its ``results.json``) written by :func:`write_outputs`.
+def _column(values: list) -> np.ndarray:
+    present = [v for v in values if v is not None]
+    if present and all(isinstance(v, str) for v in present):
+        return np.array(["" if v is None else v for v in values], dtype=str)
+    if present and len(present) == len(values) and all(isinstance(v, int) for v in present):
+        return np.array(values, dtype=np.int64)
+    return np.array([np.nan if v is None else v for v in values], dtype=np.float64)
 
-    Parameters
-    ----------
-    path : str or path-like
-        An output folder or a ``results.json`` file.
-    trajectories : bool, default=True
-        Also load ``trajectories.npz`` (checked against the SHA-256 stored in
-        ``results.json``).
 
-    Returns
-    -------
-    LoadedResults
+def _study_of(config: Mapping, where: str):
+    """The Study embedded in ``config`` (None, with a warning, if it cannot be rebuilt)."""
+    from ._study import Study
 
-    Raises
-    ------
-    FileNotFoundError
-        If there is no results file (e.g. the run was interrupted).
-    ValueError
-        If the file is corrupt, not an ilqg-ld results file, of an unsupported
-        version, or its trajectories do not match; the message names the file.
-    """
-    p = Path(path)
-    if p.is_dir():
-        p = p / RESULTS_NAME
+    keys = {f.name for f in dataclasses.fields(Study)}
+    if not keys <= set(config):
+        log.warning("%s: the config holds no complete study", where)
+        return None
+    try:
+        return Study.from_dict({k: config[k] for k in keys})
+    except (TypeError, ValueError) as exc:
+        log.warning("%s: the config's study cannot be rebuilt (%s)", where, exc)
+        return None
+
+
+def _read_document(p: Path) -> dict:
+    """The checked JSON document of the results file ``p``."""
     if not p.is_file():
         raise FileNotFoundError(f"no results file at {os.fspath(p)!r} (did the run finish?)")
     raw = p.read_bytes()
@@ -341,14 +458,7 @@ def load_results(path, *, trajectories: bool = True) -> LoadedResults:
                 f"{os.fspath(p)}: corrupt results file: {key!r} must be a {typ.__name__}, "
                 f"got {type(doc.get(key)).__name__}"
             )
-    arrays: dict[str, np.ndarray] = {}
-    if trajectories:
-        arrays = _load_trajectories(p, doc)
-    return LoadedResults(
-        path=p, kind=doc["kind"], version=version, config=doc["config"],
-        records=doc["records"], reference=doc["reference"], trajectories=arrays,
-        summary_text=str(doc.get("summary", "")),
-    )
+    return doc
 
 
 def _load_trajectories(results_path: Path, doc: dict) -> dict[str, np.ndarray]:

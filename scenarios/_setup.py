@@ -1,8 +1,9 @@
 """Shared set-up of the study runners: plant, task geometry, field, planners, model.
 
 Everything here is derived from a :class:`scenarios.Study` only; nothing has a
-hidden default (``experiments.md`` §8). The runners in ``_adaptation.py`` and
-``_reaching.py`` compose these pieces.
+hidden default (``experiments.md`` §8). ``_experiment.py`` composes these
+pieces into the experiment the runners in ``_adaptation.py`` and
+``_reaching.py`` loop over.
 """
 from __future__ import annotations
 
@@ -44,6 +45,10 @@ class Task:
     p_start: np.ndarray
     p_target: np.ndarray
     cost: Any
+
+    def hand(self, X) -> np.ndarray:
+        """Hand path (T+1, 2) [m] of the states X (T+1, n_x)."""
+        return np.asarray(self.plant.hand_position(X[:, :2]))
 
 
 def make_plant(study):
@@ -266,6 +271,28 @@ def replan_problem(model, task: Task, loop, U_ref, *, cold: bool = False, linear
     return learned_problem(model, task.cost, task.n_steps, linearize=linearize)
 
 
+def learned_trial(model, plant, task: Task, study, U_warm, options, *, cold: bool = False,
+                  linearize=None, **run_trial_kw):
+    """One replan on ``model`` warm-started from ``U_warm`` (T, n_u), run on the plant.
+
+    The problem is :func:`replan_problem` (``linearize``: see
+    :func:`planning_linearizer`); a ``cold`` plan is solved with ``options``, a
+    warm replan with :func:`warm_solver_options`; ``run_trial_kw`` go to
+    ``scenarios._trial.run_trial`` (field, passes, learn, command_offsets).
+
+    Returns
+    -------
+    scenarios._trial.TrialOutcome
+    """
+    from ._trial import run_trial
+
+    loop = study.loop
+    problem = replan_problem(model, task, loop, U_warm, cold=cold, linearize=linearize)
+    return run_trial(model, plant, problem, task.x0, U_warm,
+                     options=options if cold else warm_solver_options(options, loop),
+                     update_mode=study.learner.update_mode, **run_trial_kw)
+
+
 def explore(model, plant, task: Task, study, U0, options, *, target_index: int = 0,
             linearize=None) -> dict:
     """Exploratory reaches on the unperturbed plant (``study.loop.explore_*``), learned.
@@ -284,26 +311,19 @@ def explore(model, plant, task: Task, study, U0, options, *, target_index: int =
     dict
         JSON-able report: settings, updates, #RFs, wall time.
     """
-    from ._trial import run_trial
-
     loop = study.loop
-    T, n_u, x0 = task.n_steps, plant.n_u, task.x0
+    T, n_u = task.n_steps, plant.n_u
     hold = max(1, int(round(loop.explore_hold_s / task.dt)))
     rng = np.random.default_rng([study.seed, target_index, 0xE1])
     cold = loop.first_warm_start == "u_init"
-    warm = warm_solver_options(options, loop)
     U_warm = np.asarray(U0, dtype=np.float64)
     n0, t0 = model.n_updates, time.perf_counter()
     for j in range(loop.explore_trials):
-        first_cold = j == 0 and cold
-        problem = replan_problem(model, task, loop, U_warm, cold=first_cold,
-                                 linearize=linearize)
         n_holds = -(-T // hold)
         offsets = np.repeat(loop.explore_noise * rng.standard_normal((n_holds, n_u)), hold,
                             axis=0)[:T]
-        out = run_trial(model, plant, problem, x0, U_warm,
-                        options=options if first_cold else warm,
-                        update_mode=study.learner.update_mode, command_offsets=offsets)
+        out = learned_trial(model, plant, task, study, U_warm, options, cold=j == 0 and cold,
+                            linearize=linearize, command_offsets=offsets)
         U_warm = np.asarray(out.result.U)
     return {"n_trials": loop.explore_trials, "noise": loop.explore_noise,
             "hold_s": loop.explore_hold_s, "n_updates": int(model.n_updates - n0),
@@ -321,31 +341,59 @@ def plant_config(plant) -> dict:
             "substeps": getattr(plant, "substeps", None), "params": p}
 
 
-def measure(task: Task, X, U, *, null_hand, oracle_hand, oracle_cost) -> dict:
-    """Per-trial measures of ``experiments.md`` §6 for an executed trajectory."""
+def measure(task: Task, X, U, result, seconds: float, *, null_hand=None, oracle_hand=None,
+            oracle_cost=None, **extra):
+    """The :class:`scenarios.TrialRecord` of an executed trajectory (``experiments.md`` §6).
+
+    Parameters
+    ----------
+    task : Task
+    X : ndarray, shape (T+1, n_x)
+    U : ndarray, shape (T, n_u)
+        The executed states and commands.
+    result : ilqg_ld result
+        The plan that was executed (iterations, status, planned cost, stationarity).
+    seconds : float
+        Its wall time [s].
+    null_hand, oracle_hand : ndarray, shape (T+1, 2), optional
+        Hand paths of the deviation and gap references; default this trajectory's own.
+    oracle_cost : float, optional
+        The oracle's cost; default this trajectory's.
+    **extra
+        Further TrialRecord fields (trial, phase, planner, model numbers, ...).
+
+    Returns
+    -------
+    record : TrialRecord
+    hand : ndarray, shape (T+1, 2)
+        The executed hand path [m].
+    """
+    from ._records import TrialRecord
+
     plant = task.plant
-    hand = np.asarray(plant.hand_position(X[:, :2]))
+    hand = task.hand(X)
+    cost = task.cost.total(X, U)
+    null_hand = hand if null_hand is None else null_hand
+    oracle_hand = hand if oracle_hand is None else oracle_hand
     ps, pt = task.p_start, task.p_target
     act = X[:, 4:] if plant.n_act else U
-    return {
-        "mpd_m": M.mpd(hand, ps, pt),
-        "deviation_m": M.deviation_from_path(hand, null_hand, ps, pt),
-        "oracle_gap_m": M.path_gap(hand, oracle_hand),
-        "endpoint_error_m": M.endpoint_error(hand, pt),
-        "joint_error_rad": M.joint_error(X, task.q_target),
-        "final_speed": M.final_speed(X),
-        "perp_error_at_peak_speed_m": M.perpendicular_error_at_peak_speed(hand, ps, pt, task.dt),
-        "cost": task.cost.total(X, U),
-        "oracle_cost": float(oracle_cost),
-        "coactivation": M.coactivation_index(act, task.dt),
-        "bound_share": M.bound_share(U, plant.u_min, plant.u_max),
-        "u_range": [float(U.min()), float(U.max())],
-    }, hand
-
-
-def plan_record(result, seconds: float) -> dict:
-    return {"iterations": int(result.iterations), "solve_time_s": float(seconds),
-            "status": result.status.name.lower() if hasattr(result.status, "name")
-            else str(result.status),
-            "planned_cost": float(result.cost),
-            "stationarity": float(getattr(result, "stationarity", float("nan")))}
+    status = result.status
+    return TrialRecord(
+        mpd_m=M.mpd(hand, ps, pt),
+        deviation_m=M.deviation_from_path(hand, null_hand, ps, pt),
+        oracle_gap_m=M.path_gap(hand, oracle_hand),
+        endpoint_error_m=M.endpoint_error(hand, pt),
+        joint_error_rad=M.joint_error(X, task.q_target),
+        final_speed=M.final_speed(X),
+        perp_error_at_peak_speed_m=M.perpendicular_error_at_peak_speed(hand, ps, pt, task.dt),
+        cost=cost,
+        oracle_cost=float(cost if oracle_cost is None else oracle_cost),
+        coactivation=M.coactivation_index(act, task.dt),
+        bound_share=M.bound_share(U, plant.u_min, plant.u_max),
+        u_range=(float(U.min()), float(U.max())),
+        iterations=int(result.iterations), solve_time_s=float(seconds),
+        status=status.name.lower() if hasattr(status, "name") else str(status),
+        planned_cost=float(result.cost),
+        stationarity=float(getattr(result, "stationarity", float("nan"))),
+        **extra,
+    ), hand

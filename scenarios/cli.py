@@ -391,7 +391,7 @@ class _Progress:
         self.bar = tqdm(total=total, desc=self.desc, unit=self.desc.rstrip("s"), file=sys.stderr,
                         dynamic_ncols=True, leave=True)
 
-    def __call__(self, done: int, total: int, record: dict) -> None:
+    def __call__(self, done: int, total: int, record) -> None:
         if not self.enabled:
             return
         if self.bar is None:
@@ -407,19 +407,21 @@ class _Progress:
 
 
 def _postfix(record) -> str:
-    if not isinstance(record, dict):
+    from scenarios import TrialRecord
+
+    if not isinstance(record, TrialRecord):
         return ""
     parts = []
-    if isinstance(record.get("planner"), str):  # reaching
-        t = record.get("target_index")
-        parts.append(f"target {t + 1} {record['planner']}" if isinstance(t, int) else record["planner"])
+    if record.planner is not None:  # reaching
+        t = record.target_index
+        parts.append(f"target {t + 1} {record.planner}" if t is not None else record.planner)
         keys = (("endpoint_error_m", "end err"),)
     else:
-        if isinstance(record.get("phase"), str):
-            parts.append(record["phase"])
+        if record.phase is not None:
+            parts.append(record.phase)
         keys = (("oracle_gap_m", "gap"), ("endpoint_error_m", "end err"))
     for key, label in keys:
-        v = record.get(key)
+        v = getattr(record, key)
         if isinstance(v, (int, float)) and math.isfinite(v):
             parts.append(f"{label} {1000 * v:.1f} mm")
     return ", ".join(parts)
@@ -456,11 +458,8 @@ def _run_study(study, args) -> int:
         print(f"ilqg-ld: error: the run failed: {type(exc).__name__}: {exc}\n"
               f"(rerun with --traceback for details)", file=sys.stderr)
         return 1
-    from scenarios import write_outputs
-
     try:
-        written = write_outputs(result, out, figures=not args.no_figures,
-                                command=["ilqg-ld", *args.argv])
+        written = result.save(out, figures=not args.no_figures, command=["ilqg-ld", *args.argv])
     except KeyboardInterrupt:
         print(f"ilqg-ld: interrupted while writing; {os.fspath(out)!r} holds no results.json",
               file=sys.stderr)
@@ -481,15 +480,15 @@ def _run_study(study, args) -> int:
 
 def _replot(args) -> int:
     from .plotting import save_study_figures
-    from scenarios import load_results
+    from scenarios import StudyResult
 
     try:
-        res = load_results(args.dir)
+        res = StudyResult.load(args.dir)
     except (FileNotFoundError, ValueError) as exc:
         raise CLIError(str(exc)) from None
     out = args.out if args.out is not None else args.dir
     _check_out_dir(out)
-    written = save_study_figures(res, out, kind=res.kind)
+    written = save_study_figures(res, out)
     print(f"wrote {os.fspath(out)}/: {', '.join(sorted(p.name for p in written.values()))}")
     return 0
 

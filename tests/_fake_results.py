@@ -7,22 +7,17 @@ show an aftereffect of the opposite sign that decays.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 import scenarios
+from scenarios import StudyResult, TrialRecord
 
 
-@dataclass(frozen=True)
-class FakeResult:
-    config: dict
-    records: list
-    reference: dict
-    trajectories: dict = field(repr=False)
-
-    def summary(self) -> str:
-        return f"fake {self.config['kind']} result: {len(self.records)} records"
+def _other_measures(rng) -> dict:
+    """The TrialRecord measures the figures do not use, made up."""
+    return {"joint_error_rad": 1e-3 * rng.random(), "perp_error_at_peak_speed_m": 0.05,
+            "bound_share": 0.5 * rng.random(), "u_range": (0.0, 0.9), "planned_cost": 0.04,
+            "stationarity": 1e-3}
 
 
 def _path(start, target, bow, n, sigma=None):
@@ -57,7 +52,7 @@ def fake_adaptation(n_baseline=2, n_field=4, n_washout=3, n_steps=20, n_rf=(12, 
             h, gap_ref = a * _path(start, target, 0.045, n) + (1 - a) * null, null
             k_wash += 1
         hands.append(h)
-        recs.append({
+        recs.append(TrialRecord(**{
             "trial": i + 1, "phase": ph,
             "mpd_m": float(np.max(np.abs(h - null)) * 0 + 0.1 + (h[n // 2, 1] - null[n // 2, 1])),
             "deviation_m": float((h - null)[n // 2] @ [-0.6, 0.8]),
@@ -68,17 +63,22 @@ def fake_adaptation(n_baseline=2, n_field=4, n_washout=3, n_steps=20, n_rf=(12, 
             "num_rfs": list(n_rf), "model_error": 0.1 * rng.random(),
             "coactivation": 0.02 * rng.random(),
             "status": "CONVERGED_COST", "target_index": 0, "n_updates": np.int64(100 + i * n_steps),
-            "final_speed": np.float64(0.01),
-        })
-    ref_rec = {"mpd_m": 0.1, "deviation_m": 0.0, "oracle_gap_m": 0.0, "endpoint_error_m": 0.0,
-               "cost": 0.04}
+            "final_speed": np.float64(0.01), **_other_measures(rng),
+        }))
+    ref_rec = TrialRecord(mpd_m=0.1, deviation_m=0.0, oracle_gap_m=0.0, endpoint_error_m=0.0,
+                          cost=0.04, oracle_cost=0.04, final_speed=0.01, coactivation=0.01,
+                          iterations=30, solve_time_s=0.05, status="tol_fun",
+                          **_other_measures(rng))
     reference = {
-        "oracle": {"baseline": dict(ref_rec), "field": dict(ref_rec, deviation_m=0.06),
-                   "washout": dict(ref_rec)},
-        "field_ignoring": {"baseline": dict(ref_rec),
-                           "field": dict(ref_rec, oracle_gap_m=0.07, endpoint_error_m=0.0157,
-                                         deviation_m=0.0477),
-                           "washout": dict(ref_rec)},
+        "null": ref_rec,
+        "oracle": {"baseline": ref_rec, "field": TrialRecord(**{**ref_rec.to_dict(),
+                                                                "deviation_m": 0.06}),
+                   "washout": ref_rec},
+        "field_ignoring": {"baseline": ref_rec,
+                           "field": TrialRecord(**{**ref_rec.to_dict(), "oracle_gap_m": 0.07,
+                                                   "endpoint_error_m": 0.0157,
+                                                   "deviation_m": 0.0477}),
+                           "washout": ref_rec},
     }
     X = rng.uniform(0.5, 1.5, (len(phases), n, 4))
     X[:, :, 0] = np.linspace(np.radians(45), np.radians(80), n)
@@ -97,7 +97,8 @@ def fake_adaptation(n_baseline=2, n_field=4, n_washout=3, n_steps=20, n_rf=(12, 
     config = dict(study.to_dict(), package_version="0.1.0", plant_params={"l1": 0.3},
                   rf_input_names=["q1", "q2", "qd1", "qd2", "u1", "u2", "u3", "u4", "u5", "u6"],
                   rf_output_names=["qdd1", "qdd2"])
-    return FakeResult(config=config, records=recs, reference=reference, trajectories=traj)
+    return StudyResult(kind="adaptation", study=study, config=config, records=recs,
+                       references=reference, trajectories=traj)
 
 
 def fake_reaching(n_targets=3, n_steps=20, seed=0):
@@ -118,13 +119,17 @@ def fake_reaching(n_targets=3, n_steps=20, seed=0):
             X[:, 1] = np.linspace(np.radians(70), np.radians(40 + 10 * j), n)
             tr[f"{planner}_X"].append(X)
             tr[f"{planner}_U"].append(rng.uniform(0, 1, (n_steps, 6)))
-            recs.append({"target_index": j, "planner": planner, "cost": 0.04 + 0.005 * j,
-                         "endpoint_error_m": 0.001 * (1 + (planner == "learned")),
-                         "iterations": 10, "solve_time_s": 0.02})
+            recs.append(TrialRecord(target_index=j, planner=planner, cost=0.04 + 0.005 * j,
+                                    endpoint_error_m=0.001 * (1 + (planner == "learned")),
+                                    iterations=10, solve_time_s=0.02, oracle_cost=0.04,
+                                    mpd_m=0.1, deviation_m=0.001, oracle_gap_m=0.002,
+                                    final_speed=0.01, coactivation=0.01, status="tol_fun",
+                                    **_other_measures(rng),
+                                    cost_ratio=1.0 + 0.1 * (planner == "learned")))
     traj = {k: np.stack(v) for k, v in tr.items()}
     traj.update(start_hand=start, target_hand=targets, t=np.arange(n) * study.dt,
                 rf_centers_0=rng.uniform(0.5, 1.5, (7, 10)), rf_centers_1=rng.uniform(0.5, 1.5, (5, 10)))
     config = dict(study.to_dict(), package_version="0.1.0",
                   rf_input_names=["q1", "q2", "qd1", "qd2", "u1", "u2", "u3", "u4", "u5", "u6"])
-    return FakeResult(config=config, records=recs, reference={"analytic": recs[::2]},
-                      trajectories=traj)
+    return StudyResult(kind="reaching", study=study, config=config, records=recs,
+                       references={"analytic": recs[::2]}, trajectories=traj)

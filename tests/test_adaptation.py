@@ -40,20 +40,20 @@ def short_run():
 def test_records_references_and_trajectories(short_run):
     study, res, calls = short_run
     assert [c[0] for c in calls] == list(range(1, 11)) and calls[-1][1] == 10
-    assert [r["phase"] for r in res.records] == ["baseline"] * 3 + ["field"] * 4 + ["washout"] * 3
+    assert [r.phase for r in res.records] == ["baseline"] * 3 + ["field"] * 4 + ["washout"] * 3
     for i, r in enumerate(res.records):
         assert RECORD_KEYS <= set(r)
-        assert r["trial"] == i + 1
+        assert r.trial == i + 1
         assert all(np.isfinite(r[k]) for k in RECORD_KEYS - {"trial", "phase", "num_rfs"})
-        assert len(r["num_rfs"]) == 2
-    ref = res.reference
+        assert len(r.num_rfs) == 2
+    ref = res.references
     assert set(ref["oracle"]) == set(ref["field_ignoring"]) == {"baseline", "field", "washout"}
     # the analytic null-field plan reaches the target; in the field it cannot (R3's premise)
-    assert ref["null"]["endpoint_error_m"] < 1e-3
-    assert ref["oracle"]["field"]["endpoint_error_m"] < 1e-3
-    assert ref["field_ignoring"]["field"]["endpoint_error_m"] > 2e-3
+    assert ref["null"].endpoint_error_m < 1e-3
+    assert ref["oracle"]["field"].endpoint_error_m < 1e-3
+    assert ref["field_ignoring"]["field"].endpoint_error_m > 2e-3
     # the field pushes the unadapted hand to the left of the reach (positive deviation)
-    assert ref["field_ignoring"]["field"]["deviation_m"] > 0.02
+    assert ref["field_ignoring"]["field"].deviation_m > 0.02
     tr = res.trajectories
     T = study.n_steps
     assert tr["X"].shape == (10, T + 1, 4) and tr["U"].shape == (10, T, 6)
@@ -86,8 +86,8 @@ def test_model_oracle_cost_is_the_planning_models_view_of_the_best_plan(short_ru
     for k in range(U.shape[0]):
         X[k + 1] = model.step(X[k], U[k], k)
     first = res.records[0]
-    assert first["model_oracle_cost"] == pytest.approx(task.cost.total(X, U), rel=1e-9)
-    assert all(np.isfinite(r["model_oracle_cost"]) and r["model_oracle_cost"] > 0
+    assert first.model_oracle_cost == pytest.approx(task.cost.total(X, U), rel=1e-9)
+    assert all(np.isfinite(r.model_oracle_cost) and r.model_oracle_cost > 0
                for r in res.records)
 
 
@@ -95,8 +95,8 @@ def test_r5_commands_in_bounds_and_coactivation_reported(short_run):
     _, res, _ = short_run
     U = res.trajectories["U"]
     assert U.min() >= 0.0 and U.max() <= 1.0
-    assert all(r["coactivation"] >= 0.0 for r in res.records)
-    assert all(0.0 <= r["bound_share"] <= 1.0 for r in res.records)
+    assert all(r.coactivation >= 0.0 for r in res.records)
+    assert all(0.0 <= r.bound_share <= 1.0 for r in res.records)
 
 
 def test_internal_model_learns_the_plant_and_the_field(short_run):
@@ -110,9 +110,9 @@ def test_internal_model_learns_the_plant_and_the_field(short_run):
     babbled = res.config["babble"]["model_quality_null_plan"]
     assert babbled["value_rel_rmse"] < 0.02
     assert max(babbled["jacobian_rel_error_state"], babbled["jacobian_rel_error_command"]) < 0.1
-    field = [r["model_error"] for r in res.records if r["phase"] == "field"]
+    field = [r.model_error for r in res.records if r.phase == "field"]
     assert min(field[-2:]) < 0.7 * field[0]
-    field_end = [r["endpoint_error_m"] for r in res.records if r["phase"] == "field"]
+    field_end = [r.endpoint_error_m for r in res.records if r.phase == "field"]
     assert field_end[-1] < 0.01 and field_end[-1] < 0.5 * max(field_end)
 
 
@@ -127,9 +127,9 @@ def test_default_learner_is_consolidated_after_babbling(short_run):
     assert model["gp_options"] == {"max_points": 1000, "n_fit": 20000, "n_hyper": 400,
                                    "n_restarts": 3, "max_iter": 200, "seed": study.seed}
     assert model["fast_lwpr_options"]["init_D"] == [30.0, 30.0]
-    assert res.config["babble"]["num_rfs"] == [0, 0]  # the fast model is empty after babbling
+    assert res.config["babble"].num_rfs == [0, 0]  # the fast model is empty after babbling
     fast = [len(res.trajectories[f"fast_rf_centers_{k}"]) for k in range(2)]
-    assert min(fast) > 0 and res.records[-1]["num_rfs"] == fast
+    assert min(fast) > 0 and res.records[-1].num_rfs == fast
 
 
 @pytest.fixture(scope="module")
@@ -152,11 +152,11 @@ def test_two_rate_lwpr_learner_is_consolidated_and_explores(short_lwpr_run):
     explored = res.config["explore"]["model_quality_null_plan"]["value_rel_rmse"]
     assert explored < 0.6 * babbled
     slow = res.config["babble"]["num_rfs_slow"]
-    assert res.config["babble"]["num_rfs"] == slow  # the fast model is empty after babbling
+    assert res.config["babble"].num_rfs == slow  # the fast model is empty after babbling
     tr = res.trajectories
     assert [len(tr[f"rf_centers_{k}"]) for k in range(2)] == slow  # frozen during the trials
     fast = [len(tr[f"fast_rf_centers_{k}"]) for k in range(2)]
-    assert min(fast) > 0 and res.records[-1]["num_rfs"] == [s + f for s, f in zip(slow, fast)]
+    assert min(fast) > 0 and res.records[-1].num_rfs == [s + f for s, f in zip(slow, fast)]
 
 
 def test_same_seed_same_results_other_seed_differs():
@@ -166,7 +166,7 @@ def test_same_seed_same_results_other_seed_differs():
     c = scenarios.run_adaptation(study.replace(seed=1))
 
     def strip(recs):
-        return [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in recs]
+        return [{k: v for k, v in r.to_dict().items() if k not in TIMING_KEYS} for r in recs]
 
     assert strip(a.records) == strip(b.records)
     for key in a.trajectories:
@@ -184,7 +184,7 @@ def test_activation_plants_run_end_to_end(plant):
     assert X.shape[-1] == 10
     assert X[..., 4:].min() >= -1e-12 and X[..., 4:].max() <= 1 + 1e-12  # activations
     assert res.config["rf_input_names"][4] == "abar1"  # force_activation, not a_k
-    assert all(np.isfinite(r["oracle_gap_m"]) for r in res.records)
+    assert all(np.isfinite(r.oracle_gap_m) for r in res.records)
 
 
 def test_bad_input_names_the_problem():
@@ -196,7 +196,7 @@ def test_bad_input_names_the_problem():
 
 # --------------------------------------------------------------------- claims
 def _phase(res, phase):
-    return [r for r in res.records if r["phase"] == phase]
+    return [r for r in res.records if r.phase == phase]
 
 
 def _shipped(name, **changes):
@@ -207,15 +207,15 @@ def _shipped(name, **changes):
 
 def _assert_all_claims(res):
     base, field, wash = (_phase(res, p) for p in ("baseline", "field", "washout"))
-    assert base[-1]["endpoint_error_m"] <= 0.01
-    assert base[-1]["cost"] <= 1.05 * res.reference["null"]["cost"]
-    assert field[0]["oracle_gap_m"] >= 0.01
-    assert field[0]["endpoint_error_m"] >= 3 * base[-1]["endpoint_error_m"]
-    assert field[-1]["oracle_gap_m"] <= 0.25 * field[0]["oracle_gap_m"]
-    assert field[-1]["endpoint_error_m"] <= 0.005
-    assert field[-1]["cost"] <= 1.1 * field[-1]["oracle_cost"]
-    w = [r["deviation_m"] for r in wash]
-    assert np.sign(w[0]) == -np.sign(field[0]["deviation_m"]) and abs(w[0]) >= 0.01
+    assert base[-1].endpoint_error_m <= 0.01
+    assert base[-1].cost <= 1.05 * res.references["null"].cost
+    assert field[0].oracle_gap_m >= 0.01
+    assert field[0].endpoint_error_m >= 3 * base[-1].endpoint_error_m
+    assert field[-1].oracle_gap_m <= 0.25 * field[0].oracle_gap_m
+    assert field[-1].endpoint_error_m <= 0.005
+    assert field[-1].cost <= 1.1 * field[-1].oracle_cost
+    w = [r.deviation_m for r in wash]
+    assert np.sign(w[0]) == -np.sign(field[0].deviation_m) and abs(w[0]) >= 0.01
     assert abs(w[-1]) <= 0.3 * abs(w[0])
 
 
@@ -260,25 +260,25 @@ def lwpr_seed_run(request):
 def test_lwpr_r1_learned_planner_matches_analytic_after_babbling_and_baseline(lwpr_seed_run):
     assert lwpr_seed_run.config["model"]["learner"] == "two-rate-lwpr"
     last = _phase(lwpr_seed_run, "baseline")[-1]
-    assert last["endpoint_error_m"] <= 0.01
-    assert last["cost"] <= 1.05 * lwpr_seed_run.reference["null"]["cost"]
+    assert last.endpoint_error_m <= 0.01
+    assert last.cost <= 1.05 * lwpr_seed_run.references["null"].cost
 
 
 @pytest.mark.slow
 def test_lwpr_r3_unadapted_miss_and_adapted_endpoint(lwpr_seed_run):
     field = _phase(lwpr_seed_run, "field")
     base = _phase(lwpr_seed_run, "baseline")[-1]
-    assert field[0]["oracle_gap_m"] >= 0.01
-    assert field[0]["endpoint_error_m"] >= 3 * base["endpoint_error_m"]
-    assert field[-1]["endpoint_error_m"] <= 0.005
+    assert field[0].oracle_gap_m >= 0.01
+    assert field[0].endpoint_error_m >= 3 * base.endpoint_error_m
+    assert field[-1].endpoint_error_m <= 0.005
 
 
 @pytest.mark.slow
 def test_lwpr_r3_adapted_cost_and_r4_aftereffect_opposite_to_the_field(lwpr_seed_run):
     field = _phase(lwpr_seed_run, "field")
-    assert field[-1]["cost"] <= 1.1 * field[-1]["oracle_cost"]
-    f1 = field[0]["deviation_m"]
-    w1 = _phase(lwpr_seed_run, "washout")[0]["deviation_m"]
+    assert field[-1].cost <= 1.1 * field[-1].oracle_cost
+    f1 = field[0].deviation_m
+    w1 = _phase(lwpr_seed_run, "washout")[0].deviation_m
     assert np.sign(w1) == -np.sign(f1) and abs(w1) >= 0.01
 
 
@@ -287,14 +287,14 @@ def test_lwpr_r3_adapted_cost_and_r4_aftereffect_opposite_to_the_field(lwpr_seed
                    "plateaus at 28-42 % of field trial 1's (about 10 mm); README 'ld'")
 def test_lwpr_r3_convergence_to_the_oracle(lwpr_run):
     field = _phase(lwpr_run, "field")
-    assert field[-1]["oracle_gap_m"] <= 0.25 * field[0]["oracle_gap_m"]
+    assert field[-1].oracle_gap_m <= 0.25 * field[0].oracle_gap_m
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="known gap of the LWPR-only learner: the washout path "
                    "settles 10-22 mm off the null path (decay to 26-80 %); README 'ld'")
 def test_lwpr_r4_aftereffect_decays(lwpr_run):
-    wash = [r["deviation_m"] for r in _phase(lwpr_run, "washout")]
+    wash = [r.deviation_m for r in _phase(lwpr_run, "washout")]
     assert abs(wash[-1]) <= 0.3 * abs(wash[0])
 
 
@@ -428,12 +428,12 @@ def test_learner_options_run_and_learn_every_sample(learner):
     passes = res.config["loop"]["passes"]
     n_steps = study.n_steps
     n_explore = study.loop.explore_trials * n_steps
-    assert res.config["explore"]["n_updates"] == n_explore
-    assert [r["n_updates"] for r in res.records] == [1500 + n_explore + passes * n_steps * (j + 1)
+    assert res.config["explore"].n_updates == n_explore
+    assert [r.n_updates for r in res.records] == [1500 + n_explore + passes * n_steps * (j + 1)
                                                       for j in range(2)]
     for key, value in learner.items():
         assert res.config["learner"][key] == value
-    assert all(np.isfinite(r["model_error"]) for r in res.records)
+    assert all(np.isfinite(r.model_error) for r in res.records)
 
 
 def test_loop_and_babble_settings_reach_the_run():
@@ -449,8 +449,8 @@ def test_loop_and_babble_settings_reach_the_run():
     assert loop == study.loop.to_dict()
     assert loop["passes"] == 3 and loop["warm_alphas"] == "solver"
     # any accepted step lowers the cost by less than warm_tol_fun = 1e3: replans stop at once
-    assert all(r["status"] == "tol_fun" and r["iterations"] <= 2 for r in res.records)
-    assert [r["n_updates"] for r in res.records] == [1500 + 2 * study.n_steps
+    assert all(r.status == "tol_fun" and r.iterations <= 2 for r in res.records)
+    assert [r.n_updates for r in res.records] == [1500 + 2 * study.n_steps
                                                       + 3 * study.n_steps * (j + 1)
                                                       for j in range(2)]
     babble = res.config["babble"]
@@ -467,12 +467,12 @@ def test_exploratory_reaches_are_learned_before_the_first_trial():
     ex = res.config["explore"]
     T = study.n_steps
     assert ex["n_trials"] == 3 and ex["n_updates"] == 3 * T and ex["noise"] == 0.2
-    assert res.records[0]["n_updates"] == 1500 + 3 * T + study.loop.passes * T
+    assert res.records[0].n_updates == 1500 + 3 * T + study.loop.passes * T
     # the fast model learned them: it has receptive fields before any trial
     assert sum(ex["num_rfs"]) > sum(res.config["babble"]["num_rfs_slow"])
     none = scenarios.run_adaptation(study.replace(loop={"explore_trials": 0}))
-    assert none.config["explore"]["n_updates"] == 0
-    assert none.records[0]["n_updates"] == 1500 + study.loop.passes * T
+    assert none.config["explore"].n_updates == 0
+    assert none.records[0].n_updates == 1500 + study.loop.passes * T
 
 
 def test_command_offsets_are_added_before_clipping():

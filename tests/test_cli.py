@@ -161,7 +161,7 @@ def test_reach_quiet_no_figures(tmp_path, capsys, monkeypatch):
 
 def test_ctrl_c_during_run_writes_nothing(tmp_path, capsys, monkeypatch):
     def runner(study, *, progress=None):
-        progress(1, 3, {"phase": "baseline"})
+        progress(1, 3, scenarios.TrialRecord(phase="baseline"))
         raise KeyboardInterrupt
     monkeypatch.setitem(vars(scenarios), "run_adaptation", runner)
     status, _, err = run(["adapt", "--out", str(tmp_path)], capsys)
@@ -223,16 +223,16 @@ def test_adapt_end_to_end_tiny_study(tmp_path, capsys):
     argv = ["adapt", "--baseline", "1", "--field-trials", "2", "--washout", "1", *TINY]
     status, _, err = run(argv + ["--out", str(tmp_path / "a")], capsys)
     assert status == 0, err
-    res = scenarios.load_results(tmp_path / "a")
+    res = scenarios.StudyResult.load(tmp_path / "a")
     assert res.kind == "adaptation"
-    assert [r["phase"] for r in res.records] == ["baseline", "field", "field", "washout"]
-    assert [r["trial"] for r in res.records] == [1, 2, 3, 4]
+    assert [r.phase for r in res.records] == ["baseline", "field", "field", "washout"]
+    assert [r.trial for r in res.records] == [1, 2, 3, 4]
     for rec in res.records:
-        assert REQUIRED_RECORD_KEYS <= set(rec)
+        assert REQUIRED_RECORD_KEYS <= set(rec.to_dict())
     assert res.trajectories["hand"].shape == (4, 11, 2)
     assert res.trajectories["U"].shape == (4, 10, 6)
     assert np.all((res.trajectories["U"] >= 0) & (res.trajectories["U"] <= 1))
-    assert {"oracle", "field_ignoring"} <= set(res.reference)
+    assert {"oracle", "field_ignoring"} <= set(res.references)
     assert res.config["learner"]["n_babble"] == 500 and "package_version" in res.config
     for name in ("hand_paths", "learning_curves", "activations", "receptive_fields"):
         assert (tmp_path / "a" / f"{name}.png").stat().st_size > 10_000
@@ -240,8 +240,9 @@ def test_adapt_end_to_end_tiny_study(tmp_path, capsys):
     status, _, err = run(["adapt", "--study", str(tmp_path / "a" / "study.toml"), "--no-figures",
                           "--quiet", "--out", str(tmp_path / "b")], capsys)
     assert status == 0, err
-    again = scenarios.load_results(tmp_path / "b")
-    assert _strip_timing(again.records) == _strip_timing(res.records)
+    again = scenarios.StudyResult.load(tmp_path / "b")
+    assert _strip_timing([r.to_dict() for r in again.records]) == \
+        _strip_timing([r.to_dict() for r in res.records])
     np.testing.assert_array_equal(again.trajectories["X"], res.trajectories["X"])
 
 
@@ -250,9 +251,9 @@ def test_reach_end_to_end_tiny_study(tmp_path, capsys):
     status, _, err = run(["reach", "--target", "80,40", "--target", "60,60", *TINY,
                           "--out", str(tmp_path)], capsys)
     assert status == 0, err
-    res = scenarios.load_results(tmp_path)
+    res = scenarios.StudyResult.load(tmp_path)
     assert res.kind == "reaching"
-    assert sorted((r["target_index"], r["planner"]) for r in res.records) == [
+    assert sorted((r.target_index, r.planner) for r in res.records) == [
         (0, "analytic"), (0, "learned"), (1, "analytic"), (1, "learned")]
     assert res.trajectories["learned_hand"].shape == (2, 11, 2)
     assert (tmp_path / "reaching.png").stat().st_size > 10_000
@@ -264,7 +265,7 @@ def test_quickstart_command_default_study(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     status, stdout, err = run(["adapt", "--out", "out/adapt"], capsys)
     assert status == 0, err
-    res = scenarios.load_results(tmp_path / "out" / "adapt")
+    res = scenarios.StudyResult.load(tmp_path / "out" / "adapt")
     study = scenarios.Study.default()
     assert len(res.records) == study.n_trials
     assert res.config["name"] == study.name

@@ -1,6 +1,8 @@
 """Tests of the study figures (scenarios.plotting): every figure is drawn and non-empty."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from _fake_results import fake_adaptation, fake_reaching
@@ -43,8 +45,8 @@ def test_reaching_contents():
     np.testing.assert_allclose(solid[1].get_xydata(), fake.trajectories["analytic_hand"][1] * 100)
     # bars: cost per target and planner
     heights = [p.get_height() for p in fig.axes[1].patches]
-    assert heights == [r["cost"] for r in fake.records if r["planner"] == "analytic"] + \
-        [r["cost"] for r in fake.records if r["planner"] == "learned"]
+    assert heights == [r.cost for r in fake.records if r.planner == "analytic"] + \
+        [r.cost for r in fake.records if r.planner == "learned"]
 
 
 def test_hand_paths_contents(fake):
@@ -70,7 +72,7 @@ def test_learning_curves_units_and_phases(fake):
                                                 "endpoint error [mm]"]
     # first phase line of the gap panel is the baseline trials' gap in mm
     y = axes[0].lines[0].get_ydata()
-    want = [r["oracle_gap_m"] * 1000 for r in fake.records if r["phase"] == "baseline"]
+    want = [r.oracle_gap_m * 1000 for r in fake.records if r.phase == "baseline"]
     np.testing.assert_allclose(y, want)
     assert {t.get_text() for t in axes[0].texts} == {"baseline", "field", "washout"}
 
@@ -89,15 +91,15 @@ def test_activations_default_selection(fake):
 
 
 def test_figures_from_loaded_results(tmp_path, fake):
-    scenarios.write_outputs(fake, tmp_path, figures=False)
-    loaded = scenarios.load_results(tmp_path)
+    fake.save(tmp_path, figures=False)
+    loaded = scenarios.StudyResult.load(tmp_path)
     written = plotting.save_study_figures(loaded, tmp_path / "again", dpi=60)
     assert len(written) == 4
 
 
 def test_missing_trajectory_is_a_clear_error(fake):
-    broken = type(fake)(fake.config, fake.records, fake.reference,
-                        {k: v for k, v in fake.trajectories.items() if k != "hand"})
+    broken = dataclasses.replace(fake, trajectories={k: v for k, v in fake.trajectories.items()
+                                                     if k != "hand"})
     with pytest.raises(KeyError, match="no 'hand'"):
         plotting.plot_hand_paths(broken)
 
@@ -120,7 +122,7 @@ def test_activation_states_drawn_for_activation_plants(fake):
                        axis=2)
     X[0, :, 4 + 3] = np.linspace(0, 1, X.shape[1])  # EE activation of trial 1
     tr = dict(fake.trajectories, X=X)
-    fig = plotting.plot_activations(type(fake)(fake.config, fake.records, fake.reference, tr))
+    fig = plotting.plot_activations(dataclasses.replace(fake, trajectories=tr))
     ee = fig.axes[3]
     np.testing.assert_allclose(ee.lines[0].get_ydata(), X[0, :, 7])
     assert "activation a" in fig.axes[0].get_ylabel()
@@ -137,7 +139,7 @@ def test_learning_curve_exponential_fits_recover_tau():
 
 
 def test_writer_knows_every_figure_name():
-    # write_outputs removes stale figures by name; a new figure must be added to its list
+    # StudyResult.save removes stale figures by name; a new figure must be added to its list
     from scenarios.plotting import _study
     from scenarios import _results
 

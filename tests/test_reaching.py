@@ -21,7 +21,7 @@ def reach():
 def test_records_and_trajectories(reach):
     study, res, calls = reach
     assert calls == [1, 2, 3, 4]
-    assert [(r["target_index"], r["planner"]) for r in res.records] == [
+    assert [(r.target_index, r.planner) for r in res.records] == [
         (0, "analytic"), (0, "learned"), (1, "analytic"), (1, "learned")]
     T = study.n_steps
     for key in ("analytic_hand", "learned_hand"):
@@ -29,19 +29,19 @@ def test_records_and_trajectories(reach):
     assert res.trajectories["target_hand"].shape == (2, 2)
     assert res.trajectories["learned_U"].min() >= 0 and res.trajectories["learned_U"].max() <= 1
     for r in res.records:
-        assert np.isfinite(r["cost"]) and np.isfinite(r["endpoint_error_m"])
+        assert np.isfinite(r.cost) and np.isfinite(r.endpoint_error_m)
     assert "target 2" in res.summary()
 
 
 def test_analytic_planner_reaches_and_learned_planner_gets_close(reach):
     _, res, _ = reach
     for r in res.records:
-        if r["planner"] == "analytic":
-            assert r["endpoint_error_m"] < 1e-3 and r["cost_ratio"] == 1.0
+        if r.planner == "analytic":
+            assert r.endpoint_error_m < 1e-3 and r.cost_ratio == 1.0
         else:
             # after babbling and 5 practice reaches (R1's endpoint criterion is 1 cm)
-            assert r["endpoint_error_m"] < 0.01
-            assert r["practice_trials"] == 5 and r["cost_ratio"] >= 0.99
+            assert r.endpoint_error_m < 0.01
+            assert r.practice_trials == 5 and r.cost_ratio >= 0.99
 
 
 def test_rejects_non_study():
@@ -54,10 +54,10 @@ def test_practice_trials_use_the_study_loop_settings():
     study = base.replace(n_baseline=1, learner={"n_babble": 1500}, loop={"passes": 2})
     res = scenarios.run_reaching(study)
     assert res.config["loop"] == study.loop.to_dict() and res.config["loop"]["passes"] == 2
-    learned = [r for r in res.records if r["planner"] == "learned"]
+    learned = [r for r in res.records if r.planner == "learned"]
     n_explore = study.loop.explore_trials * study.n_steps
-    assert res.config["explore"][0]["n_updates"] == n_explore
-    assert learned[0]["n_updates"] == 1500 + n_explore + 2 * study.n_steps
+    assert res.config["explore"][0].n_updates == n_explore
+    assert learned[0].n_updates == 1500 + n_explore + 2 * study.n_steps
     assert res.config["babble"]["clip_to_limits"] is False  # Kawato PLANT_DEFAULTS
     # the default learner: a GP fitted to the babbling (no receptive fields), fast RFs of the
     # joint angles from the exploratory reaches and the practice trial

@@ -1,6 +1,7 @@
-"""Tests of scenarios.write_outputs / load_results: schema, atomicity, corrupt files."""
+"""Tests of scenarios.StudyResult save / load: schema, atomicity, corrupt files."""
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 from _fake_results import fake_adaptation, fake_reaching
 
 import scenarios
-from scenarios import _results
+from scenarios import StudyResult, TrialRecord, _results
 
 
 @pytest.fixture(scope="module")
@@ -17,7 +18,7 @@ def fake():
 
 
 def test_schema_and_round_trip(tmp_path, fake):
-    written = scenarios.write_outputs(fake, tmp_path, figures=False)
+    written = fake.save(tmp_path, figures=False)
     assert set(written) == {"results", "trajectories", "study"}
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["format"] == "ilqg-ld/results" and doc["version"] == 1
@@ -32,9 +33,12 @@ def test_schema_and_round_trip(tmp_path, fake):
             assert key in rec
     assert isinstance(doc["records"][0]["n_updates"], int)  # numpy scalars converted
     assert doc["trajectories"]["shapes"]["hand"] == list(fake.trajectories["hand"].shape)
-    loaded = scenarios.load_results(tmp_path)
-    assert loaded.kind == "adaptation" and loaded.records == doc["records"]
-    assert loaded.summary() == fake.summary()
+    loaded = StudyResult.load(tmp_path)
+    assert type(loaded) is StudyResult
+    assert loaded.kind == "adaptation" and [r.to_dict() for r in loaded.records] == doc["records"]
+    assert loaded.records == fake.records and loaded.study == fake.study
+    assert loaded.references == fake.references
+    assert loaded.summary() == fake.summary() == doc["summary"]
     for key, arr in fake.trajectories.items():
         np.testing.assert_array_equal(loaded.trajectories[key], arr)
     # the study written beside the results re-creates the run's study
@@ -43,31 +47,38 @@ def test_schema_and_round_trip(tmp_path, fake):
 
 
 def test_nonfinite_values_become_null_with_warning(tmp_path, fake, caplog):
-    recs = [dict(r) for r in fake.records]
-    recs[0]["model_error"] = float("nan")
-    bad = type(fake)(fake.config, recs, fake.reference, fake.trajectories)
+    recs = list(fake.records)
+    recs[0] = dataclasses.replace(recs[0], model_error=float("nan"))
+    bad = dataclasses.replace(fake, records=recs)
     with caplog.at_level("WARNING"):
-        scenarios.write_outputs(bad, tmp_path, figures=False)
+        bad.save(tmp_path, figures=False)
     assert "records[0].model_error" in caplog.text
     doc = json.loads((tmp_path / "results.json").read_text())  # strict JSON, no NaN token
     assert doc["records"][0]["model_error"] is None
+    assert np.isnan(StudyResult.load(tmp_path).records[0].model_error)  # read back as NaN
 
 
 def test_rejects_unstorable_data_before_touching_files(tmp_path, fake):
-    scenarios.write_outputs(fake, tmp_path, figures=False)
+    fake.save(tmp_path, figures=False)
     before = (tmp_path / "results.json").read_bytes()
-    recs = [dict(r) for r in fake.records]
-    recs[0]["oops"] = object()
-    bad = type(fake)(fake.config, recs, fake.reference, fake.trajectories)
-    with pytest.raises(TypeError, match=r"records\[0\]\.oops"):
-        scenarios.write_outputs(bad, tmp_path, figures=False)
+    bad = dataclasses.replace(fake, config={**fake.config, "oops": object()})
+    with pytest.raises(TypeError, match=r"config\.oops"):
+        bad.save(tmp_path, figures=False)
+    bad = dataclasses.replace(fake, trajectories={**fake.trajectories,
+                                                  "oops": np.array([object()])})
+    with pytest.raises(TypeError, match="oops"):
+        bad.save(tmp_path, figures=False)
     assert (tmp_path / "results.json").read_bytes() == before
-    with pytest.raises(TypeError, match="result must be an AdaptationResult"):
-        scenarios.write_outputs(object(), tmp_path)
+    with pytest.raises(TypeError, match=r"records\[0\] must be a TrialRecord"):
+        dataclasses.replace(fake, records=[{"cost": 1.0}])
+    with pytest.raises(TypeError, match="TrialRecord.cost must be a real number"):
+        TrialRecord(cost="1.0")
+    with pytest.raises(ValueError, match="kind must be one of"):
+        dataclasses.replace(fake, kind="other")
 
 
 def test_interrupt_mid_write_leaves_no_corrupt_results(tmp_path, fake, monkeypatch):
-    scenarios.write_outputs(fake, tmp_path, figures=False)  # an earlier, complete run
+    fake.save(tmp_path, figures=False)  # an earlier, complete run
     real_write = _results.os.fdopen
 
     class Interrupting:
@@ -89,13 +100,13 @@ def test_interrupt_mid_write_leaves_no_corrupt_results(tmp_path, fake, monkeypat
 
     monkeypatch.setattr(_results.os, "fdopen", fdopen)
     with pytest.raises(KeyboardInterrupt):
-        scenarios.write_outputs(fake, tmp_path, figures=False)
+        fake.save(tmp_path, figures=False)
     monkeypatch.undo()
     # the old results.json was removed first, no half-written file is in place, no temp left
     assert not (tmp_path / "results.json").exists()
     assert not list(tmp_path.glob(".*.tmp"))
     with pytest.raises(FileNotFoundError, match="did the run finish"):
-        scenarios.load_results(tmp_path)
+        StudyResult.load(tmp_path)
     npz = np.load(tmp_path / "trajectories.npz")  # the previous complete file is intact
     assert "hand" in npz.files
 
@@ -110,7 +121,7 @@ def test_interrupt_in_results_json_write(tmp_path, fake, monkeypatch):
 
     monkeypatch.setattr(_results, "atomic_write_text", failing)
     with pytest.raises(KeyboardInterrupt):
-        scenarios.write_outputs(fake, tmp_path, figures=False)
+        fake.save(tmp_path, figures=False)
     assert not (tmp_path / "results.json").exists()
 
 
@@ -123,43 +134,99 @@ def test_interrupt_in_results_json_write(tmp_path, fake, monkeypatch):
     (b'{"format": "ilqg-ld/results", "version": "1"}', "invalid results version"),
     (b'{"format": "ilqg-ld/results", "version": 1, "kind": "adaptation", "config": {}}',
      "'records' must be a list"),
+    (b'{"format": "ilqg-ld/results", "version": 1, "kind": "adaptation", "config": {}, '
+     b'"records": [{"cost": 1.0, "oops": 2}], "reference": {}}', r"records\[0\]: unknown record key"),
+    (b'{"format": "ilqg-ld/results", "version": 1, "kind": "adaptation", "config": {}, '
+     b'"records": [{"cost": "high"}], "reference": {}}', r"records\[0\]: TrialRecord.cost"),
+    (b'{"format": "ilqg-ld/results", "version": 1, "kind": "other", "config": {}, '
+     b'"records": [], "reference": {}}', "kind 'other'"),
 ])
 def test_load_rejects_corrupt_and_foreign_files(tmp_path, content, match):
     (tmp_path / "results.json").write_bytes(content)
     with pytest.raises(ValueError, match=match):
-        scenarios.load_results(tmp_path / "results.json")
+        StudyResult.load(tmp_path / "results.json")
 
 
 def test_load_detects_mismatched_trajectories(tmp_path, fake):
-    scenarios.write_outputs(fake, tmp_path, figures=False)
+    fake.save(tmp_path, figures=False)
     other = tmp_path / "other"
-    scenarios.write_outputs(fake_reaching(), other, figures=False)
+    fake_reaching().save(other, figures=False)
     (tmp_path / "trajectories.npz").write_bytes((other / "trajectories.npz").read_bytes())
     with pytest.raises(ValueError, match="SHA-256 differs"):
-        scenarios.load_results(tmp_path)
-    loaded = scenarios.load_results(tmp_path, trajectories=False)  # records still readable
+        StudyResult.load(tmp_path)
+    loaded = StudyResult.load(tmp_path, trajectories=False)  # records still readable
     assert loaded.trajectories == {}
     (tmp_path / "trajectories.npz").unlink()
     with pytest.raises(FileNotFoundError, match="trajectories file"):
-        scenarios.load_results(tmp_path)
+        StudyResult.load(tmp_path)
 
 
 def test_out_dir_must_be_a_folder(tmp_path, fake):
     f = tmp_path / "file"
     f.write_text("x")
     with pytest.raises(ValueError, match="is not a folder"):
-        scenarios.write_outputs(fake, f, figures=False)
+        fake.save(f, figures=False)
 
 
 def test_reaching_kind(tmp_path):
-    scenarios.write_outputs(fake_reaching(), tmp_path, figures=False)
-    assert scenarios.load_results(tmp_path).kind == "reaching"
+    fake_reaching().save(tmp_path, figures=False)
+    loaded = StudyResult.load(tmp_path)
+    assert loaded.kind == "reaching" and loaded.study.kind == "reaching"
+    assert loaded.references["analytic"] == fake_reaching().references["analytic"]
+    assert isinstance(loaded.references["analytic"], tuple)
 
 
 def test_stale_figures_of_an_earlier_run_are_removed(tmp_path, fake):
     (tmp_path / "reaching.png").write_bytes(b"old")
     (tmp_path / "hand_paths.png").write_bytes(b"old")
     (tmp_path / "notes.txt").write_text("mine")
-    scenarios.write_outputs(fake, tmp_path, figures=False)
+    fake.save(tmp_path, figures=False)
     assert not (tmp_path / "reaching.png").exists() and not (tmp_path / "hand_paths.png").exists()
     assert (tmp_path / "notes.txt").read_text() == "mine"  # other files are left alone
+
+
+def test_records_table_one_row_per_record(fake):
+    table = fake.records_table()
+    n = len(fake.records)
+    assert all(v.ndim == 1 and v.shape == (n,) for v in table.values())
+    np.testing.assert_array_equal(table["trial"], [r.trial for r in fake.records])
+    assert table["trial"].dtype == np.int64 and table["phase"][0] == "baseline"
+    np.testing.assert_array_equal(table["num_rfs_1"], [r.num_rfs[1] for r in fake.records])
+    assert "planner" not in table and "cost_ratio" not in table  # never set: no column
+    reach = fake_reaching().records_table()
+    assert list(reach["planner"][:2]) == ["analytic", "learned"]
+
+
+def test_trial_record_fields_are_documented():
+    # the docs' results schema is generated from these fields and the Attributes section
+    import re
+
+    doc = TrialRecord.__doc__.split("Attributes\n    ----------\n")[1]
+    entries = dict(re.findall(r"^    (\w+) : (.+)$", doc, flags=re.M))
+    assert list(entries) == [f.name for f in dataclasses.fields(TrialRecord)]
+    for f in dataclasses.fields(TrialRecord):  # optional fields say so
+        assert f.type.endswith("| None") == entries[f.name].endswith("or None"), f.name
+
+
+def test_loads_version_1_files_of_the_previous_release(tmp_path):
+    # a version-1 file as the previous release wrote it (records as plain tables,
+    # extra keys per kind) reads back into TrialRecords
+    rec = {"trial": 1, "phase": "baseline", "mpd_m": 0.1, "deviation_m": 0.0,
+           "oracle_gap_m": 0.0, "endpoint_error_m": 1e-4, "joint_error_rad": 1e-4,
+           "final_speed": 0.01, "perp_error_at_peak_speed_m": 0.05, "cost": 0.18,
+           "oracle_cost": 0.18, "coactivation": 1e-4, "bound_share": 0.5, "u_range": [0.0, 0.9],
+           "iterations": 3, "solve_time_s": 0.01, "status": "tol_fun", "planned_cost": 0.18,
+           "stationarity": 0.01, "num_rfs": [5, 5], "model_error": None, "n_updates": 100,
+           "coverage": 1.0, "model_oracle_cost": 0.19, "target_index": 0}
+    ref = {k: v for k, v in rec.items() if k not in ("trial", "phase", "num_rfs", "model_error",
+                                                       "n_updates", "coverage",
+                                                       "model_oracle_cost", "target_index")}
+    doc = {"format": "ilqg-ld/results", "version": 1, "kind": "adaptation",
+           "config": scenarios.Study().to_dict(), "records": [rec],
+           "reference": {"null": ref, "oracle": {"field": ref}}, "summary": "old"}
+    (tmp_path / "results.json").write_text(json.dumps(doc))
+    loaded = StudyResult.load(tmp_path, trajectories=False)
+    r = loaded.records[0]
+    assert r.trial == 1 and r.num_rfs == (5, 5) and np.isnan(r.model_error) and r.planner is None
+    assert loaded.references["null"].trial is None and loaded.references["oracle"]["field"].cost == 0.18
+    assert loaded.study == scenarios.Study()

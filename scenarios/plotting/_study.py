@@ -1,9 +1,8 @@
 """Figures of reaching and adaptation studies.
 
-Every function takes a study result -- what ``scenarios.run_adaptation`` /
-``scenarios.run_reaching`` return, or ``scenarios.load_results(dir)`` -- i.e.
-anything with ``config`` (dict), ``records`` (list of dict), ``reference``
-(dict) and ``trajectories`` (dict of arrays), and returns a
+Every function takes a :class:`scenarios.StudyResult` -- what
+``scenarios.run_adaptation`` / ``scenarios.run_reaching`` return, or
+``scenarios.StudyResult.load(dir)`` -- and returns a
 ``matplotlib.figure.Figure``. Figures are built without pyplot (headless);
 pass ``fig=plt.figure()`` to draw into a pyplot figure instead.
 
@@ -60,7 +59,7 @@ def _traj(result, key, required=True):
 
 
 def _phases(result) -> list[str]:
-    return [str(r.get("phase", "baseline")) for r in result.records]
+    return [r.phase or "baseline" for r in result.records]
 
 
 def _phase_spans(phases):
@@ -166,7 +165,7 @@ def plot_hand_paths(result, *, fig=None):
 
     Parameters
     ----------
-    result : AdaptationResult or LoadedResults
+    result : scenarios.StudyResult
         Needs trajectories ``hand`` (n_trials, N+1, 2) [m], ``null_hand``,
         ``start_hand``, ``target_hand``; uses ``oracle_hand`` and
         ``field_ignoring_hand`` (N+1, 2) if present.
@@ -188,7 +187,7 @@ def plot_hand_paths(result, *, fig=None):
     present = [p for p in PHASES if p in phases] + sorted({p for p in phases} - set(PHASES))
     fig = _figure(fig, (4.6 * len(present) + 0.6, 5.0))
     axes = fig.subplots(1, len(present), sharex=True, sharey=True, squeeze=False)[0]
-    trial_no = [int(r.get("trial", i + 1)) for i, r in enumerate(result.records)]
+    trial_no = _trial_numbers(result)
     arrow = _field_arrow_geometry(result, start, target) if "field" in present else None
     for ax, phase in zip(axes, present):
         idx = [i for i, p in enumerate(phases) if p == phase]
@@ -256,7 +255,7 @@ def _shade_phases(ax, spans, trials, label=False):
 
 def _reference_segments(ax, result, key, spans, trials):
     """Dashed per-phase levels of the reference planners' records."""
-    ref = result.reference or {}
+    ref = result.references
     drawn = []
     labels = {"oracle": "oracle (analytic, knows the trial's field)",
               "field_ignoring": "field-ignoring analytic plan"}
@@ -267,8 +266,8 @@ def _reference_segments(ax, result, key, spans, trials):
             continue
         for phase, a, b in spans:
             rec = per_phase.get(phase)
-            v = rec.get(key) if isinstance(rec, dict) else None
-            if isinstance(v, (int, float)) and v is not None and math.isfinite(v):
+            v = _num(getattr(rec, key)) if rec is not None else math.nan
+            if math.isfinite(v):
                 lab = style["label"] if name not in drawn else None
                 ax.hlines(1000 * v, trials[a] - 0.5, trials[b] + 0.5, colors=style["color"],
                           linestyles=style["ls"], lw=1.4, label=lab, zorder=2)
@@ -311,7 +310,7 @@ def plot_learning_curves(result, *, fig=None):
 
     Parameters
     ----------
-    result : AdaptationResult or LoadedResults
+    result : scenarios.StudyResult
         Records need ``trial``, ``phase`` and the measures ``oracle_gap_m``,
         ``deviation_m``, ``mpd_m``, ``endpoint_error_m`` [m].
     fig : matplotlib.figure.Figure, optional
@@ -321,14 +320,14 @@ def plot_learning_curves(result, *, fig=None):
     matplotlib.figure.Figure
     """
     recs = result.records
-    trials = [int(r.get("trial", i + 1)) for i, r in enumerate(recs)]
+    trials = _trial_numbers(result)
     phases = _phases(result)
     spans = _phase_spans(phases)
     fig = _figure(fig, (8.0, 9.0))
     axes = fig.subplots(len(CURVES), 1, sharex=True)
     for j, (ax, (key, ylabel, desc)) in enumerate(zip(axes, CURVES)):
         _shade_phases(ax, spans, trials, label=(j == 0))
-        y = np.array([_num(r.get(key)) for r in recs]) * 1000.0
+        y = np.array([_num(getattr(r, key)) for r in recs]) * 1000.0
         for phase, a, b in spans:
             ax.plot(trials[a:b + 1], y[a:b + 1], "o-", ms=4, lw=1.4,
                     color=PHASE_LINE.get(phase, "black"))
@@ -360,7 +359,12 @@ def plot_learning_curves(result, *, fig=None):
 
 
 def _num(v) -> float:
-    return float(v) if isinstance(v, (int, float)) and v is not None else float("nan")
+    return float(v) if isinstance(v, (int, float)) else float("nan")
+
+
+def _trial_numbers(result) -> list[int]:
+    """1-based trial number of each record (its position if it has none)."""
+    return [r.trial if r.trial is not None else i + 1 for i, r in enumerate(result.records)]
 
 
 # --------------------------------------------------------------------------- activations
@@ -380,7 +384,7 @@ def plot_activations(result, *, trials=None, fig=None):
 
     Parameters
     ----------
-    result : AdaptationResult or LoadedResults
+    result : scenarios.StudyResult
         Needs trajectories ``U`` (n_trials, N, 6) and ``t`` (N+1,) [s];
         uses ``X`` (n_trials, N+1, 4 + 6) if present.
     trials : sequence of int, optional
@@ -397,6 +401,7 @@ def plot_activations(result, *, trials=None, fig=None):
     if t is None or t.shape[0] < n_steps:
         t = np.arange(n_steps + 1) * float(result.config.get("dt", 0.01))
     phases = _phases(result)
+    trial_no = _trial_numbers(result)
     sel = list(trials) if trials is not None else _selected_trials(phases)
     fig = _figure(fig, (10.0, 7.5))
     n_u = U.shape[2]
@@ -409,12 +414,11 @@ def plot_activations(result, *, trials=None, fig=None):
     for m in range(n_u):
         ax = axes[m // cols][m % cols]
         for n, i in enumerate(sel):
-            rec = result.records[i]
             ph = phases[i]
             first = i == min(j for j in sel if phases[j] == ph)
             ax.stairs(U[i, :, m], t[:n_steps + 1], lw=1.4, baseline=None,
                       color=PHASE_LINE.get(ph, "black"), ls=styles[0 if first else 1],
-                      label=f"trial {rec.get('trial', i + 1)} ({ph})")
+                      label=f"trial {trial_no[i]} ({ph})")
             if act is not None:
                 ax.plot(t[:act.shape[1]], act[i, :, m], lw=0.9, alpha=0.7,
                         color=PHASE_LINE.get(ph, "black"), ls=styles[0 if first else 1])
@@ -427,9 +431,8 @@ def plot_activations(result, *, trials=None, fig=None):
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
     axes[0][0].legend(fontsize=7, loc="upper right", framealpha=0.85)
-    coact = [result.records[i].get("coactivation") for i in sel]
-    txt = ", ".join(f"{result.records[i].get('trial', i + 1)}: {c:.3g}"
-                    for i, c in zip(sel, coact) if isinstance(c, (int, float)))
+    coact = [_num(result.records[i].coactivation) for i in sel]
+    txt = ", ".join(f"{trial_no[i]}: {c:.3g}" for i, c in zip(sel, coact) if math.isfinite(c))
     what = "Muscle commands and activations" if act is not None else "Muscle commands"
     fig.suptitle(_title(result, what) + (f"\nco-activation index [s]  {txt}" if txt else ""))
     return fig
@@ -478,7 +481,7 @@ def plot_receptive_fields(result, *, fig=None):
 
     Parameters
     ----------
-    result : AdaptationResult or LoadedResults
+    result : scenarios.StudyResult
         Needs trajectories ``rf_centers_<k>`` (n_rf_k, n_in) in raw input
         units (rad for joint angles) and ``X`` (n_trials, N+1, n_x) (or, for
         reaching, ``analytic_X`` / ``learned_X``);
@@ -555,7 +558,8 @@ def plot_reaching(result, *, fig=None):
 
     Parameters
     ----------
-    result : ReachingResult or LoadedResults
+    result : scenarios.StudyResult
+        Of kind ``"reaching"``.
     fig : matplotlib.figure.Figure, optional
 
     Returns
@@ -596,13 +600,13 @@ def plot_reaching(result, *, fig=None):
         bx = fig.add_subplot(gs[row, 1])
         width = 0.38
         for k, planner in enumerate(("analytic", "learned")):
-            recs = [r for r in result.records if r.get("planner") == planner]
-            vals = [_num(r.get(key)) * scale for r in recs]
+            recs = [r for r in result.records if r.planner == planner]
+            vals = [_num(getattr(r, key)) * scale for r in recs]
             x = np.arange(len(vals)) + (k - 0.5) * width
             bx.bar(x, vals, width, label=f"{planner} model",
                    color="#4a7fbf" if planner == "analytic" else "#e08a3c")
         bx.set_xticks(np.arange(n_t), [f"T{j + 1}" for j in range(n_t)])
-        finite = [v for v in (_num(r.get(key)) * scale for r in result.records)
+        finite = [v for v in (_num(getattr(r, key)) * scale for r in result.records)
                   if math.isfinite(v) and v > 0]
         if key == "cost" and finite and max(finite) > 30 * min(finite):
             bx.set_yscale("log")  # learned costs can be orders of magnitude above analytic
@@ -625,7 +629,7 @@ ADAPTATION_FIGURES = (
 REACHING_FIGURES = (("reaching", plot_reaching), ("receptive_fields", plot_receptive_fields))
 
 
-def save_study_figures(result, out_dir, *, kind=None, dpi: int = 130) -> dict[str, Path]:
+def save_study_figures(result, out_dir, *, dpi: int = 130) -> dict[str, Path]:
     """Draw the standard figures of ``result`` and save them as PNG in ``out_dir``.
 
     Adaptation: ``hand_paths.png``, ``learning_curves.png``,
@@ -636,11 +640,10 @@ def save_study_figures(result, out_dir, *, kind=None, dpi: int = 130) -> dict[st
 
     Parameters
     ----------
-    result : AdaptationResult, ReachingResult or LoadedResults
+    result : scenarios.StudyResult
+        Its ``kind`` picks the figures.
     out_dir : str or path-like
         Existing or new folder.
-    kind : {"adaptation", "reaching"}, optional
-        Default: ``result.config["kind"]``.
     dpi : int, default=130
 
     Returns
@@ -650,8 +653,7 @@ def save_study_figures(result, out_dir, *, kind=None, dpi: int = 130) -> dict[st
     """
     from ilqg_ld.io import atomic_write_bytes
 
-    kind = kind or result.config.get("kind", "adaptation")
-    specs = REACHING_FIGURES if kind == "reaching" else ADAPTATION_FIGURES
+    specs = REACHING_FIGURES if result.kind == "reaching" else ADAPTATION_FIGURES
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = {}
