@@ -63,8 +63,8 @@ class Experiment:
     Parameters
     ----------
     study : scenarios.Study
-    n_tasks : int
-        Targets made into tasks (``study.targets_deg[:n_tasks]``).
+    all_targets : bool
+        Make every target of ``study.targets_deg`` a task, or only the first.
 
     Raises
     ------
@@ -74,7 +74,7 @@ class Experiment:
 
     kind = ""
 
-    def __init__(self, study, n_tasks: int):
+    def __init__(self, study, all_targets: bool):
         from ._study import Study
 
         if not isinstance(study, Study):
@@ -86,6 +86,7 @@ class Experiment:
         self.options = S.solver_options(study)
         #: trial 1 (and each target's first plan) cold from u_init, or warm from the analytic plan
         self.cold = study.loop.first_warm_start == "u_init"
+        n_tasks = len(study.targets_deg) if all_targets else 1
         self.tasks = [S.make_task(study, self.plant, i) for i in range(n_tasks)]
         self.U_init = np.full((study.n_steps, self.plant.n_u), float(study.u_init))
         self.model = None
@@ -182,7 +183,7 @@ class AdaptationExperiment(Experiment):
     kind = "adaptation"
 
     def __init__(self, study):
-        super().__init__(study, 1)
+        super().__init__(study, all_targets=False)
         task = self.task = self.tasks[0]
         self.field = field = S.make_field(study.field, task)
         self.trial_fields = tuple(field if p == "field" else None for p in study.phases)
@@ -288,7 +289,7 @@ class ReachingExperiment(Experiment):
     kind = "reaching"
 
     def __init__(self, study):
-        super().__init__(study, len(study.targets_deg))
+        super().__init__(study, all_targets=True)
         self._build_model()
         self.analytic = [self._execute(task, self._analytic(task), planner="analytic",
                                        target_index=i, cost_ratio=1.0)

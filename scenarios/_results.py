@@ -185,9 +185,9 @@ class StudyResult:
 
     kind: str
     study: Any
-    config: dict
-    records: tuple
-    references: Mapping
+    config: dict = dataclasses.field(repr=False)
+    records: tuple = dataclasses.field(repr=False)
+    references: Mapping = dataclasses.field(repr=False)
     trajectories: dict = dataclasses.field(default_factory=dict, repr=False)
 
     def __post_init__(self):

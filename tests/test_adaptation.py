@@ -42,9 +42,9 @@ def test_records_references_and_trajectories(short_run):
     assert [c[0] for c in calls] == list(range(1, 11)) and calls[-1][1] == 10
     assert [r.phase for r in res.records] == ["baseline"] * 3 + ["field"] * 4 + ["washout"] * 3
     for i, r in enumerate(res.records):
-        assert RECORD_KEYS <= set(r)
+        assert RECORD_KEYS <= set(r.to_dict())
         assert r.trial == i + 1
-        assert all(np.isfinite(r[k]) for k in RECORD_KEYS - {"trial", "phase", "num_rfs"})
+        assert all(np.isfinite(getattr(r, k)) for k in RECORD_KEYS - {"trial", "phase", "num_rfs"})
         assert len(r.num_rfs) == 2
     ref = res.references
     assert set(ref["oracle"]) == set(ref["field_ignoring"]) == {"baseline", "field", "washout"}
@@ -127,9 +127,9 @@ def test_default_learner_is_consolidated_after_babbling(short_run):
     assert model["gp_options"] == {"max_points": 1000, "n_fit": 20000, "n_hyper": 400,
                                    "n_restarts": 3, "max_iter": 200, "seed": study.seed}
     assert model["fast_lwpr_options"]["init_D"] == [30.0, 30.0]
-    assert res.config["babble"].num_rfs == [0, 0]  # the fast model is empty after babbling
+    assert res.config["babble"]["num_rfs"] == [0, 0]  # the fast model is empty after babbling
     fast = [len(res.trajectories[f"fast_rf_centers_{k}"]) for k in range(2)]
-    assert min(fast) > 0 and res.records[-1].num_rfs == fast
+    assert min(fast) > 0 and list(res.records[-1].num_rfs) == fast
 
 
 @pytest.fixture(scope="module")
@@ -152,11 +152,11 @@ def test_two_rate_lwpr_learner_is_consolidated_and_explores(short_lwpr_run):
     explored = res.config["explore"]["model_quality_null_plan"]["value_rel_rmse"]
     assert explored < 0.6 * babbled
     slow = res.config["babble"]["num_rfs_slow"]
-    assert res.config["babble"].num_rfs == slow  # the fast model is empty after babbling
+    assert res.config["babble"]["num_rfs"] == slow  # the fast model is empty after babbling
     tr = res.trajectories
     assert [len(tr[f"rf_centers_{k}"]) for k in range(2)] == slow  # frozen during the trials
     fast = [len(tr[f"fast_rf_centers_{k}"]) for k in range(2)]
-    assert min(fast) > 0 and res.records[-1].num_rfs == [s + f for s, f in zip(slow, fast)]
+    assert min(fast) > 0 and list(res.records[-1].num_rfs) == [s + f for s, f in zip(slow, fast)]
 
 
 def test_same_seed_same_results_other_seed_differs():
@@ -428,7 +428,7 @@ def test_learner_options_run_and_learn_every_sample(learner):
     passes = res.config["loop"]["passes"]
     n_steps = study.n_steps
     n_explore = study.loop.explore_trials * n_steps
-    assert res.config["explore"].n_updates == n_explore
+    assert res.config["explore"]["n_updates"] == n_explore
     assert [r.n_updates for r in res.records] == [1500 + n_explore + passes * n_steps * (j + 1)
                                                       for j in range(2)]
     for key, value in learner.items():
@@ -471,7 +471,7 @@ def test_exploratory_reaches_are_learned_before_the_first_trial():
     # the fast model learned them: it has receptive fields before any trial
     assert sum(ex["num_rfs"]) > sum(res.config["babble"]["num_rfs_slow"])
     none = scenarios.run_adaptation(study.replace(loop={"explore_trials": 0}))
-    assert none.config["explore"].n_updates == 0
+    assert none.config["explore"]["n_updates"] == 0
     assert none.records[0].n_updates == 1500 + study.loop.passes * T
 
 

@@ -56,7 +56,7 @@ def test_practice_trials_use_the_study_loop_settings():
     assert res.config["loop"] == study.loop.to_dict() and res.config["loop"]["passes"] == 2
     learned = [r for r in res.records if r.planner == "learned"]
     n_explore = study.loop.explore_trials * study.n_steps
-    assert res.config["explore"][0].n_updates == n_explore
+    assert res.config["explore"][0]["n_updates"] == n_explore
     assert learned[0].n_updates == 1500 + n_explore + 2 * study.n_steps
     assert res.config["babble"]["clip_to_limits"] is False  # Kawato PLANT_DEFAULTS
     # the default learner: a GP fitted to the babbling (no receptive fields), fast RFs of the
