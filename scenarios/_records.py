@@ -24,7 +24,10 @@ class TrialRecord:
     Fields that exist only for some records are None elsewhere (and left out
     of ``results.json``): the trial number and phase only for adaptation
     trials, planner and cost ratio only for reaching records, the model's
-    numbers only for reaches planned on the learned model.
+    numbers only for reaches planned on the learned model. The measures every
+    record has default to NaN (``u_range`` to (NaN, NaN), ``iterations`` to 0,
+    ``status`` to ``""``) for records built by hand; values are converted to
+    plain ``int``/``float``/``str``/``tuple`` on construction.
 
     Attributes
     ----------

@@ -138,7 +138,7 @@ def _read_references(value, where: str):
     return TrialRecord.from_dict(value, where)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # compare records, not arrays
 class StudyResult:
     """Outcome of a study run (:func:`scenarios.run_adaptation`,
     :func:`scenarios.run_reaching`) or one read back with :meth:`load`.
