@@ -126,7 +126,7 @@ class Experiment:
         return S.measure(task, out.X, out.U, out.result, out.solve_time_s,
                          null_hand=null.hand, oracle_hand=oracle.hand, oracle_cost=oracle.cost,
                          num_rfs=model.num_rfs, model_error=out.model_error,
-                         n_updates=model.n_updates, coverage=model.coverage(out.X[:-1], out.U),
+                         n_updates=model.n_updates_, coverage=model.coverage(out.X[:-1], out.U),
                          **extra)
 
     def _build_model(self) -> None:

@@ -317,7 +317,7 @@ def explore(model, plant, task: Task, study, U0, options, *, target_index: int =
     rng = np.random.default_rng([study.seed, target_index, 0xE1])
     cold = loop.first_warm_start == "u_init"
     U_warm = np.asarray(U0, dtype=np.float64)
-    n0, t0 = model.n_updates, time.perf_counter()
+    n0, t0 = model.n_updates_, time.perf_counter()
     for j in range(loop.explore_trials):
         n_holds = -(-T // hold)
         offsets = np.repeat(loop.explore_noise * rng.standard_normal((n_holds, n_u)), hold,
@@ -326,7 +326,7 @@ def explore(model, plant, task: Task, study, U0, options, *, target_index: int =
                             linearize=linearize, command_offsets=offsets)
         U_warm = np.asarray(out.result.U)
     return {"n_trials": loop.explore_trials, "noise": loop.explore_noise,
-            "hold_s": loop.explore_hold_s, "n_updates": int(model.n_updates - n0),
+            "hold_s": loop.explore_hold_s, "n_updates": int(model.n_updates_ - n0),
             "num_rfs": model.num_rfs, "time_s": time.perf_counter() - t0}
 
 

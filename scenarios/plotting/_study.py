@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._measures import reach_frame
+
 __all__ = [
     "plot_hand_paths",
     "plot_learning_curves",
@@ -95,13 +97,6 @@ def _field_text(field) -> str:
     return str(kind)
 
 
-def _reach_frame(p_start, p_target):
-    d = np.asarray(p_target, float) - np.asarray(p_start, float)
-    n = float(np.hypot(*d))
-    e = d / n if n > 0 else np.array([1.0, 0.0])
-    return e, np.array([-e[1], e[0]])
-
-
 def _draw_target(ax, start, target, scale=100.0):
     ax.plot(*(np.asarray(start) * scale), "o", color="black", ms=7, zorder=5, label="start")
     ax.add_patch(_circle(np.asarray(target) * scale, 1.0, color="#2e7d32", alpha=0.25, zorder=1))
@@ -128,7 +123,7 @@ def _field_arrow_geometry(result, start, target):
     mag = float(field.get("magnitude", 0.0))
     if mag == 0:
         return None
-    _, ep = _reach_frame(start, target)
+    _, ep = reach_frame(start, target)
     mid = (np.asarray(start) + np.asarray(target)) / 2 * 100.0
     vec = np.sign(mag) * ep * 4.0
     return mid - vec * 1.8, vec, f"{mag:g} N"
@@ -276,7 +271,7 @@ def _reference_segments(ax, result, key, spans, trials):
 
 def _exponential_fit(ax, trials, y, spans, phase):
     """Overlay a + b exp(-j/tau) fitted to one phase's values (experiments.md section 6)."""
-    from scenarios._measures import fit_exponential
+    from .._measures import fit_exponential
 
     import warnings
 
@@ -303,7 +298,7 @@ def plot_learning_curves(result, *, fig=None):
     """Oracle gap, deviation, MPD and endpoint error versus trial, phases shaded.
 
     The reference planners' values per phase (oracle, field-ignoring plan,
-    from ``result.reference``) are drawn as horizontal segments. An
+    from ``result.references``) are drawn as horizontal segments. An
     exponential ``a + b exp(-j / tau)`` is fitted to the field trials' oracle
     gap (tau_learn) and to the washout trials' deviation (tau_washout) and
     drawn with tau in its legend when the fit succeeds.
