@@ -12,7 +12,7 @@ the documentation follows the code without hand-copied lists:
 - ``_generated/claims.rst``: the claims-benchmark tables, rendered from
   ``docs/results/claims.json``;
 - ``_generated/trial_record.rst``: the per-trial record schema, from the dataclass
-  ``scenarios.TrialRecord`` when it exists, otherwise the static version-1 table;
+  ``scenarios.TrialRecord``;
 - ``_generated/readme_solver_example.py``: the README's solver example, shown on the
   solver page.
 """
@@ -301,15 +301,6 @@ def generate_results_page() -> None:
 
 
 # -- results schema: per-trial records ---------------------------------------------------
-def _trial_record_class():
-    import scenarios
-    try:
-        cls = getattr(scenarios, "TrialRecord")
-    except AttributeError:
-        return None
-    return cls if dataclasses.is_dataclass(cls) else None
-
-
 def _cell(text: str) -> str:
     """A list-table cell: continuation lines indented under the bullet."""
     text = " ".join(text.split()) or " "
@@ -317,13 +308,12 @@ def _cell(text: str) -> str:
 
 
 def generate_trial_record_schema() -> None:
-    """Table of ``scenarios.TrialRecord``'s fields, or the static version-1 table."""
-    cls = _trial_record_class()
-    if cls is None:
-        text = (".. include:: /user_guide/_trial_record_v1.rst\n")
-        _write(GENERATED / "trial_record.rst", text)
-        return
+    """Table of ``scenarios.TrialRecord``'s fields (names, types and documented meaning)."""
     from numpydoc.docscrape import ClassDoc
+
+    import scenarios
+
+    cls = scenarios.TrialRecord
 
     doc = ClassDoc(cls, config={"show_class_members": False})
     described = {p.name.strip(): p for p in doc["Attributes"]}
