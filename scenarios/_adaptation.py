@@ -1,4 +1,5 @@
-"""The iLQG-LD adaptation study: baseline -> force field -> washout (``experiments.md`` §5).
+"""The iLQG-LD adaptation study: baseline -> force field -> washout
+(Mitrovic, Klanke & Vijayakumar 2008, 2010; the phase lengths are project choices).
 
 Per trial the learned-model planner (warm-started from the previous trial's
 controls) is executed closed loop on the true plant with the trial's field,

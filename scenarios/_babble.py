@@ -1,7 +1,8 @@
 """Motor babbling: seeded random smooth commands on the unperturbed plant.
 
 The initial internal model of iLQG-LD is learned from the arm's own random
-movements (``experiments.md`` §3): episodes start at random postures inside a
+movements (Mitrovic, Klanke & Vijayakumar 2010; the sampling scheme below is a
+project choice, not from the papers): episodes start at random postures inside a
 joint box with zero velocity, and the *unperturbed* plant is driven with
 piecewise-constant commands held for a random 50-200 ms each. An episode ends
 after ``episode_s`` seconds or as soon as the arm leaves the joint box; the

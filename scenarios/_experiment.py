@@ -159,8 +159,9 @@ class Experiment:
 
 
 class AdaptationExperiment(Experiment):
-    """The adaptation study of ``experiments.md`` §5, set up: the first target's task, the
-    field schedule, the analytic references and the babbled, explored model.
+    """The iLQG-LD adaptation study (Mitrovic, Klanke & Vijayakumar 2010), set up: the
+    first target's task, the field schedule, the analytic references and the babbled,
+    explored model.
 
     Attributes
     ----------

@@ -1,4 +1,4 @@
-"""Per-trial measures of reaching and adaptation (``experiments.md`` §6).
+"""Per-trial measures of reaching and adaptation (project definitions, not from the papers).
 
 All functions are pure NumPy on executed trajectories; none of them plans or
 integrates. Conventions:
@@ -87,7 +87,7 @@ def perpendicular_deviation(hand, p_start, p_target) -> np.ndarray:
 def mpd(hand, p_start, p_target) -> float:
     """Signed maximum perpendicular deviation from the start-target line [m].
 
-    d(t*) with t* = argmax |d(t)| (``experiments.md`` §6), so the sign tells the
+    d(t*) with t* = argmax |d(t)| (signed: a project choice), so the sign tells the
     side: positive is left of the reach direction.
     """
     return _signed_extreme(perpendicular_deviation(hand, p_start, p_target))
@@ -120,7 +120,7 @@ def deviation_from_path(hand, reference_hand, p_start, p_target) -> float:
 
     max over t of (p(t) - p_ref(t)) . e_perp, signed (the value of largest
     magnitude), time-aligned. With the null-field analytic plan as reference this
-    is the ``deviation_m`` aftereffect measure (``experiments.md`` §6).
+    is the ``deviation_m`` aftereffect measure (a project choice, not from the papers).
 
     Parameters
     ----------
@@ -168,7 +168,7 @@ def final_speed(X) -> float:
 
 
 def trajectory_cost(X, U, q_target, weights, dt) -> float:
-    """iLQG-LD cost of a trajectory (``ilqg.md`` §2).
+    """iLQG-LD cost of a trajectory (Mitrovic, Klanke, Osu, Kawato & Vijayakumar 2010, SI).
 
     J = w_p |q_N - q*|^2 + w_v |qdot_N|^2 + w_e sum_k |u_k|^2 dt, summed over the
     T applied controls.
@@ -280,13 +280,14 @@ def fit_exponential(values) -> dict:
 
 
 def model_quality(model, plant, X, U, *, eps: float = 1e-6) -> dict:
-    """Accuracy of a learned forward model along a trajectory (``experiments.md`` §3).
+    """Accuracy of a learned forward model along a trajectory (a project measure).
 
     Compares the model's predicted joint accelerations and their Jacobian with
     respect to the learner inputs z = (q, qdot, u) (or (q, qdot, a) for
     activation plants) against the true plant (no field), whose Jacobian is
     taken by central differences. LWPR's derivatives are much less accurate
-    than its values (``lwpr.md`` pitfall 18), and iLQG's fixed point depends on
+    than its values (LWPR, Vijayakumar, D'Souza & Schaal 2005, is fitted to
+    values only), and iLQG's fixed point depends on
     the derivatives, so both are reported.
 
     Parameters

@@ -19,7 +19,7 @@ __all__ = ["TrialRecord"]
 
 @dataclass(frozen=True)
 class TrialRecord:
-    """The measures of one executed reach (``experiments.md`` §6).
+    """The measures of one executed reach (project definitions, not from the papers).
 
     Fields that exist only for some records are None elsewhere (and left out
     of ``results.json``): the trial number and phase only for adaptation

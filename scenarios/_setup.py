@@ -1,7 +1,7 @@
 """Shared set-up of the study runners: plant, task geometry, field, planners, model.
 
 Everything here is derived from a :class:`scenarios.Study` only; nothing has a
-hidden default (``experiments.md`` §8). ``_experiment.py`` composes these
+hidden default (the papers give none of these settings). ``_experiment.py`` composes these
 pieces into the experiment the runners in ``_adaptation.py`` and
 ``_reaching.py`` loop over.
 """
@@ -343,7 +343,7 @@ def plant_config(plant) -> dict:
 
 def measure(task: Task, X, U, result, seconds: float, *, null_hand=None, oracle_hand=None,
             oracle_cost=None, **extra):
-    """The :class:`scenarios.TrialRecord` of an executed trajectory (``experiments.md`` §6).
+    """The :class:`scenarios.TrialRecord` of an executed trajectory (project-defined measures).
 
     Parameters
     ----------

@@ -1,7 +1,7 @@
 """Studies as data: a frozen, validated description of a reaching or adaptation study.
 
 A :class:`Study` holds every free choice of the iLQG-LD protocol
-(``experiments.md`` §8): plant and its options, start posture, targets, time
+(the papers give none of these settings): plant and its options, start posture, targets, time
 step and horizon, cost weights, initial control guess, force field, the
 number of baseline / field / washout trials, learner and solver settings and
 the seed. Nothing a runner does may depend on a setting that is not in here,
@@ -87,11 +87,12 @@ _LD_WEIGHTS = {"w_p": 1000.0, "w_v": 1.0, "w_e": 1.0}
 # partial study dicts (nested like the TOML file). Filled in by the iLQG-LD
 # core after tuning; an empty table means the class defaults are used.
 PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
-    # iLQG-LD core tuning: README "ld". The cost weights (w_p, w_v, w_e) = (1e3, 1, 1) of
-    # every plant: their analytic plans end within 0.1 mm, and with the protocol's suggested
-    # (1e4, 1e2, 0.1) a millimetre of learned-model residual already costs several times the
-    # optimum. Babbling may exceed the Kawato joint limits (metadata; the analytic optimum
-    # itself flexes the elbow to 90.6 deg): the babbling box is start/targets +- margin_deg.
+    # iLQG-LD core tuning (project choices; the design notes, iLQG-LD studies). The cost
+    # weights (w_p, w_v, w_e) = (1e3, 1, 1) of every plant: their analytic plans still end on
+    # target, and with the protocol's suggested (1e4, 1e2, 0.1) a millimetre of learned-model
+    # residual already costs several times the optimum. Babbling may exceed the Kawato joint
+    # limits (metadata; the analytic optimum itself flexes the elbow past them): the babbling
+    # box is start/targets +- margin_deg.
     "kawato": {"weights": _LD_WEIGHTS, "learner": {"babble": {"clip_to_limits": False}}},
     "todorov-li": {"weights": _LD_WEIGHTS},
     "mujoco": {"weights": _LD_WEIGHTS},

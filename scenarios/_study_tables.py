@@ -243,7 +243,7 @@ def _reprefix(exc: Exception, own: str, prefix: str) -> Exception:
 # --------------------------------------------------------------------------- CostWeights
 @dataclass(frozen=True)
 class CostWeights:
-    """Weights of the reaching cost (``ilqg.md`` §2).
+    """Weights of the reaching cost (Mitrovic, Klanke, Osu, Kawato & Vijayakumar 2010, SI).
 
     ``J = w_p |q_N - q*|^2 + w_v |qdot_N|^2 + w_e sum_k |u_k|^2 dt``.
 
@@ -284,7 +284,7 @@ class CostWeights:
 # --------------------------------------------------------------------------- BabbleSettings
 @dataclass(frozen=True)
 class BabbleSettings:
-    """How motor babbling samples the unperturbed plant (``experiments.md`` §3).
+    """How motor babbling samples the unperturbed plant (project choices, not from the papers).
 
     TOML table ``[learner.babble]``; the sample count and hold times are
     ``learner.n_babble`` and ``learner.babble_hold_s``.
@@ -365,7 +365,8 @@ KIND_KEYS: dict[str, Any] = {"lwpr": {}, "fast_lwpr": {}, "gp": {}, "fast_inputs
 
 @dataclass(frozen=True)
 class LearnerSettings:
-    """How the internal model is learned (``experiments.md`` §2, §3, §5): the settings
+    """How the internal model is learned (iLQG-LD, Mitrovic, Klanke & Vijayakumar 2010;
+    the papers give no learner settings, so these are project choices): the settings
     every learner kind shares, and the base of one frozen class per kind.
 
     ``learner.kind`` picks the class: :class:`LwprSettings` (``"lwpr"``),
@@ -380,7 +381,7 @@ class LearnerSettings:
 
     The kinds: ``"gp-lwpr"``: an ``ilqg_ld.TwoRateLearner`` whose slow model is
     an ``ilqg_ld.GaussianProcess`` fitted to the babbling data (smooth, with
-    derivatives within about 1 % of the arm's along the reach), then frozen,
+    derivatives close to the arm's along the reach), then frozen,
     plus a fast LWPR (with forgetting) that learns the residual of every
     executed sample (the force field); its plans need no trust region
     (``loop.trust_weight = 0``). ``"two-rate-lwpr"``: the same with a slow LWPR
@@ -696,8 +697,8 @@ class LoopSettings:
         so on the default study both give the same plans and serial is cheaper.
     warm_tol_fun : float, default=1e-4
         ``tol_fun`` of warm-started replans: stop after an accepted step that
-        lowers the cost by less than this (cost units; the default study's
-        cost is about 0.18). Must be >= 0.
+        lowers the cost by less than this (cost units; small against the
+        default study's cost). Must be >= 0.
     explore_trials : int, default=40
         Exploratory reaches after babbling, before the first trial (per target
         in reaching studies): plan on the learned model (warm-started and held

@@ -1,6 +1,6 @@
 """iLQG-LD loop primitives: plan on a model, execute closed loop on the plant, learn.
 
-One trial of iLQG-LD (``experiments.md`` §5):
+One trial of iLQG-LD (Mitrovic, Klanke & Vijayakumar 2008, 2010):
 
 1. **plan** with iLQG on the current learned model, warm-started from the
    previous trial's controls (:func:`plan`);

@@ -1,6 +1,6 @@
 """The ``ilqg-ld`` command line: run reaching and adaptation studies, write results.
 
-Usage (see ``ilqg-ld <command> --help`` and the README section "Command line")::
+Usage (see ``ilqg-ld <command> --help`` and the user guide, "Studies and the command line")::
 
     ilqg-ld adapt [--study FILE] [--plant P] [--field SPEC] [--baseline N]
                   [--field-trials N] [--washout N] [--babble N] [--target Q1,Q2]

@@ -1,5 +1,5 @@
-"""Small synthetic study results shaped like the runners' (study_spec.md), for the
-writer/CLI/plotting tests that must not depend on a full iLQG-LD run.
+"""Small synthetic study results shaped like the runners' (the user guide's results
+schema), for the writer/CLI/plotting tests that must not depend on a full iLQG-LD run.
 
 The numbers are made up but self-consistent: hand paths bow off the start-target
 line, field trials start off the oracle's path and converge to it, washout trials

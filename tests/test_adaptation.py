@@ -1,7 +1,8 @@
 """iLQG-LD adaptation studies: records, references, determinism, learning of the field.
 
 The default-suite studies are shortened (few trials, small babbling); the
-claims R1, R3 and R4 of experiments.md §7 on the full default study are the
+claims R1, R3 and R4 (from the abstracts of Mitrovic, Klanke & Vijayakumar 2008, 2010;
+the pass criteria are project choices) on the full default study are the
 slow tests at the end.
 """
 from __future__ import annotations
@@ -101,7 +102,7 @@ def test_r5_commands_in_bounds_and_coactivation_reported(short_run):
 
 def test_internal_model_learns_the_plant_and_the_field(short_run):
     """Real learning in the loop: the GP fitted to 5,000 babbling samples predicts the
-    optimal reach's accelerations to about 1 % (derivatives to a few per cent), the
+    optimal reach's accelerations to within 2 % (derivatives to within 10 %), the
     model's error on each executed reach (measured before learning from it) falls again
     while the field stays on (the field's acceleration is being absorbed by the fast
     model), and the executed reaches end near the target.
@@ -244,8 +245,8 @@ def test_default_study_meets_r1_r3_r4_on_other_seeds_and_forces(seed, force):
 
 # The papers' LWPR-only learner ("two-rate-lwpr", studies/lwpr_adaptation.toml): the claims
 # that hold on every measured run are asserted on seeds 0-2; R3's last gap and R4's decay
-# do not hold and are strict xfails (README section ld, benchmarks/adaptation_claims.py
-# --study lwpr_adaptation).
+# do not hold and are strict xfails (the design notes, iLQG-LD studies;
+# benchmarks/adaptation_claims.py --study lwpr_adaptation).
 @pytest.fixture(scope="module")
 def lwpr_run():
     return scenarios.run_adaptation(_shipped("lwpr_adaptation"))
@@ -284,7 +285,8 @@ def test_lwpr_r3_adapted_cost_and_r4_aftereffect_opposite_to_the_field(lwpr_seed
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="known gap of the LWPR-only learner: the oracle gap "
-                   "plateaus at 28-42 % of field trial 1's (about 10 mm); README 'ld'")
+                   "plateaus at 28-42 % of field trial 1's (about 10 mm); "
+                   "design notes, iLQG-LD studies")
 def test_lwpr_r3_convergence_to_the_oracle(lwpr_run):
     field = _phase(lwpr_run, "field")
     assert field[-1].oracle_gap_m <= 0.25 * field[0].oracle_gap_m
@@ -292,7 +294,8 @@ def test_lwpr_r3_convergence_to_the_oracle(lwpr_run):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="known gap of the LWPR-only learner: the washout path "
-                   "settles 10-22 mm off the null path (decay to 26-80 %); README 'ld'")
+                   "settles 10-22 mm off the null path (decay to 26-80 %); "
+                   "design notes, iLQG-LD studies")
 def test_lwpr_r4_aftereffect_decays(lwpr_run):
     wash = [r.deviation_m for r in _phase(lwpr_run, "washout")]
     assert abs(wash[-1]) <= 0.3 * abs(wash[0])

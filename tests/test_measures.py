@@ -1,4 +1,4 @@
-"""Per-trial measures against hand-computed geometry (experiments.md §6)."""
+"""Per-trial measures against hand-computed geometry (project-defined measures)."""
 from __future__ import annotations
 
 import numpy as np

@@ -17,7 +17,8 @@ STUDIES = Path(scenarios.__file__).parent / "studies"
 
 
 def test_defaults_match_the_protocol():
-    # experiments.md section 1 and section 5 (and study_spec.md)
+    # the reconstructed iLQG-LD protocol (Mitrovic, Klanke & Vijayakumar 2008, 2010 give no
+    # numerical settings; start posture after Katayama & Kawato, the rest project choices)
     s = Study()
     assert (s.kind, s.plant) == ("adaptation", "kawato")
     assert s.start_deg == (45.0, 70.0) and s.targets_deg == ((80.0, 40.0),)
@@ -30,7 +31,7 @@ def test_defaults_match_the_protocol():
     assert s.phases == ("baseline",) * 5 + ("field",) * 20 + ("washout",) * 10
     assert s.learner.update_mode == "after_trial"
     assert s.learner.target == "finite_difference"
-    # package choices of the trial loop and of babbling (README section ld)
+    # package choices of the trial loop and of babbling (the design notes, iLQG-LD studies)
     assert s.learner.kind == "gp-lwpr" and dict(s.learner.fast_lwpr) == {}
     assert dict(s.learner.gp) == {} and s.learner.fast_inputs == "auto"
     assert s.learner.babble == BabbleSettings(margin_deg=25.0, episode_s=1.0, u_exponent=2.0,

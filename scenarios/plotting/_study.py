@@ -270,7 +270,7 @@ def _reference_segments(ax, result, key, spans, trials):
 
 
 def _exponential_fit(ax, trials, y, spans, phase):
-    """Overlay a + b exp(-j/tau) fitted to one phase's values (experiments.md section 6)."""
+    """Overlay a + b exp(-j/tau) fitted to one phase's values (a project measure)."""
     from .._measures import fit_exponential
 
     import warnings
