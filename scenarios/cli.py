@@ -69,24 +69,23 @@ def _angle_pair(text: str) -> tuple[float, float]:
     return q
 
 
-def _count(text: str) -> int:
+def _number(text: str, convert, valid, expected: str):
+    """``convert(text)`` if it parses and passes ``valid``, else an argparse error."""
     try:
-        n = int(text)
+        v = convert(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
-    return n
+        v = None
+    if v is None or not valid(v):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+    return v
+
+
+def _count(text: str) -> int:
+    return _number(text, int, lambda n: n >= 0, "a whole number >= 0")
 
 
 def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return v
+    return _number(text, float, lambda v: math.isfinite(v) and v > 0, "a positive number")
 
 
 def _field(text: str) -> str:

@@ -272,22 +272,22 @@ def test_save_and_load_round_trip_atomic_and_checked(tmp_path, fitted):
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(ValueError, match="not an npz archive"):
         GaussianProcess.load(tmp_path / "junk.npz")
-    from ilqg_ld.learners import _lwpr_io
+    from ilqg_ld.io import read_npz, write_npz
 
-    header, arrays = _lwpr_io.read_npz(path)
+    header, arrays = read_npz(path, "model")
     arrays["_alpha"] = arrays["_alpha"][:-1]
-    _lwpr_io.write_npz_atomic(tmp_path / "bad.npz", header, arrays)
+    write_npz(tmp_path / "bad.npz", header, arrays)
     with pytest.raises(ValueError, match="corrupt GaussianProcess file.*_alpha"):
         GaussianProcess.load(tmp_path / "bad.npz")
     # a version-1 file (no n_fit: an exact posterior on its max_points rows) still loads
     params_v1 = {k: v for k, v in header["params"].items() if k != "n_fit"}
     v1 = {k: v for k, v in header.items() if k != "n_fitted"}
-    _lwpr_io.write_npz_atomic(tmp_path / "v1.npz", {**v1, "version": 1, "params": params_v1},
-                              _lwpr_io.read_npz(path)[1])
+    write_npz(tmp_path / "v1.npz", {**v1, "version": 1, "params": params_v1},
+              read_npz(path, "model")[1])
     old = GaussianProcess.load(tmp_path / "v1.npz")
     assert old.n_fit == old.max_points and old.n_fitted_ == old.n_points_
     np.testing.assert_array_equal(old.predict(Zq), gp.predict(Zq))
-    _lwpr_io.write_npz_atomic(tmp_path / "v9.npz", {**header, "version": 9}, arrays)
+    write_npz(tmp_path / "v9.npz", {**header, "version": 9}, arrays)
     with pytest.raises(ValueError, match="version 9; this ilqg_ld reads version 1 or 2"):
         GaussianProcess.load(tmp_path / "v9.npz")
     with pytest.raises(FileNotFoundError):

@@ -7,6 +7,7 @@ import pytest
 import arm_models
 import ilqg_ld
 from scenarios._babble import babble
+from _zero_learner import ZeroLearner
 
 DT = 0.01
 
@@ -311,25 +312,13 @@ def test_config_is_composed_from_the_learners_descriptions():
     assert cfg["fast_lwpr_options"]["norm_out"] == [5.0, 5.0]
     assert cfg["lwpr_options"]["w_gen"] == 0.3 and cfg["learn_slow"] is True
 
-    class Plain:  # a Learner without the config hook
-        n_in, n_out, num_rfs = 10, 2, [0, 0]
+    class Plain(ZeroLearner):  # a Learner without the config hook
+        pass
 
-        def update(self, x, y):
-            return np.zeros(2)
-
-        def partial_fit(self, X, Y):
-            return self
-
-        def predict(self, X):
-            return np.zeros((len(X), 2))
-
-        def predict_jacobian(self, X):
-            return np.zeros((len(X), 2)), np.zeros((len(X), 2, 10))
-
-    cfg = ilqg_ld.LearnedDynamics(arm, DT, Plain()).config()
+    cfg = ilqg_ld.LearnedDynamics(arm, DT, Plain(10)).config()
     assert cfg["learner"] == "Plain" and cfg["lwpr_options"] is None
     assert "fast_inputs" not in cfg
-    cfg = ilqg_ld.LearnedDynamics(arm, DT, ilqg_ld.TwoRateLearner(Plain(), Plain())).config()
+    cfg = ilqg_ld.LearnedDynamics(arm, DT, ilqg_ld.TwoRateLearner(Plain(10), Plain(10))).config()
     assert cfg["learner"] == "TwoRateLearner" and "fast_inputs" not in cfg
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import ilqg_ld
+from _zero_learner import ZeroLearner
 
 N_IN = 3
 
@@ -230,22 +231,11 @@ def test_load_rejects_corrupt_and_foreign_files(tmp_path, babbled):
         ilqg_ld.TwoRateLearner(_lwpr(), _Plain()).save(tmp_path / "x.npz")
 
 
-class _Plain:
+class _Plain(ZeroLearner):
     """A minimal non-LWPR learner (predicts 0)."""
 
-    n_in, n_out, num_rfs = N_IN, 2, [0, 0]
-
-    def update(self, x, y):
-        return np.zeros(2)
-
-    def partial_fit(self, X, Y):
-        return self
-
-    def predict(self, X):
-        return np.zeros((len(X), 2))
-
-    def predict_jacobian(self, X):
-        return np.zeros((len(X), 2)), np.zeros((len(X), 2, N_IN))
+    def __init__(self, n_in=N_IN):
+        super().__init__(n_in)
 
 
 def test_gp_base_and_input_subset_round_trip(tmp_path, data):
@@ -270,30 +260,30 @@ def test_gp_base_and_input_subset_round_trip(tmp_path, data):
         m.partial_fit(X[1100:1300], Y[1100:1300])
     np.testing.assert_array_equal(back.predict(Xq), a.predict(Xq))
     # a corrupt GP part and an unknown part kind fail clearly
-    from ilqg_ld.learners import _lwpr_io
+    from ilqg_ld.io import read_npz, write_npz
 
-    header, arrays = _lwpr_io.read_npz(path)
+    header, arrays = read_npz(path, "model")
     bad = tmp_path / "bad.npz"
-    _lwpr_io.write_npz_atomic(bad, header, {k: v for k, v in arrays.items()
+    write_npz(bad, header, {k: v for k, v in arrays.items()
                                             if k != "slow._alpha"})
     with pytest.raises(ValueError, match="slow model of the TwoRateLearner.*corrupt "
                                          "GaussianProcess"):
         ilqg_ld.TwoRateLearner.load(bad)
-    _lwpr_io.write_npz_atomic(bad, {**header, "fast": {**header["fast"], "kind": "gp"}}, arrays)
+    write_npz(bad, {**header, "fast": {**header["fast"], "kind": "gp"}}, arrays)
     with pytest.raises(ValueError, match="fast model.*kind 'gp'"):
         ilqg_ld.TwoRateLearner.load(bad)
 
 
 def test_version_1_files_load_and_unsaveable_models_are_named(tmp_path, babbled):
-    from ilqg_ld.learners import _lwpr_io
+    from ilqg_ld.io import read_npz, write_npz
 
     path = tmp_path / "v2.npz"
     babbled.save(path)
-    header, arrays = _lwpr_io.read_npz(path)
+    header, arrays = read_npz(path, "model")
     assert header["version"] == 2 and header["slow"]["kind"] == "lwpr"
     v1 = {**header, "version": 1, "slow": header["slow"]["model"],
           "fast": header["fast"]["model"]}
-    _lwpr_io.write_npz_atomic(tmp_path / "v1.npz", v1, arrays)
+    write_npz(tmp_path / "v1.npz", v1, arrays)
     old = ilqg_ld.TwoRateLearner.load(tmp_path / "v1.npz")
     Xq = np.random.default_rng(3).uniform(-1, 1, (20, N_IN))
     np.testing.assert_array_equal(old.predict(Xq), babbled.predict(Xq))
