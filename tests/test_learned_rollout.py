@@ -190,7 +190,8 @@ def test_adaptation_records_match_the_python_loop(monkeypatch):
     assert built and all(m.kernel_view() is None for m in built)
     timing = {"solve_time_s", "wall_time_s", "babble_time_s", "learn_time_s"}
     assert len(fast.records) == len(slow.records) == 4
-    for a, b in zip(fast.records, slow.records):
+    for ra, rb in zip(fast.records, slow.records):
+        a, b = ra.to_dict(), rb.to_dict()
         assert set(a) == set(b)
         for key in set(a) - timing:
             if isinstance(a[key], (int, str)) or a[key] is None:
