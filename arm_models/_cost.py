@@ -12,7 +12,7 @@ from ilqg_ld.validation import as_float_array, check_int, check_real
 class ReachCost:
     """The iLQG-LD reaching cost in joint space, NumPy and casadi forms.
 
-    J = w_p |q_N - q*|^2 + w_v |qdot_N|^2 + w_e sum_k |u_k|^2 dt: final joint-angle
+    ``J = w_p |q_N - q*|^2 + w_v |qdot_N|^2 + w_e sum_k |u_k|^2 dt``: final joint-angle
     error, final velocity and summed squared commands (Mitrovic, Klanke & Vijayakumar
     2010, supporting information). The running cost includes the dt factor and is summed
     over the T applied controls.
@@ -26,7 +26,7 @@ class ReachCost:
     w_v : float
         Final joint-velocity weight [s^2/rad^2].
     w_e : float
-        Effort weight [1/s] on sum |u|^2 dt.
+        Effort weight [1/s] on ``sum |u|^2 dt``.
     dt : float
         Control interval [s].
     n_x, n_u : int
@@ -70,11 +70,11 @@ class ReachCost:
 
     # -- NumPy, vectorised over leading axes (the Problem contract)
     def running(self, X, U, t=None):
-        """Running cost w_e dt |u|^2 (includes the dt factor), shape (...)."""
+        """Running cost ``w_e dt |u|^2`` (includes the dt factor), shape (...)."""
         return self.w_e * self.dt * np.sum(np.asarray(U) ** 2, axis=-1)
 
     def final(self, X):
-        """Final cost w_p |q - q*|^2 + w_v |qdot|^2, shape (...)."""
+        """Final cost ``w_p |q - q*|^2 + w_v |qdot|^2``, shape (...)."""
         X = np.asarray(X)
         return (self.w_p * np.sum((X[..., 0:2] - self.q_target) ** 2, axis=-1)
                 + self.w_v * np.sum(X[..., 2:4] ** 2, axis=-1))
