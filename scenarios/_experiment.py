@@ -151,7 +151,7 @@ class Experiment:
     def _result(self, records, references, trajectories, config):
         from ._results import StudyResult
 
-        trajectories.update(S.rf_centre_trajectories(self.model.learner, self.model.n_in))
+        trajectories.update(S.rf_center_trajectories(self.model.learner, self.model.n_in))
         config["wall_time_s"] = time.perf_counter() - self.t_start
         return StudyResult(kind=self.kind, study=self.study, config=config,
                            records=tuple(records), references=references,

@@ -176,7 +176,7 @@ def fast_input_indices(learner, n_in: int, field_kind: str = "none") -> tuple[in
     return {"all": tuple(range(n_in)), "q": (0, 1), "q_qdot": (0, 1, 2, 3)}[choice]
 
 
-def rf_centre_trajectories(learner, n_in: int) -> dict:
+def rf_center_trajectories(learner, n_in: int) -> dict:
     """``rf_centers_<k>`` (the learner's ``rf_centers(k)``; for a TwoRateLearner the
     slow model's) and, for a TwoRateLearner, ``fast_rf_centers_<k>`` (the fast
     model's, (0, n_in) while it has none), each (n_rf, n_in) in raw input units."""
