@@ -398,7 +398,7 @@ class LearnedDynamics:
         """Predicted joint acceleration qddot [rad/s^2], shape (..., 2)."""
         return self._flat_predict(self.inputs(X, U))
 
-    def step(self, X, U, k=None) -> np.ndarray:
+    def step(self, X, U, t=None) -> np.ndarray:
         """One Euler step of the learned model (see the module docstring).
 
         Parameters
@@ -407,9 +407,9 @@ class LearnedDynamics:
             States.
         U : array_like, shape (..., n_u)
             Commands (clipped to the bounds, as on the plant).
-        k : int or array_like, optional
-            Time index; unused (the model is time-invariant), accepted for the
-            ``Problem`` dynamics signature.
+        t : int or array_like, optional
+            Step index; unused (the model is time-invariant), accepted for the
+            ``Problem`` dynamics signature ``dynamics(X, U, t)``.
 
         Returns
         -------
@@ -452,7 +452,7 @@ class LearnedDynamics:
         dU = (fn(A, Up) - fn(A, Um)) / (Up - Um)
         return dA, dU
 
-    def linearize(self, X, U, k=None) -> tuple[np.ndarray, np.ndarray]:
+    def linearize(self, X, U, t=None) -> tuple[np.ndarray, np.ndarray]:
         """Jacobians of :meth:`step` along a trajectory, from one batched learner call.
 
         Parameters
@@ -461,8 +461,8 @@ class LearnedDynamics:
             Nominal states; a final extra row is ignored.
         U : array_like, shape (T, n_u)
             Nominal controls.
-        k : array_like, shape (T,), optional
-            Time indices; unused (the model is time-invariant).
+        t : array_like, shape (T,), optional
+            Step indices; unused (the model is time-invariant).
 
         Returns
         -------
