@@ -166,7 +166,7 @@ def _init_rf(F, V, S, I, Q, k, i, xn, yn, tmpl, par, init):
             b[r, m] = np.log(alpha[r, m] + 1e-10)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _rf_prediction(V, S, F, I, k, i, xn, z, s, xu):
     """(y_rf, R') of RF i at normalised input xn.
 
@@ -254,6 +254,30 @@ def _robust_reference(F, V, S, I, Q, k, nrf, xn, diag, kern, w_gen, ws):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _meta_step(F, k, i, r, m, g, ddJ, meta_rate, trans):
+    """Incremental delta-bar-delta step (Sutton 1992) of metric element (r, m) of RF i:
+    the log learning rate b moves against g h, clipped as the LWPR C library v1.2.6 does
+    (step to +-0.1, b to +-10, the memory term's factor to >= 0)."""
+    aux = meta_rate * trans * g * F[k, i, FH, r, m]
+    if aux > 0.1:
+        aux = 0.1
+    elif aux < -0.1:
+        aux = -0.1
+    bb = F[k, i, FB, r, m] - aux
+    if bb > 10.0:
+        bb = 10.0
+    elif bb < -10.0:
+        bb = -10.0
+    F[k, i, FB, r, m] = bb
+    al = np.exp(bb)
+    F[k, i, FALPHA, r, m] = al
+    aux = 1.0 - al * ddJ * trans
+    if aux < 0.0:
+        aux = 0.0
+    F[k, i, FH, r, m] = F[k, i, FH, r, m] * aux - al * trans * g
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _update_metric_diag(F, V, Q, k, i, n, nreg, w, wW, dwdq, ddwdqdq, dJ1dw, e2, e_cv2, h, W, E,
                         trans, meta, meta_rate, pen2, ws):
     """diag_only metric step, one fused pass per diagonal element.
@@ -286,23 +310,7 @@ def _update_metric_diag(F, V, Q, k, i, n, nreg, w, wW, dwdq, ddwdqdq, dJ1dw, e2,
         if meta:
             ddwdMdM = ddwdqdq * dqdM * dqdM + 2.0 * dwdq * dxr * dxr
             ddJ = wW * (pen2 * (2.0 * Drr + aux * aux)) + ddwdMdM * dJ1dw + dwdM * dwdM * ddJ1dwdw
-            adj = meta_rate * trans * g * F[k, i, FH, r, r]
-            if adj > 0.1:
-                adj = 0.1
-            elif adj < -0.1:
-                adj = -0.1
-            bb = F[k, i, FB, r, r] - adj
-            if bb > 10.0:
-                bb = 10.0
-            elif bb < -10.0:
-                bb = -10.0
-            F[k, i, FB, r, r] = bb
-            al = np.exp(bb)
-            F[k, i, FALPHA, r, r] = al
-            adj = 1.0 - al * ddJ * trans
-            if adj < 0.0:
-                adj = 0.0
-            F[k, i, FH, r, r] = F[k, i, FH, r, r] * adj - al * trans * g
+            _meta_step(F, k, i, r, r, g, ddJ, meta_rate, trans)
         dM = F[k, i, FALPHA, r, r] * trans * g
         if dM > 0.1 * maxM:
             F[k, i, FALPHA, r, r] *= 0.5
@@ -420,23 +428,7 @@ def _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv, e, par, ws):
                     dwm = ws[n + 5 + r, m]
                     ddJ = wW * ws[4 * n + 5 + r, m] + ws[3 * n + 5 + r, m] * dJ1dw + dwm * dwm * ddJ1dwdw
                     # incremental delta-bar-delta (Sutton 1992) with the library's clips
-                    aux = meta_rate * trans * g * F[k, i, FH, r, m]
-                    if aux > 0.1:
-                        aux = 0.1
-                    elif aux < -0.1:
-                        aux = -0.1
-                    bb = F[k, i, FB, r, m] - aux
-                    if bb > 10.0:
-                        bb = 10.0
-                    elif bb < -10.0:
-                        bb = -10.0
-                    F[k, i, FB, r, m] = bb
-                    al = np.exp(bb)
-                    F[k, i, FALPHA, r, m] = al
-                    aux = 1.0 - al * ddJ * trans
-                    if aux < 0.0:
-                        aux = 0.0
-                    F[k, i, FH, r, m] = F[k, i, FH, r, m] * aux - al * trans * g
+                    _meta_step(F, k, i, r, m, g, ddJ, meta_rate, trans)
 
         for r in range(n):
             for m in range(r, n):

@@ -12,7 +12,7 @@ from numba import get_num_threads, njit, prange
 
 from ._lwpr_kernels import (FP, FU, INREG, ITRUST, NO_PRED_CONF, P_DIAG_D, P_KERNEL, SB0,
                             SSP, QC, QDG, VBETA, VMX, VN, VSE, VSS2, VSW, _distance, _kernel,
-                            _project_rf)
+                            _rf_prediction)
 
 @njit(cache=True, error_model="numpy")
 def _rf_tables(F, V, S, I, Q, cnt, diag):
@@ -127,15 +127,7 @@ def predict_batch(X, F, V, S, I, Q, cnt, par, norm_in, norm_out, cutoff, want_co
                 if w > wmax:
                     wmax = w
                 if w > cutoff and I[k, i, ITRUST] != 0:
-                    nreg = I[k, i, INREG]
-                    if V[k, i, VN, nreg - 1] <= 2.0 * n:
-                        nreg -= 1
-                    for j in range(n):
-                        z[j] = xn[j] - V[k, i, VMX, j]
-                    _project_rf(z, F, k, i, nreg, s, xu)
-                    yr = S[k, i, SB0]
-                    for j in range(nreg):
-                        yr += s[j] * V[k, i, VBETA, j]
+                    yr, nreg = _rf_prediction(V, S, F, I, k, i, xn, z, s, xu)
                     if want_conf:
                         sig2 = 0.0
                         for j in range(nreg):
