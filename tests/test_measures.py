@@ -92,26 +92,32 @@ def test_fit_exponential_recovers_time_constant():
     assert fit["a"] == pytest.approx(0.002, abs=1e-6)
 
 
+class _Fixed:
+    """A non-learning 'learner' whose values come from its predict_jacobian."""
+
+    num_rfs = [0, 0]
+
+    def update(self, x, y):
+        return y
+
+    def partial_fit(self, X, Y):
+        return self
+
+    def predict(self, Z):
+        return self.predict_jacobian(Z)[0]
+
+
 def test_model_quality_is_zero_for_an_exact_learner_and_large_for_a_biased_one():
     import arm_models
     import ilqg_ld
 
     plant = arm_models.KawatoArm()
 
-    class Exact:
+    class Exact(_Fixed):
         """A 'learner' that knows the plant: model_quality must report ~0 error."""
 
         def __init__(self, bias=0.0):
             self.bias = bias
-
-        def update(self, x, y):
-            return y
-
-        def partial_fit(self, X, Y):
-            return self
-
-        def predict(self, Z):
-            return self.predict_jacobian(Z)[0]
 
         def predict_jacobian(self, Z):
             Z = np.atleast_2d(Z)
@@ -123,8 +129,6 @@ def test_model_quality_is_zero_for_an_exact_learner_and_large_for_a_biased_one()
                 J[:, :, i] = (plant.dynamics((Z + d)[:, :4], (Z + d)[:, 4:])[:, 2:4]
                               - plant.dynamics((Z - d)[:, :4], (Z - d)[:, 4:])[:, 2:4]) / 2e-6
             return y * (1 + self.bias), J * (1 + self.bias)
-
-        num_rfs = [0, 0]
 
     rng = np.random.default_rng(0)
     U = rng.uniform(0, 1, (20, 6))
@@ -151,16 +155,7 @@ def test_model_quality_takes_one_sided_derivatives_at_the_command_bounds():
     dt = 0.01
     f = plant.casadi_dynamics(dt)
 
-    class Analytic:
-        def update(self, x, y):
-            return y
-
-        def partial_fit(self, X, Y):
-            return self
-
-        def predict(self, Z):
-            return self.predict_jacobian(Z)[0]
-
+    class Analytic(_Fixed):
         def predict_jacobian(self, Z):
             import casadi as ca
 
@@ -171,8 +166,6 @@ def test_model_quality_takes_one_sided_derivatives_at_the_command_bounds():
             out = [jf(z[:4], z[4:]) for z in Z]
             return (np.array([np.asarray(a).ravel() for a, _ in out]),
                     np.array([np.asarray(j) for _, j in out]))
-
-        num_rfs = [0, 0]
 
     rng = np.random.default_rng(1)
     U = rng.uniform(0, 1, (12, 6))
