@@ -240,6 +240,16 @@ def _reprefix(exc: Exception, own: str, prefix: str) -> Exception:
     return type(exc)(f"{prefix}{msg}")
 
 
+def _strict(cls, d, own: str, prefix: str):
+    """``cls(**d)`` after checking the keys; errors name ``<prefix><key>`` (the class's
+    own messages name ``<own><key>``)."""
+    _check_keys(d, cls, prefix)
+    try:
+        return cls(**d)
+    except (TypeError, ValueError) as exc:
+        raise _reprefix(exc, own, prefix) from None
+
+
 # --------------------------------------------------------------------------- CostWeights
 @dataclass(frozen=True)
 class CostWeights:
@@ -274,11 +284,7 @@ class CostWeights:
     @classmethod
     def from_dict(cls, d, prefix: str = "weights.") -> "CostWeights":
         """Strict construction from a mapping; errors name ``<prefix><key>``."""
-        _check_keys(d, cls, prefix)
-        try:
-            return cls(**d)
-        except (TypeError, ValueError) as exc:
-            raise _reprefix(exc, "weights.", prefix) from None
+        return _strict(cls, d, "weights.", prefix)
 
 
 # --------------------------------------------------------------------------- BabbleSettings
@@ -345,11 +351,7 @@ class BabbleSettings:
         """Strict construction from a mapping; errors name ``<prefix><key>``."""
         if isinstance(d, cls):
             return d
-        _check_keys(d, cls, prefix)
-        try:
-            return cls(**d)
-        except (TypeError, ValueError) as exc:
-            raise _reprefix(exc, "learner.babble.", prefix) from None
+        return _strict(cls, d, "learner.babble.", prefix)
 
 
 def _check_bool(value, name: str) -> None:
@@ -762,11 +764,7 @@ class LoopSettings:
     @classmethod
     def from_dict(cls, d, prefix: str = "loop.") -> "LoopSettings":
         """Strict construction from a mapping; errors name ``<prefix><key>``."""
-        _check_keys(d, cls, prefix)
-        try:
-            return cls(**d)
-        except (TypeError, ValueError) as exc:
-            raise _reprefix(exc, "loop.", prefix) from None
+        return _strict(cls, d, "loop.", prefix)
 
 
 def _alphas(value, name: str) -> tuple[float, ...] | None:
