@@ -59,22 +59,9 @@ ARM_INIT_D = np.array([0.05, 120.0, 60.0, 60.0, 0.05, 0.05, 1e-3, 1e-3, 1e-3, 1e
 
 
 def cross_data():
-    d = Path(os.environ.get("ILQG_LD_SHARED", Path(__file__).resolve().parents[2] / "shared"))
-    d = d / "data" / "lwpr_cross"
-    if d.is_dir():
-        return tuple(np.load(d / f) for f in
-                     ("X_train.npy", "Y_train.npy", "X_test.npy", "Y_test.npy"))
-    rng = np.random.default_rng(20250101)
-
-    def cross(x):
-        return np.maximum.reduce([np.exp(-10 * x[:, 0] ** 2), np.exp(-50 * x[:, 1] ** 2),
-                                  1.25 * np.exp(-5 * (x ** 2).sum(1))])
-
-    X = rng.uniform(-1, 1, size=(500, 2))
-    Y = (cross(X) + 0.1 * rng.standard_normal(500))[:, None]
-    g = np.linspace(-1, 1, 41)
-    Xt = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
-    return X, Y, Xt, cross(Xt)[:, None]
+    """(X_train, Y_train, X_test, Y_test) of the cross protocol, as the tests use them."""
+    d = Path(__file__).resolve().parents[1] / "tests" / "data" / "lwpr_cross"
+    return tuple(np.load(d / f) for f in ("X_train.npy", "Y_train.npy", "X_test.npy", "Y_test.npy"))
 
 
 def arm_data(n, seed):

@@ -4,11 +4,12 @@ The CROSS target of Vijayakumar, D'Souza & Schaal (2005), as in the official LWP
 library's ``matlab/test_lwpr_2D.m``, made deterministic: ``default_rng(20250101)``,
 500 uniform draws on [-1, 1]^2 (X_train), then 500 standard normals times 0.1 for the
 noise of Y_train; X_test is the noiseless 41 x 41 grid on [-1, 1]^2 (first coordinate
-varying slowest). :func:`load` reads the .npy files from ``<shared>/data/lwpr_cross``
-when the caller passes a folder that holds them, and otherwise regenerates them. Either
-way the arrays are checked against the SHA-256 of the .npy files the official LWPR C
-library v1.2.6 reference figures were produced on, so the fidelity tests never run on
-silently different data.
+varying slowest). The arrays the official LWPR C library v1.2.6 reference figures were
+produced on are stored in ``tests/data/lwpr_cross/*.npy``; :func:`load` reads them and
+checks them against their SHA-256, so the fidelity tests never run on silently
+different data. :func:`regenerate` is the generator written out: it reproduces the
+inputs bit for bit, but the targets only to within an ulp or two, because NumPy's
+``exp`` rounds differently on different CPUs.
 """
 from __future__ import annotations
 
@@ -50,22 +51,19 @@ def _npy_sha256(arr: np.ndarray) -> str:
     return hashlib.sha256(buf.getvalue()).hexdigest()
 
 
-def load(shared: Path | None) -> tuple[np.ndarray, ...]:
-    """(X_train, Y_train, X_test, Y_test), checksum-verified.
+DATA = Path(__file__).resolve().parent / "data" / "lwpr_cross"
+
+
+def load(folder: Path = DATA) -> tuple[np.ndarray, ...]:
+    """(X_train, Y_train, X_test, Y_test) from ``folder``, checksum-verified.
 
     Raises
     ------
     RuntimeError
-        If neither the shared files nor the regenerated arrays match the
-        published checksums.
+        If a file does not match its published SHA-256.
     """
-    d = None if shared is None else Path(shared) / "data" / "lwpr_cross"
-    if d is not None and all((d / f"{n}.npy").is_file() for n in NAMES):
-        arrays = {n: np.load(d / f"{n}.npy") for n in NAMES}
-        source = str(d)
-    else:
-        arrays, source = regenerate(), "regenerated"
+    arrays = {n: np.load(Path(folder) / f"{n}.npy") for n in NAMES}
     bad = [n for n in NAMES if _npy_sha256(arrays[n]) != SHA256[n]]
     if bad:
-        raise RuntimeError(f"LWPR cross data ({source}) do not match the published SHA-256: {bad}")
+        raise RuntimeError(f"LWPR cross data ({folder}) do not match the published SHA-256: {bad}")
     return tuple(arrays[n] for n in NAMES)

@@ -363,3 +363,16 @@ def test_ten_seed_spread_diag_variant(cross):
     assert err.mean() == pytest.approx(0.0375, abs=5e-4)
     assert err.std() == pytest.approx(0.0024, abs=5e-4)
     assert min(rfs) == 46 and max(rfs) == 52
+
+
+def test_the_stored_cross_data_follow_the_documented_generator():
+    # the stored arrays are the generator's: inputs bit for bit, targets to an ulp or two
+    # (NumPy's exp rounds differently on different CPUs, so the stored files are the reference)
+    from _cross_data import NAMES, load, regenerate
+
+    stored = dict(zip(NAMES, load()))
+    fresh = regenerate()
+    for name in ("X_train", "X_test"):
+        np.testing.assert_array_equal(fresh[name], stored[name])
+    for name in ("Y_train", "Y_test"):
+        np.testing.assert_allclose(fresh[name], stored[name], rtol=1e-15, atol=1e-16)
