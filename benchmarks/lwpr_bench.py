@@ -8,8 +8,7 @@ Problems
 --------
 * ``cross``: the reference cross-function protocol of the official LWPR C library
   v1.2.6 (2 inputs, 1 output; the CROSS target of Vijayakumar, D'Souza & Schaal 2005,
-  data read from ``$ILQG_LD_SHARED/data/lwpr_cross`` or ``../shared`` next to the
-  repository if present, else regenerated with the same seed), trained for 20 epochs.
+  the data of ``tests/data/lwpr_cross``), trained for 20 epochs.
 * ``arm10``: joint accelerations of a planar 2-link arm (rigid-body inverse of
   the inertia matrix, Coriolis and viscous terms; no gravity) from
   (q1, q2, dq1, dq2, tau1, tau2) plus 4 uniform distractor inputs: 10 inputs,
