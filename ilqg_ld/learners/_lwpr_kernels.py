@@ -254,6 +254,19 @@ def _robust_reference(F, V, S, I, Q, k, nrf, xn, diag, kern, w_gen, ws):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _ddJ1_dwdw(V, k, i, n, nreg, w, e2, e_cv2, h, W, E, ws):
+    """Second derivative of the leave-one-out cost J1 with respect to the weight w, the
+    curvature the meta-learning step needs (LWPR C library v1.2.6)."""
+    sPse = 0.0
+    for j in range(nreg):
+        sPse += V[k, i, VS, j] * ws[5 * n + 7, j]
+    d2 = 2.0 * (e2 * h / w - e_cv2 / W) + E / (W * W)
+    for j in range(nreg):
+        d2 += 4.0 * (ws[5 * n + 7, j] / W + ws[5 * n + 6, j] * sPse) * V[k, i, VHH, j]
+    return d2 / W
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _meta_step(F, k, i, r, m, g, ddJ, meta_rate, trans):
     """Incremental delta-bar-delta step (Sutton 1992) of metric element (r, m) of RF i:
     the log learning rate b moves against g h, clipped as the LWPR C library v1.2.6 does
@@ -287,13 +300,7 @@ def _update_metric_diag(F, V, Q, k, i, n, nreg, w, wW, dwdq, ddwdqdq, dJ1dw, e2,
     """
     ddJ1dwdw = 0.0
     if meta:
-        sPse = 0.0
-        for j in range(nreg):
-            sPse += V[k, i, VS, j] * ws[5 * n + 7, j]
-        ddJ1dwdw = 2.0 * (e2 * h / w - e_cv2 / W) + E / (W * W)
-        for j in range(nreg):
-            ddJ1dwdw += 4.0 * (ws[5 * n + 7, j] / W + ws[5 * n + 6, j] * sPse) * V[k, i, VHH, j]
-        ddJ1dwdw /= W
+        ddJ1dwdw = _ddJ1_dwdw(V, k, i, n, nreg, w, e2, e_cv2, h, W, E, ws)
     maxM = 0.0
     for r in range(n):
         am = abs(F[k, i, FM, r, r])
@@ -414,13 +421,7 @@ def _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv, e, par, ws):
                 ws[2 * n + 5 + r, m] = wW * ws[2 * n + 5 + r, m] + ws[n + 5 + r, m] * dJ1dw
 
         if meta:
-            sPse = 0.0
-            for j in range(nreg):
-                sPse += V[k, i, VS, j] * ws[5 * n + 7, j]
-            ddJ1dwdw = 2.0 * (e2 * h / w - e_cv2 / W) + E / (W * W)
-            for j in range(nreg):
-                ddJ1dwdw += 4.0 * (ws[5 * n + 7, j] / W + ws[5 * n + 6, j] * sPse) * V[k, i, VHH, j]
-            ddJ1dwdw /= W
+            ddJ1dwdw = _ddJ1_dwdw(V, k, i, n, nreg, w, e2, e_cv2, h, W, E, ws)
             meta_rate = par[P_META_RATE]
             for r in range(n):
                 for m in range(r, n):
