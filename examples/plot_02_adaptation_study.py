@@ -32,24 +32,19 @@ print(scenarios.study_to_toml(study)[:400], "...")
 # ------
 result = scenarios.run_adaptation(study)
 
-
-def get(record, key):
-    """A record's field (records are mappings; typed records have attributes)."""
-    return record[key] if isinstance(record, dict) else getattr(record, key)
-
-
+# %%
+# The result is a :class:`scenarios.StudyResult`; its records are
+# :class:`scenarios.TrialRecord` objects (SI units: metres, seconds).
 for r in result.records:
-    print(f"trial {get(r, 'trial'):2d} {get(r, 'phase'):8s} "
-          f"oracle gap {1e3 * get(r, 'oracle_gap_m'):6.1f} mm  "
-          f"endpoint {1e3 * get(r, 'endpoint_error_m'):5.2f} mm  "
-          f"deviation {1e3 * get(r, 'deviation_m'):+6.1f} mm")
+    print(f"trial {r.trial:2d} {r.phase:8s} oracle gap {1e3 * r.oracle_gap_m:6.1f} mm  "
+          f"endpoint {1e3 * r.endpoint_error_m:5.2f} mm  deviation {1e3 * r.deviation_m:+6.1f} mm")
 
 # %%
 # In the field the gap to the oracle (the planner that knows the field) shrinks as
 # the fast model learns the field; in the washout the path first deviates to the side
 # opposite to the field (the aftereffect) and then returns.
-field = [r for r in result.records if get(r, "phase") == "field"]
-gaps = np.array([get(r, "oracle_gap_m") for r in field])
+table = result.records_table()
+gaps = table["oracle_gap_m"][table["phase"] == "field"]
 print(f"field gap: first {1e3 * gaps[0]:.1f} mm, last {1e3 * gaps[-1]:.1f} mm")
 
 fig = plot_learning_curves(result, fig=plt.figure(figsize=(8, 9)))
