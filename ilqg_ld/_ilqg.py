@@ -44,6 +44,55 @@ def _finite_derivs(d):
     return bool(np.isfinite(sum(float(np.add.reduce(a, axis=None)) for a in d)))
 
 
+def _where_non_finite(X, C):
+    """Where the rollout ``X`` (T+1, n_x) with costs ``C`` (T+1,) first turns non-finite.
+
+    A phrase such as ``"the dynamics returned non-finite values at step 7"``, or None if the
+    rollout is finite (it then only exceeds ``divergence_limit``).
+    """
+    bad_x = np.flatnonzero(~np.isfinite(X).all(axis=-1))
+    if bad_x.size:
+        return f"the dynamics returned non-finite values at step {int(bad_x[0]) - 1}"
+    bad_c = np.flatnonzero(~np.isfinite(C))
+    if bad_c.size:
+        t = int(bad_c[0])
+        if t == C.shape[0] - 1:
+            return "the final cost returned a non-finite value"
+        return f"the running cost returned non-finite values at step {t}"
+    return None
+
+
+def _finite_copy(X, C):
+    """``X`` with every row from the first non-finite one on held at the last finite state,
+    and ``C`` with non-finite entries set to +inf (a returned trajectory has no NaN)."""
+    X = X.copy()
+    bad = np.flatnonzero(~np.isfinite(X).all(axis=-1))
+    if bad.size:
+        X[int(bad[0]):] = X[int(bad[0]) - 1]
+    return X, np.where(np.isfinite(C), C, np.inf)
+
+
+def _where_derivs_non_finite(problem, d):
+    """Which derivative is first non-finite and at which step, as a phrase for the notes."""
+    T = problem.horizon
+    groups = (("the dynamics Jacobians", (d.A, d.B),
+               "linearize" if problem.linearize is not None else "dynamics"),
+              ("the running-cost derivatives", (d.lx, d.lu, d.lxx, d.lux, d.luu),
+               "quadratize" if problem.quadratize is not None else "running_cost"))
+    if problem._fused_derivatives is not None:
+        groups = tuple((what, arrs, "the casadi Functions") for what, arrs, _ in groups)
+    for what, arrs, source in groups:
+        bad = np.zeros(T, dtype=bool)
+        for a in arrs:
+            bad |= ~np.isfinite(a.reshape(T, -1)).all(axis=1)
+        if bad.any():
+            if source in ("dynamics", "running_cost"):
+                source = f"the {source} (evaluated for finite differences)"
+            return (f"{what} are non-finite at step {int(np.argmax(bad))}: {source} returned "
+                    "non-finite values there")
+    return "the final-cost derivatives are non-finite"
+
+
 def _noise_penalty(nt, Vxx, Xc, Uc, X, U):
     """½ Σ_t Σ_i c_iᵀ V_xx,t+1 c_i on candidate rollouts (n_alpha,).
 
@@ -87,8 +136,13 @@ def solve(problem: Problem, x0, U0, *, options: SolverOptions | None = None) -> 
     Result
         Trajectory, gains, value function, costs, status and message, stationarity and the
         per-iteration trace. Never raises on numerical trouble inside the solve: a
-        non-finite step is rejected, and non-finite derivatives end the solve with
-        ``Status.NON_FINITE`` and the best (last accepted) iterate.
+        non-finite step is rejected; non-finite derivatives, a non-finite initial rollout
+        (every scaled copy of U0) or line-search rollouts that are all non-finite when λ
+        reaches ``lambda_max`` end the solve with ``Status.NON_FINITE``, a note naming the
+        function and step that returned non-finite values, and the last finite (accepted)
+        iterate. No returned array contains NaN: without a backward pass at the returned
+        trajectory K, k, Vx and Vxx are zero; after a non-finite initial rollout ``U`` is
+        ``U0`` (clipped), ``X`` is held at its last finite state and the cost is +inf.
 
     Raises
     ------
@@ -209,8 +263,14 @@ def _initial_iterate(ctx, U0):
         Xc, Uc, Cc = closed_loop_rollouts(problem, x0, zX, zU, U0, zK, scales)
         ok = finite_rows(Xc, Cc, o.divergence_limit)
     if not ok.any():
-        notes = ["every scaled initial rollout diverged"]
-        return _Iterate(Xc[0], Uc[0], Cc[0], 0.0, None, notes), Status.DIVERGED
+        where = _where_non_finite(Xc[0], Cc[0])
+        X, cps = _finite_copy(Xc[0], Cc[0])
+        if where is None:
+            notes = ["every scaled initial rollout exceeded divergence_limit"]
+            return _Iterate(X, U0.copy(), cps, 0.0, None, notes), Status.DIVERGED
+        notes = [f"in the initial rollout of U0 {where} (and every scaled copy of U0 was "
+                 "non-finite too); X is held at the last finite state from there on"]
+        return _Iterate(X, U0.copy(), cps, 0.0, None, notes), Status.NON_FINITE
     notes = []
     i0 = int(np.argmax(ok))
     if i0 > 0:
@@ -290,7 +350,9 @@ def _regularised_backward_pass(ctx, s):
         if not s.checked:
             s.checked = True
             if not (_finite_derivs(s.d) and (s.nt is None or _finite_derivs(s.nt))):
-                s.notes.append(f"non-finite derivatives at iteration {s.it}")
+                where = (_where_derivs_non_finite(ctx.problem, s.d) if not _finite_derivs(s.d)
+                         else "the noise channels are non-finite")
+                s.notes.append(f"non-finite derivatives at iteration {s.it} ({where})")
                 s.d = None
                 return Status.NON_FINITE, retries
         retries += 1
@@ -378,7 +440,12 @@ def _accept_or_reject(ctx, s, accepted, best):
         s.lam, s.dlam = _increase(s.lam, s.dlam, o)
         if s.lam > o.lambda_max:
             if not np.isfinite(dJ_best):
-                s.notes.append("every line-search candidate was non-finite")
+                where = _where_non_finite(Xb, Cb)
+                if where is not None:
+                    s.notes.append(f"every line-search candidate was non-finite ({where} in "
+                                   f"the rollout with alpha {best[0]:.3g})")
+                    return Status.NON_FINITE
+                s.notes.append("every line-search candidate exceeded divergence_limit")
             return Status.LAMBDA_MAX
     return None
 
@@ -441,9 +508,9 @@ def _finish(ctx, s, status):
         K, k, Vx, Vxx = bw.K, bw.k, bw.Vx, bw.Vxx
     else:
         K, k = np.zeros((T, m, n)), np.zeros((T, m))
-        Vx, Vxx = np.full((T + 1, n), np.nan), np.full((T + 1, n, n), np.nan)
-        notes = list(notes) + ["no backward pass at the returned trajectory: K = 0, Vx and Vxx "
-                               "are NaN"]
+        Vx, Vxx = np.zeros((T + 1, n)), np.zeros((T + 1, n, n))
+        notes = list(notes) + ["no backward pass at the returned trajectory: K, k, Vx and Vxx "
+                               "are zero"]
     if d is not None and s.at_nominal:
         g = adjoint_gradient(d, nt, Vxx if bw is not None else None)
         pg, n_active = _projected_gradient(g, U, problem.u_min, problem.u_max, o.bound_tol)

@@ -7,7 +7,7 @@ project choices.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Optional
+from typing import Callable, NamedTuple, Optional
 
 import numpy as np
 
@@ -19,6 +19,52 @@ __all__ = ["SolverOptions"]
 def _default_alphas() -> tuple:
     # Tassa, Erez & Todorov 2012: 11 log-spaced step sizes from 1 down to 1e-3.
     return tuple(float(a) for a in 10.0 ** np.linspace(0.0, -3.0, 11))
+
+
+class _Range(NamedTuple):
+    """A numeric field's accepted range; ``low`` may name another field (a cross-field bound,
+    always open)."""
+
+    kind: type
+    low: object = None
+    high: Optional[float] = None
+    low_open: bool = False
+    high_open: bool = False
+    none_ok: bool = False
+
+    def describe(self) -> str:
+        """The numpydoc phrase stating the range, e.g. ``"Must be in (0, 1)"``."""
+        fmt = (lambda v: v if isinstance(v, str) else f"{v:g}")
+        if self.high is None:
+            return f"Must be {'>' if self.low_open else '>='} {fmt(self.low)}"
+        return (f"Must be in {'(' if self.low_open else '['}{fmt(self.low)}, {fmt(self.high)}"
+                f"{')' if self.high_open else ']'}")
+
+
+# The numeric fields' ranges, checked in this order by SolverOptions.__post_init__; the class
+# docstring states each one as ``_Range.describe()`` (tests/test_solver_inputs.py checks it).
+_CONSTRAINTS = {
+    "max_iter": _Range(int, 1),
+    "tol_grad": _Range(float, 0.0),
+    "tol_fun": _Range(float, 0.0),
+    "lambda_init": _Range(float, 0.0),
+    "dlambda_init": _Range(float, 1.0),
+    "lambda_factor": _Range(float, 1.0, low_open=True),
+    "lambda_min": _Range(float, 0.0, low_open=True),
+    "lambda_max": _Range(float, "lambda_min", low_open=True),
+    "lambda_tol_grad": _Range(float, 0.0, low_open=True),
+    "z_min": _Range(float, 0.0, 1.0, high_open=True),
+    "divergence_limit": _Range(float, 0.0, low_open=True),
+    "time_limit": _Range(float, 0.0, low_open=True, none_ok=True),
+    "verbosity": _Range(int, 0, 2),
+    "bound_tol": _Range(float, 0.0),
+    "qp_max_iter": _Range(int, 1),
+    "qp_min_grad": _Range(float, 0.0),
+    "qp_min_rel_improve": _Range(float, 0.0),
+    "qp_step_dec": _Range(float, 0.0, 1.0, low_open=True, high_open=True),
+    "qp_min_step": _Range(float, 0.0, low_open=True),
+    "qp_armijo": _Range(float, 0.0, 1.0, low_open=True, high_open=True),
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,7 +84,7 @@ class SolverOptions:
         Stop (``Status.TOL_FUN``) after an accepted step whose actual cost reduction is
         below this. Must be >= 0.
     lambda_init : float, default=1.0
-        Initial regularisation λ. Must be >= 0.
+        Initial regularisation λ. Must be >= 0, and 0 or in [lambda_min, lambda_max].
     dlambda_init : float, default=1.0
         Initial regularisation multiplier dλ. Must be >= 1.
     lambda_factor : float, default=1.6
@@ -52,12 +98,14 @@ class SolverOptions:
     reg_type : {"control", "state"}, default="control"
         Regularise Q_uu directly (``"control"``, Tassa regType 1) or V_xx' (``"state"``, regType 2).
     alphas : tuple of float, default=10**linspace(0, -3, 11)
-        Line-search step sizes, each in (0, 1], tried in the given order by the serial search.
+        Line-search step sizes, tried in the given order by the serial search. Must be a
+        non-empty, strictly decreasing sequence of values in (0, 1].
     line_search : {"parallel", "serial"}, default="parallel"
         ``"parallel"``: one batched rollout over all α, take the best; ``"serial"``: try α in
         order and accept the first that passes the reduction test.
     z_min : float, default=0.0
-        Minimum ratio of actual to expected reduction for acceptance.
+        Minimum ratio z of actual to expected reduction for acceptance (a step is accepted
+        when z > z_min; Tassa, Erez & Todorov 2012). Must be in [0, 1).
     expected_cost_line_search : bool, default=True
         With noise, compare candidates by the expected-cost surrogate (a project choice)
         (deterministic cost plus ½ Σ cᵀ V_xx' c); ``False`` compares deterministic costs.
@@ -82,17 +130,17 @@ class SolverOptions:
         A control within this distance of a bound counts as "at the bound" for the
         stationarity measure and ``n_active_bounds``. Must be >= 0.
     qp_max_iter : int, default=100
-        Box-QP iteration limit.
+        Box-QP iteration limit. Must be >= 1.
     qp_min_grad : float, default=1e-8
-        Box-QP stop on small free gradient.
+        Box-QP stop on small free gradient. Must be >= 0.
     qp_min_rel_improve : float, default=1e-8
-        Box-QP stop on small relative improvement.
+        Box-QP stop on small relative improvement. Must be >= 0.
     qp_step_dec : float, default=0.6
-        Box-QP Armijo step decrease factor, in (0, 1).
+        Box-QP Armijo step decrease factor. Must be in (0, 1).
     qp_min_step : float, default=1e-22
-        Box-QP minimum Armijo step.
+        Box-QP minimum Armijo step. Must be > 0.
     qp_armijo : float, default=0.1
-        Box-QP Armijo sufficient-decrease constant, in (0, 1).
+        Box-QP Armijo sufficient-decrease constant. Must be in (0, 1).
 
     Raises
     ------
@@ -131,44 +179,39 @@ class SolverOptions:
     qp_armijo: float = 0.1
 
     def __post_init__(self):
-        check_int(self.max_iter, "max_iter", low=1)
-        check_real(self.tol_grad, "tol_grad", low=0.0)
-        check_real(self.tol_fun, "tol_fun", low=0.0)
-        check_real(self.lambda_init, "lambda_init", low=0.0)
-        check_real(self.dlambda_init, "dlambda_init", low=1.0)
-        check_real(self.lambda_factor, "lambda_factor", low=1.0, low_open=True)
-        check_real(self.lambda_min, "lambda_min", low=0.0, low_open=True)
-        check_real(self.lambda_max, "lambda_max", low=self.lambda_min, low_open=True)
-        check_real(self.lambda_tol_grad, "lambda_tol_grad", low=0.0, low_open=True)
+        for name, rule in _CONSTRAINTS.items():
+            value = getattr(self, name)
+            if value is None and rule.none_ok:
+                continue
+            low = getattr(self, rule.low) if isinstance(rule.low, str) else rule.low
+            if rule.kind is int:
+                check_int(value, name, low=low, high=rule.high)
+            elif isinstance(rule.low, str) and check_real(value, name) <= low:
+                raise ValueError(f"{name} must be > {rule.low} ({low}), got {float(value)}")
+            else:
+                check_real(value, name, low=low, high=rule.high, low_open=rule.low_open,
+                           high_open=rule.high_open)
+        if self.lambda_init != 0.0 and not self.lambda_min <= self.lambda_init <= self.lambda_max:
+            raise ValueError(f"lambda_init must be 0 or in [lambda_min, lambda_max] = "
+                             f"[{self.lambda_min}, {self.lambda_max}], got {float(self.lambda_init)}")
         check_choice(self.reg_type, "reg_type", {"control", "state"})
         check_choice(self.line_search, "line_search", {"parallel", "serial"})
+        if isinstance(self.alphas, (str, bytes)):
+            raise TypeError(f"alphas must be a sequence of floats, got {type(self.alphas).__name__}")
         try:
             alphas = tuple(float(a) for a in self.alphas)
         except TypeError as exc:
             raise TypeError(f"alphas must be a sequence of floats, got {type(self.alphas).__name__}") from exc
         if len(alphas) == 0 or not all(np.isfinite(a) and 0.0 < a <= 1.0 for a in alphas):
             raise ValueError(f"alphas must be a non-empty sequence of values in (0, 1], got {alphas}")
+        if any(b >= a for a, b in zip(alphas, alphas[1:])):
+            raise ValueError(f"alphas must be strictly decreasing (no duplicates), got {alphas}")
         object.__setattr__(self, "alphas", alphas)
-        check_real(self.z_min, "z_min")
-        if not isinstance(self.expected_cost_line_search, bool):
-            raise TypeError("expected_cost_line_search must be a bool, got "
-                            f"{type(self.expected_cost_line_search).__name__}")
-        check_real(self.divergence_limit, "divergence_limit", low=0.0, low_open=True)
-        if self.time_limit is not None:
-            check_real(self.time_limit, "time_limit", low=0.0, low_open=True)
-        if self.callback is not None and not callable(self.callback):
-            raise TypeError(f"callback must be callable or None, got {type(self.callback).__name__}")
-        check_int(self.verbosity, "verbosity", low=0, high=2)
-        for name in ("warn", "final_backward_pass"):
+        for name in ("expected_cost_line_search", "warn", "final_backward_pass"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
-        check_real(self.bound_tol, "bound_tol", low=0.0)
-        check_int(self.qp_max_iter, "qp_max_iter", low=1)
-        check_real(self.qp_min_grad, "qp_min_grad", low=0.0)
-        check_real(self.qp_min_rel_improve, "qp_min_rel_improve", low=0.0)
-        check_real(self.qp_step_dec, "qp_step_dec", low=0.0, high=1.0, low_open=True, high_open=True)
-        check_real(self.qp_min_step, "qp_min_step", low=0.0, low_open=True)
-        check_real(self.qp_armijo, "qp_armijo", low=0.0, high=1.0, low_open=True, high_open=True)
+        if self.callback is not None and not callable(self.callback):
+            raise TypeError(f"callback must be callable or None, got {type(self.callback).__name__}")
 
     def replace(self, **changes) -> "SolverOptions":
         """Return a copy with some fields changed (validated again)."""

@@ -6,6 +6,7 @@ optional box bounds on u. All callables are vectorised over leading batch axes.
 """
 from __future__ import annotations
 
+import numbers
 from typing import Callable, Optional
 
 import numpy as np
@@ -27,8 +28,40 @@ def _bounds(value, name, n_u, default):
     if arr.shape != (n_u,):
         raise ValueError(f"{name} must be a scalar or have shape ({n_u},), got {arr.shape}")
     if np.any(np.isnan(arr)):
-        raise ValueError(f"{name} must not contain NaN (use ±inf for no bound)")
+        i = int(np.flatnonzero(np.isnan(arr))[0])
+        raise ValueError(f"{name} must not contain NaN (use {'-' if default < 0 else '+'}inf for "
+                         f"no bound), got {name}[{i}] = nan")
+    # -inf is "no lower bound", +inf "no upper bound"; the opposite infinity is an empty box
+    wrong = np.flatnonzero(arr == -default)
+    if wrong.size:
+        i = int(wrong[0])
+        raise ValueError(f"{name} must be finite or {'-' if default < 0 else '+'}inf (no bound), "
+                         f"got {name}[{i}] = {arr[i]}")
     return arr
+
+
+def _check_bounds(u_min, u_max, n_u):
+    """Both bound vectors (n_u,), checked: no NaN, no empty side, ``u_min <= u_max``."""
+    lo = _bounds(u_min, "u_min", n_u, -np.inf)
+    hi = _bounds(u_max, "u_max", n_u, np.inf)
+    bad = np.flatnonzero(lo > hi)
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"u_min must be <= u_max elementwise; violated at index {i} "
+                         f"(u_min={lo[i]}, u_max={hi[i]})")
+    return lo, hi
+
+
+def _check_dt(dt):
+    """``dt`` as a float, or None; a finite float > 0."""
+    if dt is None:
+        return None
+    if isinstance(dt, bool) or not isinstance(dt, numbers.Real):
+        raise TypeError(f"dt must be a real number or None, got {type(dt).__name__}")
+    v = float(dt)
+    if not (np.isfinite(v) and v > 0.0):
+        raise ValueError(f"dt must be None or a finite number > 0, got {v}")
+    return v
 
 
 class Problem:
@@ -49,7 +82,9 @@ class Problem:
     horizon : int
         Number of control steps T (>= 1); trajectories have T+1 states.
     u_min, u_max : float or array_like, shape (n_u,), optional
-        Control bounds (±inf or None for none). Must satisfy ``u_min <= u_max``.
+        Control bounds (None for none). Must satisfy ``u_min <= u_max`` elementwise;
+        ``u_min`` must be finite or -inf (no lower bound), ``u_max`` finite or +inf (no
+        upper bound); NaN is rejected.
     linearize : callable, optional
         ``linearize(X, U) -> (A, B)`` for a whole trajectory in one call: ``X`` shape (T+1, n_x)
         (row t is x_t), ``U`` (T, n_u); returns ``A`` (T, n_x, n_x) = ∂x_{t+1}/∂x_t and ``B``
@@ -63,7 +98,7 @@ class Problem:
         Control-dependent (and optionally additive/state-dependent) noise; the backward
         pass then optimises the expected cost (Todorov & Li 2005).
     dt : float, optional
-        Time step [s], reported in results.
+        Time step [s], reported in results. Must be None or a finite number > 0.
     integrator : str, optional
         Name of the discretisation (e.g. ``"euler"``, ``"semi_implicit_euler"``), reported
         in results.
@@ -104,13 +139,8 @@ class Problem:
         self.n_x = check_int(n_x, "n_x", low=1)
         self.n_u = check_int(n_u, "n_u", low=1)
         self.horizon = check_int(horizon, "horizon", low=1)
-        self.u_min = _bounds(u_min, "u_min", self.n_u, -np.inf)
-        self.u_max = _bounds(u_max, "u_max", self.n_u, np.inf)
-        bad = np.flatnonzero(self.u_min > self.u_max)
-        if bad.size:
-            i = int(bad[0])
-            raise ValueError(f"u_min must be <= u_max elementwise; violated at index {i} "
-                             f"(u_min={self.u_min[i]}, u_max={self.u_max[i]})")
+        self.u_min, self.u_max = _check_bounds(u_min, u_max, self.n_u)
+        dt = _check_dt(dt)
         self.u_min.setflags(write=False)
         self.u_max.setflags(write=False)
         self.dynamics = dynamics
@@ -119,7 +149,7 @@ class Problem:
         self.linearize = linearize
         self.quadratize = quadratize
         self.noise = noise
-        self.dt = None if dt is None else float(dt)
+        self.dt = dt
         self.integrator = integrator
         self.rollout = rollout
         self.name = name
@@ -145,9 +175,10 @@ class Problem:
         horizon : int
             Number of control steps T.
         u_min, u_max : float or array_like, shape (n_u,), optional
+            Control bounds, as for :class:`Problem` (checked before any compilation).
         noise : NoiseModel, optional
         dt : float, optional
-            Time step [s] (metadata).
+            Time step [s] (metadata). Must be None or a finite number > 0.
         integrator : str, optional
             Discretisation name (metadata).
         name : str, optional
@@ -173,9 +204,9 @@ class Problem:
         from ._casadi import CasadiModel, check_casadi_functions
 
         T, n, m = check_casadi_functions(dynamics, running_cost, final_cost, horizon, backend)
-        model = CasadiModel(dynamics, running_cost, final_cost, T,
-                            _bounds(u_min, "u_min", m, -np.inf),
-                            _bounds(u_max, "u_max", m, np.inf), backend)
+        lo, hi = _check_bounds(u_min, u_max, m)
+        _check_dt(dt)
+        model = CasadiModel(dynamics, running_cost, final_cost, T, lo, hi, backend)
         prob = cls(model.dynamics, model.running_cost, model.final_cost, n, m, T, u_min=u_min,
                    u_max=u_max, linearize=model.linearize, quadratize=model.quadratize,
                    noise=noise, dt=dt, integrator=integrator, rollout=model.rollout, name=name)

@@ -46,9 +46,10 @@ _MESSAGES = {
     Status.LAMBDA_MAX: "Stopped: the regularisation exceeded lambda_max (no further descent "
                        "found). The trajectory may be at a local optimum of a badly scaled "
                        "problem, or the derivatives are inconsistent with the dynamics/cost.",
-    Status.DIVERGED: "Diverged: the initial rollout is non-finite or exceeds divergence_limit, "
-                     "even after scaling U0 by every line-search step size. Try a smaller U0.",
-    Status.NON_FINITE: "Stopped: derivatives or the backward pass became non-finite; the best "
+    Status.DIVERGED: "Diverged: the initial rollout exceeds divergence_limit, even after "
+                     "scaling U0 by every line-search step size. Try a smaller U0.",
+    Status.NON_FINITE: "Stopped: the dynamics, the costs or their derivatives returned "
+                       "non-finite values (the notes say which and at which step); the last "
                        "finite iterate is returned.",
     Status.CALLBACK: "Stopped by the user callback (it raised StopIteration).",
     Status.TIME_LIMIT: "Stopped: the time_limit budget was used up; the best iterate so far is "

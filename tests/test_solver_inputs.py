@@ -1,4 +1,5 @@
 """Bad input and numerical trouble: clear errors, or the best iterate with a status saying why."""
+import re
 import warnings
 
 import numpy as np
@@ -52,6 +53,40 @@ def test_bad_bounds():
     with pytest.raises(ValueError, match="u_min must be <= u_max"):
         ilqg_ld.Problem.from_casadi(*__import__("ilqg_ld._reference_problems", fromlist=["x"])
                                     .casadi_functions(), T, u_min=1.0, u_max=-1.0)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"u_min": np.inf, "u_max": np.inf}, r"u_min must be finite or -inf \(no bound\), got "
+                                         r"u_min\[0\] = inf"),
+    ({"u_min": [-1.0, np.inf]}, r"u_min must be finite or -inf .*u_min\[1\] = inf"),
+    ({"u_max": -np.inf}, r"u_max must be finite or \+inf \(no bound\), got u_max\[0\] = -inf"),
+    ({"u_min": -np.inf, "u_max": [1.0, -np.inf]}, r"u_max must be finite or \+inf"),
+    ({"u_max": [1.0, np.nan]}, r"u_max must not contain NaN \(use \+inf for no bound\), got "
+                               r"u_max\[1\] = nan"),
+    ({"u_min": 1.0, "u_max": -1.0}, r"u_min must be <= u_max elementwise; violated at index 0"),
+    ({"dt": -1}, r"dt must be None or a finite number > 0, got -1.0"),
+    ({"dt": 0}, r"dt must be None or a finite number > 0, got 0.0"),
+    ({"dt": np.nan}, r"dt must be None or a finite number > 0, got nan"),
+    ({"dt": np.inf}, r"dt must be None or a finite number > 0, got inf"),
+])
+@pytest.mark.parametrize("casadi", [False, True])
+def test_bad_bounds_and_dt(kw, match, casadi):
+    with pytest.raises(ValueError, match=match):
+        if casadi:
+            from ilqg_ld._reference_problems import casadi_functions
+
+            ilqg_ld.Problem.from_casadi(*casadi_functions(), T, **kw)
+        else:
+            _prob(**kw)
+
+
+def test_dt_type_and_valid_bounds():
+    with pytest.raises(TypeError, match="dt must be a real number or None, got str"):
+        _prob(dt="0.01")
+    p = _prob(u_min=-np.inf, u_max=np.inf, dt=0.01)
+    assert not p.bounded and p.dt == 0.01
+    p = _prob(u_min=[-np.inf, -1.0], u_max=[2.0, np.inf], dt=np.float32(0.5))
+    assert p.bounded and p.dt == 0.5 and _prob().dt is None
 
 
 def test_bad_problem_arguments():
@@ -111,12 +146,79 @@ def test_linearize_wrong_shape():
         ilqg_ld.solve(prob, X0, np.zeros((T, 2)))
 
 
-def test_dynamics_returning_nan_everywhere_is_diverged():
+def _no_nan(res):
+    for name in ("X", "U", "K", "k", "Vx", "Vxx", "cost_per_step"):
+        assert not np.isnan(getattr(res, name)).any(), name
+
+
+def test_dynamics_returning_nan_everywhere_is_non_finite():
     prob = _prob(dynamics=lambda X, U, t: np.full(np.shape(X), np.nan))
-    with pytest.warns(ilqg_ld.ConvergenceWarning, match="Diverged"):
+    with pytest.warns(ilqg_ld.ConvergenceWarning,
+                      match="the dynamics returned non-finite values at step 0"):
         res = ilqg_ld.solve(prob, X0, np.zeros((T, 2)))
-    assert res.status == ilqg_ld.Status.DIVERGED and not res.converged
+    assert res.status == ilqg_ld.Status.NON_FINITE and not res.converged
+    assert "Try a smaller U0" not in res.message
     assert res.iterations == 0 and res.cost == np.inf and res.stationarity == np.inf
+    _no_nan(res)
+    np.testing.assert_array_equal(res.X, np.tile(X0, (T + 1, 1)))
+    np.testing.assert_array_equal(res.U, np.zeros((T, 2)))
+
+
+def test_dynamics_non_finite_late_in_the_initial_rollout():
+    def dyn(X, U, t):
+        return np.where(np.asarray(t)[..., None] >= 40, np.inf, arm_step_numpy(X, U))
+
+    with pytest.warns(ilqg_ld.ConvergenceWarning,
+                      match="the dynamics returned non-finite values at step 40"):
+        res = ilqg_ld.solve(_prob(dynamics=dyn), X0, np.zeros((T, 2)))
+    assert res.status == ilqg_ld.Status.NON_FINITE
+    _no_nan(res)
+    assert np.isfinite(res.X).all() and np.array_equal(res.X[41:], np.tile(res.X[40], (60, 1)))
+
+
+def test_initial_rollout_beyond_divergence_limit_is_diverged():
+    with pytest.warns(ilqg_ld.ConvergenceWarning, match="Diverged.*exceeded divergence_limit"):
+        res = ilqg_ld.solve(_prob(), X0, np.zeros((T, 2)),
+                            options=ilqg_ld.SolverOptions(divergence_limit=0.1))
+    assert res.status == ilqg_ld.Status.DIVERGED
+    _no_nan(res)
+
+
+_PDT, _PT = 0.05, 50
+
+
+def _pendulum(dyn_nan):
+    def dyn(X, U, t):
+        w = X[..., 1] + _PDT * (-9.81 * np.sin(X[..., 0]) + U[..., 0])
+        out = np.stack([X[..., 0] + _PDT * w, w], axis=-1)
+        return np.where(dyn_nan(U), np.nan, out)
+
+    return ilqg_ld.Problem(dyn, lambda X, U, t: 0.5 * _PDT * (U ** 2).sum(-1),
+                           lambda X: 100.0 * ((X[..., 0] - np.pi) ** 2 + X[..., 1] ** 2),
+                           2, 1, _PT)
+
+
+def test_pendulum_nan_dynamics_mid_solve():
+    # NaN for |u| > 1: the first rollout is fine, later iterates need more torque
+    prob = _pendulum(lambda U: np.abs(U) > 1.0)
+    with pytest.warns(ilqg_ld.ConvergenceWarning) as w:
+        res = ilqg_ld.solve(prob, np.zeros(2), np.zeros((_PT, 1)))
+    assert res.status == ilqg_ld.Status.NON_FINITE
+    assert re.search(r"dynamics.* returned non-finite values", res.message)
+    assert re.search(r"at step \d+", res.message)
+    assert "badly scaled" not in res.message and "Try a smaller U0" not in res.message
+    assert any("non-finite" in str(x.message) for x in w)
+    _no_nan(res)
+    assert np.isfinite(res.cost) and res.cost == min(r.cost for r in res.trace if r.accepted)
+
+
+def test_pendulum_nan_dynamics_first_rollout():
+    prob = _pendulum(lambda U: np.ones(np.shape(U), dtype=bool))
+    with pytest.warns(ilqg_ld.ConvergenceWarning,
+                      match="the dynamics returned non-finite values at step 0"):
+        res = ilqg_ld.solve(prob, np.zeros(2), np.zeros((_PT, 1)))
+    assert res.status == ilqg_ld.Status.NON_FINITE
+    _no_nan(res)
 
 
 def test_initial_divergence_retries_scaled_U0():
@@ -178,7 +280,8 @@ def test_nan_derivatives_mid_solve_status():
     ({"max_iter": 2.5}, TypeError, "max_iter must be an integer"),
     ({"tol_grad": -1.0}, ValueError, "tol_grad must be >= 0"),
     ({"lambda_factor": 1.0}, ValueError, "lambda_factor must be > 1"),
-    ({"lambda_max": 1e-9}, ValueError, "lambda_max must be >"),
+    ({"lambda_max": 1e-9}, ValueError, r"lambda_max must be > lambda_min \(1e-06\), got 1e-09"),
+    ({"lambda_max": np.inf}, ValueError, "lambda_max must be finite"),
     ({"reg_type": "both"}, ValueError, "reg_type must be one of"),
     ({"line_search": "armijo"}, ValueError, "line_search must be one of"),
     ({"alphas": (1.0, 2.0)}, ValueError, r"alphas must be a non-empty sequence of values in \(0, 1\]"),
@@ -189,6 +292,22 @@ def test_nan_derivatives_mid_solve_status():
     ({"qp_step_dec": 1.0}, ValueError, "qp_step_dec must be < 1"),
     ({"warn": 1}, TypeError, "warn must be a bool"),
     ({"max_iterations": 3}, TypeError, "unexpected keyword"),
+    ({"lambda_init": 1e12, "lambda_max": 1e10}, ValueError,
+     r"lambda_init must be 0 or in \[lambda_min, lambda_max\] = \[1e-06, 10000000000.0\], "
+     r"got 1000000000000.0"),
+    ({"lambda_init": 1e-9}, ValueError, r"lambda_init must be 0 or in \[lambda_min, lambda_max\]"),
+    ({"lambda_init": -1.0}, ValueError, "lambda_init must be >= 0"),
+    ({"z_min": -5}, ValueError, r"z_min must be >= 0.0, got -5.0"),
+    ({"z_min": 1.0}, ValueError, r"z_min must be < 1.0, got 1.0"),
+    ({"z_min": np.nan}, ValueError, "z_min must be finite"),
+    ({"alphas": (0.1, 1.0)}, ValueError, r"alphas must be strictly decreasing \(no duplicates\), "
+                                         r"got \(0.1, 1.0\)"),
+    ({"alphas": (1.0, 0.5, 0.5)}, ValueError, "alphas must be strictly decreasing"),
+    ({"alphas": "1"}, TypeError, "alphas must be a sequence of floats"),
+    ({"alphas": 0.5}, TypeError, "alphas must be a sequence of floats"),
+    ({"qp_max_iter": 0}, ValueError, "qp_max_iter must be >= 1"),
+    ({"qp_min_step": 0.0}, ValueError, "qp_min_step must be > 0"),
+    ({"divergence_limit": np.inf}, ValueError, "divergence_limit must be finite"),
 ])
 def test_options_validation(kw, exc, match):
     with pytest.raises(exc, match=match):
@@ -243,3 +362,37 @@ def test_horizon_one():
     res = ilqg_ld.solve(prob, np.zeros(1), np.zeros((1, 1)))
     # min 0.1 u² + 10 (0.1 u - 1)²  ->  u = 2 / (0.2 + 0.2) = 5
     assert res.converged and abs(res.U[0, 0] - 5.0) < 1e-6
+
+
+def test_options_valid_edges():
+    o = ilqg_ld.SolverOptions(lambda_init=0.0, z_min=0.5, alphas=(1.0,), lambda_max=1.0)
+    assert o.alphas == (1.0,) and o.lambda_init == 0.0
+    assert ilqg_ld.SolverOptions(lambda_init=1e10).lambda_init == 1e10
+    assert ilqg_ld.SolverOptions(lambda_init=1e-6).lambda_init == 1e-6
+
+
+def _numpydoc_entries(doc):
+    """``{name: text}`` of the Parameters section entries of a numpydoc docstring."""
+    section = doc.split("Parameters\n    ----------\n", 1)[1].split("\n    Raises", 1)[0]
+    out, name = {}, None
+    for line in section.splitlines():
+        if line.startswith("    ") and not line.startswith("     ") and ":" in line:
+            name = line.split(":")[0].strip()
+            out[name] = ""
+        elif name is not None:
+            out[name] += " " + line.strip()
+    return out
+
+
+def test_options_docstring_states_every_constrained_range():
+    from ilqg_ld._options import _CONSTRAINTS
+
+    entries = _numpydoc_entries(ilqg_ld.SolverOptions.__doc__)
+    fields = {f.name for f in __import__("dataclasses").fields(ilqg_ld.SolverOptions)}
+    assert set(entries) == fields
+    for name, rule in _CONSTRAINTS.items():
+        assert rule.describe() in entries[name], (name, rule.describe(), entries[name])
+    # and every "Must be" range in the docstring is one the table enforces
+    for name, text in entries.items():
+        for m in re.finditer(r"Must be (>=|>|in) ([^ ,.]+(?:, [^ ,.]+[)\]])?)", text):
+            assert name in _CONSTRAINTS and _CONSTRAINTS[name].describe() in text, (name, m[0])
