@@ -396,3 +396,25 @@ def test_options_docstring_states_every_constrained_range():
     for name, text in entries.items():
         for m in re.finditer(r"Must be (>=|>|in) ([^ ,.]+(?:, [^ ,.]+[)\]])?)", text):
             assert name in _CONSTRAINTS and _CONSTRAINTS[name].describe() in text, (name, m[0])
+
+
+def test_every_line_search_candidate_non_finite_is_non_finite():
+    # finite first rollout and exact finite derivatives, then NaN dynamics for every candidate
+    cas = reference_problem(None, "casadi")
+    calls = {"n": 0}
+
+    def dyn(X, U, t):
+        calls["n"] += 1
+        out = arm_step_numpy(X, U)
+        return out if calls["n"] <= T else np.full(np.shape(out), np.nan)
+
+    prob = _prob(dynamics=dyn, linearize=cas.linearize, quadratize=cas.quadratize)
+    with pytest.warns(ilqg_ld.ConvergenceWarning,
+                      match=r"every line-search candidate was non-finite \(the dynamics returned "
+                            r"non-finite values at step 0 in the rollout with alpha"):
+        res = ilqg_ld.solve(prob, X0, np.zeros((T, 2)),
+                            options=ilqg_ld.SolverOptions(lambda_max=100.0))
+    assert res.status == ilqg_ld.Status.NON_FINITE and "badly scaled" not in res.message
+    _no_nan(res)
+    np.testing.assert_array_equal(res.U, np.zeros((T, 2)))
+    assert np.isclose(res.cost, 255.0173, atol=1e-4)          # the cost of U0 = 0
