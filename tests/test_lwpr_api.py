@@ -83,13 +83,25 @@ def test_set_params_and_clone():
     assert "w_gen=0.3" in repr(m)
 
 
-def test_structural_params_locked_after_learning(trained, data):
+@pytest.mark.parametrize("name, value", [
+    ("n_in", 3), ("n_out", 2), ("kernel", "bisquare"), ("norm_in", 2.0),
+    ("norm_in", [1.0, 2.0]), ("norm_out", 3.0), ("diag_only", True), ("n_in", "2"),
+])
+def test_structural_params_locked_after_learning(trained, data, name, value):
     m = fresh(trained)
-    m.set_params(norm_in=2.0)
-    with pytest.raises(ValueError, match="cannot change after the model has learned"):
-        m.predict(data[2][:2])
-    m.set_params(norm_in=1.0)
-    m.predict(data[2][:2])
+    before = snapshot(m)
+    params = m.get_params()
+    y0 = m.predict(data[2][:5])
+    with pytest.raises(ValueError, match=rf"^{name} is fixed once the model has learned.*reset"):
+        m.set_params(w_gen=0.3, **{name: value})
+    assert_unchanged(before, m)
+    assert m.get_params() == params  # nothing set, not even the valid w_gen
+    assert np.array_equal(m.predict(data[2][:5]), y0)
+    # equal values are accepted; reset() frees the structure
+    m.set_params(n_in=2, n_out=1, kernel="Gaussian", norm_in=[1.0, 1.0], diag_only=False)
+    assert np.array_equal(m.predict(data[2][:5]), y0)
+    m.reset().set_params(**{name: value})
+    m.set_params(**params)
     # non-structural parameters apply to later updates
     m.set_params(w_gen=0.25)
     m.update(data[0][0], data[1][0])
@@ -223,8 +235,10 @@ def test_bad_queries(trained, method):
         f(np.zeros((2, 2, 2)))
     with pytest.raises(TypeError, match="X must be a numeric array"):
         f("hello")
-    with pytest.raises(ValueError, match="cutoff"):
-        f(np.zeros(2), cutoff=-1.0)
+    for bad in (-1.0, 1.0, 5.0):
+        with pytest.raises(ValueError, match="cutoff"):
+            f(np.zeros(2), cutoff=bad)
+    f(np.zeros(2), cutoff=0.999)
     with pytest.raises(TypeError, match="cutoff"):
         f(np.zeros(2), cutoff="0")
     assert_unchanged(before, m)
@@ -410,11 +424,19 @@ def test_save_is_atomic_on_failure(trained, tmp_path, monkeypatch):
     def boom(*a, **k):
         raise OSError("disk full")
 
-    monkeypatch.setattr(np, "savez", boom)
-    with pytest.raises(OSError, match="disk full"):
-        trained.save(path)
-    assert path.read_bytes() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.npz"]
+    def interrupted(fh, *a, **k):
+        fh.write(b"partial")
+        raise KeyboardInterrupt
+
+    for fail, exc in ((boom, OSError), (interrupted, KeyboardInterrupt)):
+        monkeypatch.setattr(np, "savez", fail)
+        with pytest.raises(exc):
+            trained.save(path)
+        assert path.read_bytes() == before
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["m.npz"]
+    monkeypatch.undo()
+    np.testing.assert_array_equal(ilqg_ld.LWPR.load(path).predict(np.zeros((3, 2))),
+                                  trained.predict(np.zeros((3, 2))))
 
 
 def test_introspection(trained):

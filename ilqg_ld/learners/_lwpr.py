@@ -251,8 +251,11 @@ class LWPR:
         """Set hyperparameters (validated at the next learning/prediction call).
 
         Structural parameters (``n_in``, ``n_out``, ``norm_in``, ``norm_out``,
-        ``kernel``, ``diag_only``) cannot change once the model has learned;
-        call ``fit`` or ``reset`` to start again.
+        ``kernel``, ``diag_only``) are fixed once the model has learned: a
+        different value is refused (``ValueError`` naming the parameter, the
+        model unchanged); an equal one (e.g. ``norm_in=[1.0, 1.0]`` for
+        ``1.0``) is accepted. Use a new model, or ``reset()`` first.
+        The whole call is checked before any parameter is set.
 
         Parameters
         ----------
@@ -269,12 +272,22 @@ class LWPR:
         ------
         TypeError
             On an unknown parameter name.
+        ValueError
+            On a change of a structural parameter of a model that has learned.
         """
         valid = set(self._param_names())
-        for key, value in params.items():
+        for key in params:
             if key not in valid:
                 raise TypeError(f"Invalid parameter {key!r} for LWPR; valid parameters "
                                 f"are {sorted(valid)}")
+        st = self.__dict__.get("_state")
+        if st is not None:
+            for key, value in params.items():
+                if not _lwpr_state.same_structure(st["struct"], key, value):
+                    raise ValueError(
+                        f"{key} is fixed once the model has learned (got {value!r}); "
+                        f"create a new LWPR model, or call reset() first")
+        for key, value in params.items():
             setattr(self, key, value)
         return self
 
@@ -525,7 +538,9 @@ class LWPR:
 
     @staticmethod
     def _cutoff(cutoff):
-        return check_real(cutoff, "cutoff", low=0.0)
+        # an activation threshold (the library's ``cutoff``): activations lie in
+        # [0, 1], so a cutoff >= 1 would silence every receptive field
+        return check_real(cutoff, "cutoff", low=0.0, high=1.0, high_open=True)
 
     def predict(self, X, cutoff=0.0):
         """Predict outputs.
@@ -536,7 +551,8 @@ class LWPR:
             Query inputs, in input units.
         cutoff : float, default=0.0
             RFs with activation <= cutoff are ignored (the C++ wrapper and the
-            library examples use 0.001). Must be >= 0.
+            library examples use 0.001). An activation threshold: must lie in
+            [0, 1), otherwise ``ValueError`` naming ``cutoff``.
 
         Returns
         -------
@@ -553,7 +569,7 @@ class LWPR:
         X : array_like, shape (n_samples, n_in) or (n_in,)
             Query inputs, in input units.
         cutoff : float, default=0.0
-            Activation cutoff, see ``predict``.
+            Activation cutoff in [0, 1), see ``predict``.
         return_w_max : bool, default=False
             Also return the largest activation per output (in [0, 1]); small
             values flag queries far from all receptive fields.
@@ -592,8 +608,8 @@ class LWPR:
         X : array_like, shape (n_samples, n_in) or (n_in,)
             Query inputs, e.g. a whole trajectory, in input units.
         cutoff : float, default=0.0
-            Activation cutoff. Keep 0 for derivatives (a positive cutoff makes
-            the prediction discontinuous).
+            Activation cutoff in [0, 1), see ``predict``. Keep 0 for
+            derivatives (a positive cutoff makes the prediction discontinuous).
 
         Returns
         -------

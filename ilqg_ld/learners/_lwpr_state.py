@@ -120,6 +120,36 @@ def validated_params(model):
             "norm_out": norm_out, "struct": struct, "diag_D": diag_D}
 
 
+_STRUCT_INDEX = {"n_in": 0, "n_out": 1, "kernel": 2, "diag_only": 3, "norm_in": 4,
+                 "norm_out": 5}
+
+
+def same_structure(struct, key, value):
+    """Whether setting hyperparameter ``key`` to ``value`` keeps the learned
+    store's structure ``struct`` (always true for a non-structural ``key``;
+    false for a structural value that does not validate)."""
+    idx = _STRUCT_INDEX.get(key)
+    if idx is None:
+        return True
+    try:
+        if key in ("n_in", "n_out"):
+            new = check_int(value, key, low=1)
+        elif key == "kernel":
+            if not isinstance(value, str):
+                return False
+            new = value.lower()
+        elif key == "diag_only":
+            if not isinstance(value, (bool, np.bool_)):
+                return False
+            new = bool(value)
+        else:
+            size = struct[0] if key == "norm_in" else struct[1]
+            new = _vector(value, size, key).astype(np.float64).tobytes()
+    except (TypeError, ValueError):
+        return False
+    return new == struct[idx]
+
+
 def _new_state(n, nout, struct, cap=_MIN_CAP):
     K = _kernels()
     return {
