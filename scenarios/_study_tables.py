@@ -388,7 +388,7 @@ class LearnerSettings:
     executed sample (the force field); its plans need no trust region
     (``loop.trust_weight = 0``). ``"two-rate-lwpr"``: the same with a slow LWPR
     learned from babbling -- the papers' LWPR-only iLQG-LD, whose derivatives
-    are 20-40 % off along the reach; use it with ``loop.trust_weight = 300``
+    are far less accurate along the reach (see the design notes); use it with ``loop.trust_weight = 300``
     (``studies/lwpr_adaptation.toml``). ``"lwpr"``: one LWPR model learns the
     babbling data and every executed sample (it degrades the babbled Jacobian
     along the repeated path; also with ``trust_weight = 300``).
