@@ -36,40 +36,7 @@ import argparse
 import json
 import warnings
 
-
-def claim_figures(res) -> dict:
-    """Claim figures of one adaptation :class:`scenarios.StudyResult` (see module docstring)."""
-    def phase(name):
-        return [r for r in res.records if r.phase == name]
-
-    base, field, wash = phase("baseline")[-1], phase("field"), phase("washout")
-    null_cost = res.references["null"].cost
-    f1, fl, w1, wl = field[0], field[-1], wash[0], wash[-1]
-    fig = {
-        "r1_cost_ratio": base.cost / null_cost,
-        "r1_endpoint_m": base.endpoint_error_m,
-        "r3_first_gap_m": f1.oracle_gap_m,
-        "r3_first_endpoint_over_baseline": f1.endpoint_error_m / max(base.endpoint_error_m,
-                                                                        1e-12),
-        "r3_last_gap_over_first": fl.oracle_gap_m / f1.oracle_gap_m,
-        "r3_last_endpoint_m": fl.endpoint_error_m,
-        "r3_last_cost_over_oracle": fl.cost / fl.oracle_cost,
-        "r4_first_field_deviation_m": f1.deviation_m,
-        "r4_first_washout_deviation_m": w1.deviation_m,
-        "r4_last_over_first_washout": abs(wl.deviation_m) / max(abs(w1.deviation_m), 1e-12),
-    }
-    fig["holds"] = {
-        "r1_cost": fig["r1_cost_ratio"] <= 1.05,
-        "r1_endpoint": fig["r1_endpoint_m"] <= 0.01,
-        "r3_first_trial": fig["r3_first_gap_m"] >= 0.01 and fig["r3_first_endpoint_over_baseline"] >= 3,
-        "r3_last_gap": fig["r3_last_gap_over_first"] <= 0.25,
-        "r3_last_endpoint": fig["r3_last_endpoint_m"] <= 0.005,
-        "r3_last_cost": fig["r3_last_cost_over_oracle"] <= 1.1,
-        "r4_sign": (fig["r4_first_washout_deviation_m"] * fig["r4_first_field_deviation_m"] < 0
-                    and abs(fig["r4_first_washout_deviation_m"]) >= 0.01),
-        "r4_decay": fig["r4_last_over_first_washout"] <= 0.3,
-    }
-    return fig
+from scenarios import claim_figures
 
 
 def main(argv=None):

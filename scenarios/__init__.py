@@ -29,6 +29,8 @@ _EXPORTS = {
     "TrialRecord": "._records",
     "run_reaching": "._reaching",
     "run_adaptation": "._adaptation",
+    "claim_figures": "._claims",
+    "CLAIM_CRITERIA": "._claims",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
