@@ -474,23 +474,28 @@ def _refresh_at_returned(ctx, s, status):
     """Derivatives and a backward pass at the returned trajectory, so that K, k, V and the
     stationarity refer to it (λ raised on failure, at most 50 passes); else a note.
 
-    Skipped when they already do, when disabled (``final_backward_pass``), and after
-    non-finite derivatives or a diverged initial rollout.
+    With ``feedback_gains = "smallest_lambda"`` the pass starts at λ = 0 (then
+    ``lambda_min``, raised by the schedule), also when the last pass already was at
+    the returned trajectory but at a larger λ, so that K is not shrunk by the
+    regularisation the iterations ended with. Skipped when disabled
+    (``final_backward_pass``), and after non-finite derivatives or a diverged initial
+    rollout.
     """
     o = ctx.o
-    if (s.at_nominal or not o.final_backward_pass
-            or status in (Status.NON_FINITE, Status.DIVERGED)):
+    smallest = o.feedback_gains == "smallest_lambda"
+    if (not o.final_backward_pass or status in (Status.NON_FINITE, Status.DIVERGED)
+            or (s.at_nominal and not (smallest and s.lam > 0.0 and s.d is not None))):
         return
-    d = ctx.problem.derivatives(s.X, s.U)
-    if _finite_derivs(d):
-        nt = _noise_terms(ctx, s.X, s.U, d)
-        lam, dlam = s.lam, s.dlam
+    d = s.d if s.at_nominal else ctx.problem.derivatives(s.X, s.U)
+    if s.at_nominal or _finite_derivs(d):
+        nt = s.nt if s.at_nominal else _noise_terms(ctx, s.X, s.U, d)
+        lam, dlam = (0.0, o.dlambda_init) if smallest else (s.lam, s.dlam)
         for _ in range(50):
             bw = _backward(ctx, d, nt, s.cps, s.U, lam)
             if bw.ok:
                 s.d, s.nt, s.bw = d, nt, bw
                 s.at_nominal = True
-                break
+                return
             lam, dlam = _increase(lam, dlam, o)
     if not s.at_nominal:
         s.notes.append("final backward pass at the returned trajectory failed; K, k, Vx, Vxx "

@@ -126,6 +126,15 @@ class SolverOptions:
     final_backward_pass : bool, default=True
         After an accepted final step, recompute derivatives and one backward pass at the
         returned trajectory so that K, k, Vx, Vxx and the stationarity refer to it.
+    feedback_gains : {"smallest_lambda", "last_lambda"}, default="smallest_lambda"
+        The regularisation of the backward pass whose K, k, Vx, Vxx the result
+        returns (with ``final_backward_pass``). ``"smallest_lambda"``: one more pass
+        at the returned trajectory with λ = 0, raised by the schedule from
+        ``lambda_min`` until the pass succeeds, so that the feedback gains K of the
+        returned policy are those of the local model, not shrunk by the λ the
+        iterations ended with (after a stall at ``lambda_max``, or a warm start that
+        stops after a few iterations at a large λ, K would otherwise be near zero).
+        ``"last_lambda"``: the pass at the λ the iterations ended with.
     bound_tol : float, default=1e-9
         A control within this distance of a bound counts as "at the bound" for the
         stationarity measure and ``n_active_bounds``. Must be >= 0.
@@ -170,6 +179,7 @@ class SolverOptions:
     verbosity: int = 0
     warn: bool = True
     final_backward_pass: bool = True
+    feedback_gains: str = "smallest_lambda"
     bound_tol: float = 1e-9
     qp_max_iter: int = 100
     qp_min_grad: float = 1e-8
@@ -196,6 +206,7 @@ class SolverOptions:
                              f"[{self.lambda_min}, {self.lambda_max}], got {float(self.lambda_init)}")
         check_choice(self.reg_type, "reg_type", {"control", "state"})
         check_choice(self.line_search, "line_search", {"parallel", "serial"})
+        check_choice(self.feedback_gains, "feedback_gains", {"smallest_lambda", "last_lambda"})
         if isinstance(self.alphas, (str, bytes)):
             raise TypeError(f"alphas must be a sequence of floats, got {type(self.alphas).__name__}")
         try:
