@@ -26,6 +26,8 @@ _EXPORTS = {
     "CustomField": "._fields",
     "SHADMEHR_B": "._fields",
     "PlantPrior": "._prior",
+    "MotorNoise": "._motor_noise",
+    "NoiseDraws": "._motor_noise",
     "ReachCost": "._cost",
     "plant_problem": "._problem",
 }

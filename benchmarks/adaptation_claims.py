@@ -1,79 +1,128 @@
-"""The iLQG-LD reproduction claims R1, R3, R4 over seeds and field sizes.
+"""The iLQG-LD reproduction claims R1, R3, R4 over seeds and fields, as JSON.
 
 The claims are those of the iLQG-LD papers' abstracts (Mitrovic, Klanke & Vijayakumar
-2008, 2010): iLQG-LD matches iLQG's accuracy (R1) and compensates a dynamic perturbation
-online (R3), and removing the field leaves an aftereffect (R4). The numeric pass
-criteria below are project choices, not values from the papers.
+2008, 2010): iLQG-LD matches iLQG's accuracy (R1), compensates a dynamic perturbation
+online (R3), and removing the field leaves an aftereffect (R4). The criteria and their
+figures are those of ``scenarios.claim_figures`` (``scenarios.CLAIM_CRITERIA``): judged
+on blocks of 5 trials, against the references executed with the same motor noise.
 
-Runs the default adaptation study (Kawato arm, constant perpendicular field,
-the ``gp-lwpr`` learner) for several (seed, field magnitude) pairs and prints one JSON object with,
-per run, the figures the claims are judged on and whether each criterion
-holds, plus the range of every figure over the runs:
+Runs the default adaptation study (or ``--study``) for every (field, seed) and prints one
+JSON object: per run its figures and which criteria hold (``runs``); per field the median,
+minimum and maximum of every figure and the pass count of every criterion
+(``per_field``); over all runs the range of every figure (``range``) and the pass counts
+(``holds_in_runs``, ``n_runs``). A measurement, not a timing: each run is a full study.
 
-- R1: last baseline trial's executed cost / analytic-plan cost (<= 1.05) and
-  endpoint error (<= 1 cm);
-- R3: first field trial's oracle gap (>= 1 cm) and endpoint error (>= 3 x the
-  last baseline trial's); last field trial's oracle gap / first field trial's
-  (<= 0.25), endpoint error (<= 5 mm), cost / oracle cost (<= 1.1);
-- R4: first washout trial's deviation from the null-field path (opposite sign
-  to the first field trial's, |.| >= 1 cm) and the last washout trial's
-  deviation / the first's (<= 0.3 in magnitude).
+Usage::
 
-This is a measurement, not a timing; each run is a full adaptation study. The slow
-tests in ``tests/test_adaptation.py`` assert the same criteria.
+    python benchmarks/adaptation_claims.py [--seeds 0-9] [--fields constant:1.5 ... curl:-0.25]
+        [--study lwpr_adaptation] [--learner KIND] [--plant PLANT] [--no-motor-noise]
+        [--set KEY=VALUE ...] [--jobs N]
 
-Usage: ``python benchmarks/adaptation_claims.py [--seeds 0 1 2] [--forces 2 1.5 3]
-[--learner KIND | --study lwpr_adaptation | prior_adaptation | plant_derivatives]``
-(every seed at the first force, then
-seed ``seeds[0]`` at the other forces; ``--study`` starts from a study file or
-shipped study instead of the default, e.g. ``lwpr_adaptation``, the papers'
-LWPR-only learner with its trust region; ``--learner`` only swaps
-``learner.kind`` and keeps the study's loop settings).
+``--seeds`` takes integers and ranges ``a-b``; the default fields are the six of the
+claims table (constant +-1.5 N, +-3 N, curl +-0.25). ``--jobs`` runs studies in that many
+worker processes (each with one BLAS thread); results do not depend on it.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
+import sys
 import warnings
+from concurrent.futures import ProcessPoolExecutor
 
-from scenarios import claim_figures
+CLAIM_FIELDS = ["constant:1.5", "constant:-1.5", "constant:3", "constant:-3", "curl:0.25",
+                "curl:-0.25"]
+
+
+def _seeds(items):
+    out = []
+    for item in items:
+        lo, sep, hi = item.partition("-")
+        out += list(range(int(lo), int(hi) + 1)) if sep else [int(item)]
+    return out
+
+
+def _study(args, field, seed):
+    from pathlib import Path
+
+    import scenarios
+    from scenarios.cli import _assignment, _set_dotted, _study_path
+
+    if args.study is None:
+        base = scenarios.Study.default("adaptation", args.plant or "kawato")
+    else:
+        base = scenarios.load_study(_study_path(Path(args.study)))
+        if args.plant:
+            base = base.replace(plant=args.plant)
+    d = base.to_dict()
+    for text in args.set:
+        key, value = _assignment(text)
+        _set_dotted(d, key, value)
+    if args.learner is not None:
+        d["learner"] = {**d["learner"], "kind": args.learner}
+    if args.no_motor_noise:
+        d["noise"] = {**d["noise"], "enabled": False}
+    d.update(field=field, seed=seed)
+    return scenarios.Study.from_dict(d)
+
+
+def _one(job):
+    args, field, seed = job
+    warnings.simplefilter("ignore")
+    import scenarios
+    from scenarios import claim_figures
+
+    study = _study(args, field, seed)
+    res = scenarios.run_adaptation(study)
+    gap = 0.4 if study.learner.kind == "two-rate-lwpr" else 0.25
+    return {"field": field, "seed": seed, "learner": study.learner.kind,
+            "plant": study.plant, "wall_time_s": res.config["wall_time_s"],
+            **claim_figures(res, gap_ratio=gap)}
+
+
+def _summary(runs):
+    keys = [k for k, v in runs[0].items() if isinstance(v, float) and k != "wall_time_s"]
+    stats = {k: {"median": statistics.median(r[k] for r in runs),
+                 "min": min(r[k] for r in runs), "max": max(r[k] for r in runs)} for k in keys}
+    holds = {k: sum(r["holds"][k] for r in runs) for k in runs[0]["holds"]}
+    return stats, holds
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--forces", type=float, nargs="+", default=[2.0, 1.5, 3.0])
-    parser.add_argument("--learner", default=None,
-                        help="learner.kind to use instead of the default (e.g. lwpr)")
+    parser.add_argument("--seeds", nargs="+", default=["0-9"])
+    parser.add_argument("--fields", nargs="+", default=CLAIM_FIELDS)
     parser.add_argument("--study", default=None,
-                        help="study file or shipped study name to start from instead of the "
-                             "default (e.g. prior_adaptation)")
+                        help="study file or shipped study name (e.g. lwpr_adaptation)")
+    parser.add_argument("--learner", default=None, help="learner.kind instead of the study's")
+    parser.add_argument("--plant", default=None, help="plant instead of the study's")
+    parser.add_argument("--no-motor-noise", action="store_true")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a study key, dotted, value in TOML syntax (as ilqg-ld --set)")
+    parser.add_argument("--jobs", type=int, default=1)
     args = parser.parse_args(argv)
-    warnings.simplefilter("ignore")
-
-    from pathlib import Path
-
-    import scenarios
-    from scenarios.cli import _study_path
-    from scenarios._study import FieldSpec, Study
-
-    pairs = [(s, args.forces[0]) for s in args.seeds]
-    pairs += [(args.seeds[0], f) for f in args.forces[1:]]
-    base = (Study.default("adaptation", "kawato") if args.study is None
-            else scenarios.load_study(_study_path(Path(args.study))))
-    runs = []
-    for seed, force in pairs:
-        study = base.replace(seed=seed, field=FieldSpec("constant", force))
-        if args.learner is not None:
-            study = study.replace(learner={"kind": args.learner})
-        res = scenarios.run_adaptation(study)
-        runs.append({"seed": seed, "force_n": force, "learner": study.learner.kind,
-                     **claim_figures(res)})
-    keys = [k for k in runs[0] if k not in ("seed", "force_n", "learner", "holds")]
-    summary = {k: [min(r[k] for r in runs), max(r[k] for r in runs)] for k in keys}
-    holds = {k: sum(r["holds"][k] for r in runs) for k in runs[0]["holds"]}
-    print(json.dumps({"runs": runs, "range": summary, "holds_in_runs": holds,
-                      "n_runs": len(runs)}, indent=2))
+    jobs = [(args, f, s) for f in args.fields for s in _seeds(args.seeds)]
+    _study(args, *jobs[0][1:])  # a bad option fails here, before any run
+    if args.jobs > 1:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+        os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+        with ProcessPoolExecutor(args.jobs) as pool:
+            runs = list(pool.map(_one, jobs))
+    else:
+        runs = [_one(j) for j in jobs]
+    per_field = {}
+    for field in args.fields:
+        sel = [r for r in runs if r["field"] == field]
+        stats, holds = _summary(sel)
+        per_field[field] = {"figures": stats, "holds": holds, "n_runs": len(sel)}
+    stats, holds = _summary(runs)
+    json.dump({"argv": sys.argv[1:] if argv is None else list(argv), "runs": runs,
+               "per_field": per_field,
+               "range": {k: [v["min"], v["max"]] for k, v in stats.items()},
+               "holds_in_runs": holds, "n_runs": len(runs)}, sys.stdout, indent=1)
+    print()
 
 
 if __name__ == "__main__":

@@ -42,6 +42,7 @@ _EXPORTS = {
     "LearnedDynamics": "._learned",
     "default_lwpr_options": "._learned",
     "default_fast_lwpr_options": "._learned",
+    "TrialRegression": "._trial_regression",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS, ("__version__",))

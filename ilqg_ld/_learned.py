@@ -452,7 +452,7 @@ class LearnedDynamics:
         dU = (fn(A, Up) - fn(A, Um)) / (Up - Um)
         return dA, dU
 
-    def linearize(self, X, U, t=None) -> tuple[np.ndarray, np.ndarray]:
+    def linearize(self, X, U, t=None, *, jacobian_offset=None) -> tuple[np.ndarray, np.ndarray]:
         """Jacobians of :meth:`step` along a trajectory, from one batched learner call.
 
         Parameters
@@ -463,6 +463,10 @@ class LearnedDynamics:
             Nominal controls.
         t : array_like, shape (T,), optional
             Step indices; unused (the model is time-invariant).
+        jacobian_offset : array_like, shape (T, 2, n_in), optional
+            Added to the learner's Jacobian df/dz at each step before it is
+            chained into A and B (a time-indexed correction, e.g.
+            :meth:`ilqg_ld.TrialRegression.offsets`); zero if None.
 
         Returns
         -------
@@ -484,6 +488,8 @@ class LearnedDynamics:
         Z = self.inputs(X, U)
         _, J = self.learner.predict_jacobian(Z)
         J = np.asarray(J, dtype=np.float64).reshape(T, 2, self.n_in)
+        if jacobian_offset is not None:
+            J = J + as_float_array(jacobian_offset, "jacobian_offset", shape=(T, 2, self.n_in))
         dt = self.dt
         n_x = self.n_x
         A = np.zeros((T, n_x, n_x))

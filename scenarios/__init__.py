@@ -22,6 +22,7 @@ _EXPORTS = {
     "GpLwprSettings": "._study",
     "BabbleSettings": "._study",
     "LoopSettings": "._study",
+    "NoiseSettings": "._study",
     "PLANT_DEFAULTS": "._study",
     "study_to_toml": "._study_toml",
     "dump_study": "._study_toml",

@@ -101,13 +101,15 @@ class Experiment:
         return plan(S.analytic_problem(task, field), task.x0, U0, self.options)
 
     def _execute(self, task, planned, field=None, *, null: Execution | None = None,
-                 oracle: Execution | None = None, **extra) -> Execution:
-        """Execute the plan ``planned`` (result, seconds) on the plant in ``field``,
-        measured against ``null`` and ``oracle`` (default: itself)."""
+                 oracle: Execution | None = None, draws=None, **extra) -> Execution:
+        """Execute the plan ``planned`` (result, seconds) on the plant in ``field``
+        with the motor-noise ``draws`` (None: noiseless), measured against ``null``
+        and ``oracle`` (default: itself)."""
         from ._trial import execute
 
         result, seconds = planned
-        X, U = execute(self.plant, result, task.x0, task.dt, field)
+        X, U = execute(self.plant, result, task.x0, task.dt, field,
+                       motor_noise=self.study.noise.motor_noise(), noise_draws=draws)
         rec, hand = S.measure(task, X, U, result, seconds,
                               null_hand=None if null is None else null.hand,
                               oracle_hand=None if oracle is None else oracle.hand,
@@ -128,6 +130,15 @@ class Experiment:
                          num_rfs=model.num_rfs, model_error=out.model_error,
                          n_updates=model.n_updates_, coverage=model.coverage(out.X[:-1], out.U),
                          **extra)
+
+    def _noise_config(self) -> dict:
+        """The motor noise as run: settings, the MotorNoise levels and the stream keys."""
+        noise = self.study.noise.motor_noise()
+        return {**self.study.noise.to_dict(), "active": noise is not None,
+                "model": None if noise is None else noise.to_dict(),
+                "streams": {"trial": S.NOISE_TRIAL, "explore": S.NOISE_EXPLORE,
+                            "reach": S.NOISE_REACH, "practice": S.NOISE_PRACTICE},
+                "seed": self.study.seed}
 
     def _build_model(self) -> None:
         self.model, self.babble_info = S.build_model(self.study, self.plant)
@@ -208,6 +219,18 @@ class AdaptationExperiment(Experiment):
         self.explore_info = S.explore(self.model, self.plant, task, study,
                                       self._warm_start(null), self.options, linearize=lin_null)
         self.explore_info["model_quality_null_plan"] = self._null_quality()
+        #: per trial run so far: its (null, oracle, field-ignoring) references
+        self.trial_references: list[tuple[Execution, Execution, Execution]] = []
+        loop = self.loop
+        #: time-indexed Jacobian corrections from the last trials (None: off)
+        self.regression = None
+        if loop.trial_regression and loop.derivatives == "learned":
+            from ilqg_ld import TrialRegression
+
+            self.regression = TrialRegression(self.model.n_in, 2, task.n_steps,
+                                              memory=loop.regression_trials,
+                                              window=loop.regression_window,
+                                              ridge=loop.regression_ridge)
 
     def _null_quality(self) -> dict:
         return M.model_quality(self.model, self.plant, self.null.X, self.null.U)
@@ -231,16 +254,46 @@ class AdaptationExperiment(Experiment):
         # the ablation's derivatives are those of the plant the model was last trained on
         # (the previous trial's), so a field's derivative arrives with its data
         seen_field = j > 0 and self.trial_fields[j - 1] is not None
-        oracle = self.oracle if field is not None else self.null
+        draws = S.noise_draws(self.study, self.plant.n_u, S.NOISE_TRIAL, j)
+        null, oracle, ignoring = self.references(j, draws)
         # the planning model's view of the best plan: does it rate it above its own?
-        model_oracle_cost = _model_cost(self.model, self.task.cost, self.task.x0, oracle.U)
-        out = self._learned(self.task, U_warm, first=j == 0,
-                            linearize=self.linearizers[seen_field], field=field,
-                            passes=self.loop.passes)
-        rec, hand = self._measure_learned(self.task, out, null=self.null, oracle=oracle,
+        model_oracle_cost = _model_cost(self.model, self.task.cost, self.task.x0,
+                                        np.asarray(oracle.result.U))
+        linearize = self.linearizers[seen_field]
+        if self.regression is not None:
+            linearize = _corrected(self.model, self.regression.offsets(self.model.learner.predict))
+        out = self._learned(self.task, U_warm, first=j == 0, linearize=linearize, field=field,
+                            passes=self.loop.passes, noise_draws=draws)
+        if self.regression is not None:
+            X = out.X
+            self.regression.add_trial(self.model.inputs(X[:-1], out.extras["U_learned"]),
+                                      (X[1:, 2:4] - X[:-1, 2:4]) / self.task.dt,
+                                      out.model_error)
+        rec, hand = self._measure_learned(self.task, out, null=null, oracle=oracle,
                                           trial=j + 1, phase=self.study.phases[j],
                                           model_oracle_cost=model_oracle_cost, target_index=0)
+        self.trial_references.append((null, oracle, ignoring))
         return out, rec, hand
+
+    def references(self, j: int, draws) -> tuple[Execution, Execution, Execution]:
+        """The analytic references of trial ``j`` executed with the trial's motor-noise
+        ``draws`` (the same as the learned plan's: common random numbers): the null
+        plan in the null field, the oracle (the null plan outside the field phase) and
+        the field-ignoring plan, each in the trial's field. Without noise, the
+        references planned and executed once."""
+        field = self.trial_fields[j]
+        if draws is None:
+            if field is None:
+                return self.null, self.null, self.null
+            return self.null, self.oracle, self.field_ignoring
+        task = self.task
+        null = self._execute(task, (self.null.result, 0.0), None, draws=draws)
+        if field is None:
+            return null, null, null
+        oracle = self._execute(task, (self.oracle.result, 0.0), field, null=null, draws=draws)
+        ignoring = self._execute(task, (self.null.result, 0.0), field, null=null,
+                                 oracle=oracle, draws=draws)
+        return null, oracle, ignoring
 
     def result(self, records, outcomes, hands) -> Any:
         """The StudyResult of the trials (records, outcomes and hands in trial order)."""
@@ -257,9 +310,18 @@ class AdaptationExperiment(Experiment):
             "field_ignoring_hand": self.field_ignoring.hand, "start_hand": task.p_start,
             "target_hand": task.p_target, "t": np.arange(T + 1) * task.dt,
             "null_X": self.null.X, "null_U": self.null.U,
+            # the references as executed in each trial (with its motor-noise draws)
+            "trial_null_hand": _stack([r[0].hand for r in self.trial_references], (n, T + 1, 2)),
+            "trial_oracle_hand": _stack([r[1].hand for r in self.trial_references],
+                                        (n, T + 1, 2)),
+            "trial_field_ignoring_hand": _stack([r[2].hand for r in self.trial_references],
+                                                (n, T + 1, 2)),
         }
         config = self._config(
             explore=self.explore_info,
+            motor_noise=self._noise_config(),
+            trial_regression_resets=(None if self.regression is None
+                                     else self.regression.n_resets_),
             field_applied=repr(self.field) if self.field is not None else "none",
             q_target_rad=task.q_target.tolist(), n_trials=n)
         null = self.null.record
@@ -292,8 +354,10 @@ class ReachingExperiment(Experiment):
     def __init__(self, study):
         super().__init__(study, all_targets=True)
         self._build_model()
+        n_u = self.plant.n_u
         self.analytic = [self._execute(task, self._analytic(task), planner="analytic",
-                                       target_index=i, cost_ratio=1.0)
+                                       target_index=i, cost_ratio=1.0,
+                                       draws=S.noise_draws(study, n_u, S.NOISE_REACH, i))
                          for i, task in enumerate(self.tasks)]
         self.linearizers = [S.planning_linearizer(task, self.loop, None) for task in self.tasks]
         self.explore_info: list[dict] = []
@@ -313,9 +377,13 @@ class ReachingExperiment(Experiment):
         U_warm = self._warm_start(analytic)
         self.explore_info.append(S.explore(self.model, self.plant, task, study, U_warm,
                                            self.options, target_index=i, linearize=lin))
-        for j in range(max(1, study.n_baseline)):
+        n = max(1, study.n_baseline)
+        for j in range(n):
+            # the measured (last) reach has the analytic reference's draws
+            key = (S.NOISE_REACH, i) if j == n - 1 else (S.NOISE_PRACTICE, i, j)
             out = self._learned(task, U_warm, first=j == 0, linearize=lin,
-                                learn=study.n_baseline > 0, passes=self.loop.passes)
+                                learn=study.n_baseline > 0, passes=self.loop.passes,
+                                noise_draws=S.noise_draws(study, self.plant.n_u, *key))
             U_warm = np.asarray(out.result.U)
         rec, hand = self._measure_learned(task, out, null=analytic, oracle=analytic,
                                           planner="learned", target_index=i,
@@ -339,9 +407,16 @@ class ReachingExperiment(Experiment):
             "start_hand": np.asarray(self.plant.hand_position(np.radians(study.start_deg))),
             "t": np.arange(study.n_steps + 1) * study.dt,
         }
-        config = self._config(explore=self.explore_info)
+        config = self._config(explore=self.explore_info, motor_noise=self._noise_config())
         return self._result(records, {"analytic": tuple(a.record for a in self.analytic)},
                             trajectories, config)
+
+
+def _corrected(model, offsets):
+    """The model's linearisation with the Jacobian corrections ``offsets`` (T, 2, n_in)."""
+    def linearize(X, U, t=None):
+        return model.linearize(X, U, jacobian_offset=offsets)
+    return linearize
 
 
 def _stack(arrays, shape) -> np.ndarray:

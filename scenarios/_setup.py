@@ -122,9 +122,8 @@ def babble_box(study, plant):
     return np.maximum(lo, qmin), np.minimum(hi, qmax)
 
 
-def make_learner(learner, plant, seed: int = 0, field_kind: str = "none"):
-    """The untrained learner of ``learner.kind`` (``learner``: LearnerSettings;
-    ``field_kind``: the study's field kind, which resolves ``fast_inputs = "auto"``).
+def make_learner(learner, plant, seed: int = 0):
+    """The untrained learner of ``learner.kind`` (``learner``: LearnerSettings).
 
     ``"lwpr"``: an ``ilqg_ld.LWPR`` with ``default_lwpr_options`` updated by
     ``learner.lwpr``. ``"two-rate-lwpr"``: an ``ilqg_ld.TwoRateLearner`` of
@@ -151,7 +150,7 @@ def make_learner(learner, plant, seed: int = 0, field_kind: str = "none"):
     if learner.kind == "lwpr":
         return slow
     fast_opts = {**default_fast_lwpr_options(plant), **_thaw(learner.fast_lwpr)}
-    idx = fast_input_indices(learner, n_in, field_kind)
+    idx = fast_input_indices(learner, n_in)
     if len(idx) == n_in:
         fast = LWPR(n_in, 2, **fast_opts)
     else:
@@ -164,15 +163,14 @@ def make_learner(learner, plant, seed: int = 0, field_kind: str = "none"):
     return TwoRateLearner(slow, fast, learn_slow=learner.kind != "prior-lwpr")
 
 
-def fast_input_indices(learner, n_in: int, field_kind: str = "none") -> tuple[int, ...]:
-    """Learner-input indices the fast model sees (``learner.fast_inputs`` resolved; for
-    ``"auto"`` the field kind matters: a curl field's force depends on the velocities)."""
+def fast_input_indices(learner, n_in: int) -> tuple[int, ...]:
+    """Learner-input indices the fast model sees (``learner.fast_inputs`` resolved, the
+    same whatever the field: ``"auto"`` is the limb state (q, qdot) for the kinds whose
+    slow model is smooth, ``"prior-lwpr"`` and ``"gp-lwpr"`` -- a force field is a
+    function of the limb's state -- and every input for ``"two-rate-lwpr"``)."""
     choice = learner.fast_inputs
     if choice == "auto":
-        if learner.kind in ("prior-lwpr", "gp-lwpr"):
-            choice = "q_qdot" if field_kind == "curl" else "q"
-        else:
-            choice = "all"
+        choice = "q_qdot" if learner.kind in ("prior-lwpr", "gp-lwpr") else "all"
     return {"all": tuple(range(n_in)), "q": (0, 1), "q_qdot": (0, 1, 2, 3)}[choice]
 
 
@@ -214,7 +212,7 @@ def build_model(study, plant):
     from ._babble import babble
 
     ls = study.learner
-    learner = make_learner(ls, plant, study.seed, field_kind=study.field.kind)
+    learner = make_learner(ls, plant, study.seed)
     model = LearnedDynamics(plant, study.dt, learner, target=ls.target,
                             sensor_noise=ls.sensor_noise, seed=study.seed)
     bs = ls.babble
@@ -290,7 +288,23 @@ def learned_trial(model, plant, task: Task, study, U_warm, options, *, cold: boo
     problem = replan_problem(model, task, loop, U_warm, cold=cold, linearize=linearize)
     return run_trial(model, plant, problem, task.x0, U_warm,
                      options=options if cold else warm_solver_options(options, loop),
-                     update_mode=study.learner.update_mode, **run_trial_kw)
+                     update_mode=study.learner.update_mode,
+                     motor_noise=study.noise.motor_noise(),
+                     learner_sees=study.noise.learner_sees, **run_trial_kw)
+
+
+#: noise-stream keys of the executions of a study (common random numbers: every plan
+#: executed with the same key gets the same draws)
+NOISE_TRIAL, NOISE_EXPLORE, NOISE_REACH, NOISE_PRACTICE = 1, 2, 3, 4
+
+
+def noise_draws(study, n_u: int, *key: int):
+    """The motor-noise draws of the execution ``key`` (see the ``NOISE_*`` keys), or
+    None when the study has no motor noise."""
+    noise = study.noise.motor_noise()
+    if noise is None:
+        return None
+    return noise.draws(study.seed, key, study.n_steps, n_u, study.dt)
 
 
 def explore(model, plant, task: Task, study, U0, options, *, target_index: int = 0,
@@ -323,7 +337,8 @@ def explore(model, plant, task: Task, study, U0, options, *, target_index: int =
         offsets = np.repeat(loop.explore_noise * rng.standard_normal((n_holds, n_u)), hold,
                             axis=0)[:T]
         out = learned_trial(model, plant, task, study, U_warm, options, cold=j == 0 and cold,
-                            linearize=linearize, command_offsets=offsets)
+                            linearize=linearize, command_offsets=offsets,
+                            noise_draws=noise_draws(study, n_u, NOISE_EXPLORE, target_index, j))
         U_warm = np.asarray(out.result.U)
     return {"n_trials": loop.explore_trials, "noise": loop.explore_noise,
             "hold_s": loop.explore_hold_s, "n_updates": int(model.n_updates_ - n0),

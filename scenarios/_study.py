@@ -43,6 +43,7 @@ from ._study_tables import (
     GpLwprSettings,
     LearnerSettings,
     LoopSettings,
+    NoiseSettings,
     LwprSettings,
     PriorLwprSettings,
     TwoRateLwprSettings,
@@ -69,6 +70,7 @@ __all__ = [
     "GpLwprSettings",
     "BabbleSettings",
     "LoopSettings",
+    "NoiseSettings",
     "Study",
     "PLANT_DEFAULTS",
     "load_study",
@@ -106,7 +108,7 @@ KIND_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 _NESTED = {"weights": CostWeights, "field": FieldSpec, "learner": LearnerSettings,
-           "loop": LoopSettings}
+           "loop": LoopSettings, "noise": NoiseSettings}
 
 
 @dataclass(frozen=True)
@@ -148,6 +150,8 @@ class Study:
         :class:`PriorLwprSettings`, :class:`GpLwprSettings`).
     loop : LoopSettings
         Learning passes, warm-start and trust-region settings of the trial loop.
+    noise : NoiseSettings
+        Motor noise of every executed reach (on by default; see NoiseSettings).
     solver : mapping, default={}
         Overrides of ``ilqg_ld.SolverOptions`` fields.
     seed : int, default=0
@@ -170,6 +174,7 @@ class Study:
     n_washout: int = 10
     learner: LearnerSettings = _field(default_factory=GpLwprSettings)
     loop: LoopSettings = _field(default_factory=LoopSettings)
+    noise: NoiseSettings = _field(default_factory=NoiseSettings)
     solver: Mapping[str, Any] = _field(default_factory=_empty_mapping)
     seed: int = 0
 
@@ -346,6 +351,7 @@ class Study:
             "n_washout": self.n_washout,
             "learner": self.learner.to_dict(),
             "loop": self.loop.to_dict(),
+            "noise": self.noise.to_dict(),
             "solver": _thaw(self.solver),
             "seed": self.seed,
         }

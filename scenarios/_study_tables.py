@@ -31,6 +31,7 @@ UPDATE_MODES = ("after_trial", "online")
 TRAINING_TARGETS = ("finite_difference", "exact")
 FIRST_WARM_STARTS = ("null_plan", "u_init")
 PLANNING_DERIVATIVES = ("learned", "plant")
+LEARNER_SEES = ("executed", "command")
 LINE_SEARCHES = ("parallel", "serial")
 
 
@@ -622,8 +623,8 @@ class PriorLwprSettings(_TwoRateSettings):
     ----------
     fast_lwpr, fast_inputs
         The fast model's settings, as for :class:`TwoRateLwprSettings` except that
-        ``fast_inputs = "auto"`` is ``"q"``, or ``"q_qdot"`` when the study's field
-        is a curl field.
+        ``fast_inputs = "auto"`` is ``"q_qdot"``, the limb state (whatever the field:
+        a force field is a function of the limb's state).
     n_babble, babble_hold_s, update_mode, target, sensor_noise, babble
         The settings every kind shares (see :class:`LearnerSettings`).
     """
@@ -683,10 +684,11 @@ class LoopSettings:
         0 disables it. Must be >= 0. Off for learners with accurate
         derivatives (``gp-lwpr``, ``prior-lwpr``); the LWPR base models need
         about 300, or the plans exploit their derivative errors and drift.
-    first_warm_start : {"null_plan", "u_init"}, default="null_plan"
-        Trial 1 starts from the analytic null-field plan's controls and is
-        treated like a warm replan (``"null_plan"``), or cold from
-        ``u_init`` with ``study.solver`` (``"u_init"``).
+    first_warm_start : {"u_init", "null_plan"}, default="u_init"
+        The first exploratory reach and trial 1 plan cold on the learned model
+        from ``u_init`` with ``study.solver`` (``"u_init"``: the planner needs no
+        analytic model), or start from the analytic null-field plan's controls
+        and are treated like warm replans (``"null_plan"``).
     warm_alphas : tuple of float or None, default=(1.0, 0.3, 0.1, 0.01)
         Line-search step sizes of warm-started replans, each in (0, 1]; None
         keeps ``study.solver``'s. In TOML (which has no null) write
@@ -724,12 +726,25 @@ class LoopSettings:
         line search and the feedback plan stay on the learned model's values.
         It separates what the learner's values and what its derivatives
         contribute; it is not a learner.
+    trial_regression : bool, default=True
+        Correct the learned model's Jacobian per time step by a local linear
+        regression of its error across the last trials (``ilqg_ld.TrialRegression``):
+        what varies from trial to trial at the same moment of the reach -- the motor
+        noise, the changing plan -- tests the slopes across the path that repeated
+        reaches along it cannot (a guided-policy-search-style time-varying fit,
+        Levine & Abbeel 2014). Adaptation studies with ``derivatives = "learned"``.
+    regression_trials : int, default=5
+        Trials the regression remembers (>= 2).
+    regression_window : int, default=2
+        Time steps on either side pooled into each step's regression (>= 0).
+    regression_ridge : float, default=0.1
+        Ridge weight towards no correction, in standardised units (>= 0).
     """
 
     passes: int = 8
     warm_max_iter: int = 20
     trust_weight: float = 0.0
-    first_warm_start: str = "null_plan"
+    first_warm_start: str = "u_init"
     warm_alphas: tuple[float, ...] | None = (1.0, 0.3, 0.1, 0.01)
     warm_line_search: str = "serial"
     warm_tol_fun: float = 1e-4
@@ -737,6 +752,10 @@ class LoopSettings:
     explore_noise: float = 0.15
     explore_hold_s: float = 0.1
     derivatives: str = "learned"
+    trial_regression: bool = True
+    regression_trials: int = 5
+    regression_window: int = 2
+    regression_ridge: float = 0.1
 
     def __post_init__(self):
         _set(self, "passes", check_int(self.passes, "loop.passes", low=1))
@@ -751,6 +770,13 @@ class LoopSettings:
         _set(self, "explore_hold_s", check_real(self.explore_hold_s, "loop.explore_hold_s",
                                                 low=0.0, low_open=True))
         check_choice(self.derivatives, "loop.derivatives", PLANNING_DERIVATIVES)
+        _check_bool(self.trial_regression, "loop.trial_regression")
+        _set(self, "regression_trials", check_int(self.regression_trials,
+                                                  "loop.regression_trials", low=2))
+        _set(self, "regression_window", check_int(self.regression_window,
+                                                  "loop.regression_window", low=0))
+        _set(self, "regression_ridge", check_real(self.regression_ridge,
+                                                  "loop.regression_ridge", low=0.0))
 
     def to_dict(self) -> dict:
         """JSON/TOML-able form; ``warm_alphas`` None is written as ``"solver"``."""
@@ -759,7 +785,11 @@ class LoopSettings:
                 "warm_alphas": "solver" if self.warm_alphas is None else list(self.warm_alphas),
                 "warm_line_search": self.warm_line_search, "warm_tol_fun": self.warm_tol_fun,
                 "explore_trials": self.explore_trials, "explore_noise": self.explore_noise,
-                "explore_hold_s": self.explore_hold_s, "derivatives": self.derivatives}
+                "explore_hold_s": self.explore_hold_s, "derivatives": self.derivatives,
+                "trial_regression": self.trial_regression,
+                "regression_trials": self.regression_trials,
+                "regression_window": self.regression_window,
+                "regression_ridge": self.regression_ridge}
 
     @classmethod
     def from_dict(cls, d, prefix: str = "loop.") -> "LoopSettings":
@@ -777,3 +807,71 @@ def _alphas(value, name: str) -> tuple[float, ...] | None:
         raise ValueError(f"{name} must be {expected}, got an empty list")
     return tuple(check_real(a, f"{name}[{i}]", low=0.0, high=1.0, low_open=True)
                  for i, a in enumerate(value))
+
+
+# --------------------------------------------------------------------------- NoiseSettings
+@dataclass(frozen=True)
+class NoiseSettings:
+    """Motor (execution) noise of the study's reaches (TOML table ``[noise]``).
+
+    Every executed reach -- exploratory reaches, trials and, in each trial, the
+    analytic references with the trial's own draws (common random numbers) --
+    runs with ``arm_models.MotorNoise(signal_dependent, constant, correlation_s)``
+    on its muscle commands: signal-dependent noise (standard deviation
+    proportional to the command; Harris & Wolpert 1998; Todorov 2005) plus a
+    small command-independent part (van Beers, Haggard & Wolpert 2004). The
+    default levels are a package choice, set so that the analytic null-field plan
+    of the default Kawato reach ends with an endpoint scatter of a few millimetres
+    along its major axis, the order of the endpoint variability of unseen-hand
+    reaches of that length (van Beers et al. 2004; Gordon, Ghilardi & Ghez 1994);
+    the calibration is in the design notes.
+
+    Parameters
+    ----------
+    enabled : bool, default=True
+        False (CLI ``--no-motor-noise``) executes every reach noiselessly: the
+        results are those of the noiseless code path.
+    signal_dependent : float, default=0.3
+        Coefficient of variation of a command (dimensionless, >= 0).
+    constant : float, default=0.02
+        Standard deviation of the command-independent part (command units, >= 0).
+    correlation_s : float, default=0.05
+        Time constant [s] of the noise (Ornstein-Uhlenbeck, >= 0; 0 = white per
+        control step).
+    learner_sees : {"executed", "command"}, default="executed"
+        What the learner is given as a sample's muscle commands: the executed
+        ones (the muscle activations a subject senses through its tendon organs)
+        or the commanded ones (the efference copy alone: the noise then is part
+        of what the learner cannot explain; the design notes show the loop
+        failing that way).
+    """
+
+    enabled: bool = True
+    signal_dependent: float = 0.3
+    constant: float = 0.02
+    correlation_s: float = 0.05
+    learner_sees: str = "executed"
+
+    def __post_init__(self):
+        _check_bool(self.enabled, "noise.enabled")
+        for key in ("signal_dependent", "constant", "correlation_s"):
+            _set(self, key, check_real(getattr(self, key), f"noise.{key}", low=0.0))
+        check_choice(self.learner_sees, "noise.learner_sees", LEARNER_SEES)
+
+    def motor_noise(self):
+        """The ``arm_models.MotorNoise`` of these settings, or None if disabled or zero."""
+        from arm_models import MotorNoise
+
+        noise = MotorNoise(self.signal_dependent, self.constant, self.correlation_s)
+        return noise if self.enabled and noise.active else None
+
+    def to_dict(self) -> dict:
+        """JSON/TOML-able form."""
+        return {"enabled": self.enabled, "signal_dependent": self.signal_dependent,
+                "constant": self.constant, "correlation_s": self.correlation_s,
+                "learner_sees": self.learner_sees}
+
+    @classmethod
+    def from_dict(cls, d, prefix: str = "noise.") -> "NoiseSettings":
+        """Strict construction from a mapping; errors name ``<prefix><key>``."""
+        return _strict(cls, d, "noise.", prefix)

@@ -139,13 +139,15 @@ def plan(problem, x0, U0, options=None):
 
 
 # -------------------------------------------------------------------- execution
-def execute(plant, result, x0, dt, field=None, *, noise_rng=None, command_offsets=None):
+def execute(plant, result, x0, dt, field=None, *, noise_rng=None, command_offsets=None,
+            motor_noise=None, noise_draws=None, return_commanded=False):
     """Execute a plan closed loop on the plant.
 
-    u_k = clip(ubar_k + K_k (x_k - xbar_k) + o_k, u_min, u_max), then
-    x_{k+1} = plant.step(x_k, u_k, dt, field, t_k) with t_k = k dt, for the
-    plan's T steps. With ``noise_rng`` the plant's motor noise (if any) is
-    applied to each command.
+    u_k = clip(ubar_k + K_k (x_k - xbar_k) + o_k, u_min, u_max), then the
+    executed command u_exec,k = ``motor_noise.apply(u_k, noise_draws, k)`` (u_k
+    without motor noise) and x_{k+1} = plant.step(x_k, u_exec,k, dt, field, t_k)
+    with t_k = k dt, for the plan's T steps. With ``noise_rng`` the plant's own
+    ``apply_motor_noise`` (if any) is applied to each command.
 
     Parameters
     ----------
@@ -163,13 +165,22 @@ def execute(plant, result, x0, dt, field=None, *, noise_rng=None, command_offset
         Generator for motor noise (``plant.apply_motor_noise``).
     command_offsets : array_like, shape (T, n_u), optional
         o_k added to every command before clipping (exploration); zero if None.
+    motor_noise : arm_models.MotorNoise, optional
+        Execution noise on the commands; None for none.
+    noise_draws : arm_models.NoiseDraws, optional
+        The draws of this execution (``motor_noise.draws``); the same draws give
+        the same noise to every plan executed with them (common random numbers).
+    return_commanded : bool, default=False
+        Also return the commands before the motor noise.
 
     Returns
     -------
     X : ndarray, shape (T+1, n_x)
         Executed states.
     U : ndarray, shape (T, n_u)
-        Applied commands (after clipping and noise).
+        Executed commands (after clipping and noise).
+    U_commanded : ndarray, shape (T, n_u)
+        Only with ``return_commanded``: the commands before the motor noise.
     """
     Xbar = np.asarray(result.X)
     Ubar = np.asarray(result.U)
@@ -179,6 +190,8 @@ def execute(plant, result, x0, dt, field=None, *, noise_rng=None, command_offset
     T = Ubar.shape[0]
     X = np.empty((T + 1, Xbar.shape[1]))
     U = np.empty_like(Ubar)
+    U_cmd = np.empty_like(Ubar)
+    noisy = motor_noise is not None and noise_draws is not None and motor_noise.active
     x = as_float_array(x0, "x0", shape=(Xbar.shape[1],))
     offsets = None
     if command_offsets is not None:
@@ -191,9 +204,14 @@ def execute(plant, result, x0, dt, field=None, *, noise_rng=None, command_offset
         u = np.clip(u, u_min, u_max)
         if noise_rng is not None:
             u = plant.apply_motor_noise(u, noise_rng)
+        U_cmd[k] = u
+        if noisy:
+            u = motor_noise.apply(u, noise_draws, k, u_min, u_max)
         U[k] = u
         x = plant.step(x, u, dt, field, k * dt)
         X[k + 1] = x
+    if return_commanded:
+        return X, U, U_cmd
     return X, U
 
 
@@ -232,7 +250,8 @@ class TrialOutcome:
 
 def run_trial(model, plant, problem, x0, U0, *, field=None, options=None,
               update_mode: str = "after_trial", learn: bool = True, passes: int = 1,
-              noise_rng=None, command_offsets=None) -> TrialOutcome:
+              noise_rng=None, command_offsets=None, motor_noise=None, noise_draws=None,
+              learner_sees: str = "executed") -> TrialOutcome:
     """One iLQG-LD trial: plan on ``model``, execute on ``plant``, learn.
 
     Parameters
@@ -267,18 +286,27 @@ def run_trial(model, plant, problem, x0, U0, *, field=None, options=None,
     command_offsets : array_like, shape (T, n_u), optional
         Added to the commands before clipping (exploratory reaches, see
         :func:`execute`); the learner sees the commands actually applied.
+    motor_noise, noise_draws : optional
+        Execution noise and this trial's draws (see :func:`execute`).
+    learner_sees : {"executed", "command"}, default="executed"
+        Which commands the learner is given with the executed states: those
+        before the motor noise (the efference copy) or the executed ones. The
+        outcome's ``U`` is always the executed commands.
 
     Returns
     -------
     TrialOutcome
     """
     check_choice(update_mode, "update_mode", UPDATE_MODES)
+    check_choice(learner_sees, "learner_sees", ("command", "executed"))
     passes = check_int(passes, "passes", low=1)
     dt = model.dt
     result, t_solve = plan(problem, x0, U0, options)
     t0 = time.perf_counter()
-    X, U = execute(plant, result, x0, dt, field, noise_rng=noise_rng,
-                   command_offsets=command_offsets)
+    X, U_exec, U_cmd = execute(plant, result, x0, dt, field, noise_rng=noise_rng,
+                               command_offsets=command_offsets, motor_noise=motor_noise,
+                               noise_draws=noise_draws, return_commanded=True)
+    U = U_cmd if learner_sees == "command" else U_exec
     t_exec = time.perf_counter() - t0
     qdd = (model.exact_qddot(X[:-1], U, field, np.arange(U.shape[0]) * dt)
            if model.target == "exact" else None)
@@ -301,5 +329,6 @@ def run_trial(model, plant, problem, x0, U0, *, field=None, options=None,
             for _ in range(passes):
                 n_learned += model.learn(X[:-1], U, X[1:], qdd)
     t_learn = time.perf_counter() - t0
-    return TrialOutcome(result=result, X=X, U=U, model_error=model_error, n_learned=n_learned,
-                        solve_time_s=t_solve, execute_time_s=t_exec, learn_time_s=t_learn)
+    return TrialOutcome(result=result, X=X, U=U_exec, model_error=model_error,
+                        n_learned=n_learned, solve_time_s=t_solve, execute_time_s=t_exec,
+                        learn_time_s=t_learn, extras={"U_learned": U})

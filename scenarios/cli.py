@@ -46,6 +46,7 @@ OPTION_KEYS = {
     "--horizon": "horizon_s",
     "--seed": "seed",
     "--name": "name",
+    "--no-motor-noise": "noise.enabled",
 }
 
 
@@ -152,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--horizon", type=_positive, metavar="S", help=f"movement time [s] (default {d.horizon_s:g})")
     g.add_argument("--seed", type=_count, metavar="S", help="random seed (default 0)")
     g.add_argument("--name", metavar="NAME", help="study name (used in titles)")
+    g.add_argument("--no-motor-noise", action="store_true",
+                   help="execute every reach without motor noise (deterministic trials; "
+                        "sets noise.enabled = false)")
     g.add_argument("--set", type=_assignment, action="append", default=[], metavar="KEY=VALUE",
                    dest="assignments",
                    help="set any study key, dotted, value in TOML syntax "
@@ -315,6 +319,7 @@ def study_from_args(args: argparse.Namespace, kind: str):
     put("--horizon", args.horizon)
     put("--seed", args.seed)
     put("--name", args.name)
+    put("--no-motor-noise", False if args.no_motor_noise else None)
     if kind == "adaptation":
         put("--baseline", args.baseline)
         put("--field-trials", args.field_trials)

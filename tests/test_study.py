@@ -40,10 +40,15 @@ def test_defaults_match_the_protocol():
     assert Study.default("adaptation", "kawato").learner.babble.clip_to_limits is False
     assert Study.default("adaptation", "todorov-li").learner.babble.clip_to_limits is True
     assert s.loop == LoopSettings(passes=8, warm_max_iter=20, trust_weight=0.0,
-                                  first_warm_start="null_plan", warm_alphas=(1.0, 0.3, 0.1, 0.01),
+                                  first_warm_start="u_init", warm_alphas=(1.0, 0.3, 0.1, 0.01),
                                   warm_line_search="serial", warm_tol_fun=1e-4,
                                   explore_trials=40, explore_noise=0.15, explore_hold_s=0.1,
-                                  derivatives="learned")
+                                  derivatives="learned", trial_regression=True,
+                                  regression_trials=5, regression_window=2,
+                                  regression_ridge=0.1)
+    # motor noise on every executed reach (the design notes: calibration of the levels)
+    assert s.noise == scenarios.NoiseSettings(enabled=True, signal_dependent=0.3, constant=0.02,
+                                              correlation_s=0.05, learner_sees="executed")
 
 
 def test_default_constructor_and_plant_defaults():
@@ -504,16 +509,20 @@ def test_learner_settings_one_class_per_kind():
     assert type(Study.default().replace(learner={"kind": "lwpr"}).learner) is LwprSettings
 
 
-def test_auto_fast_inputs_follow_the_learner_and_the_field():
-    # auto: the GP and known-arm fast models see q (a constant field's torque J(q)^T F), or
-    # (q, qdot) in a curl field (F = B v); the LWPR-only learner's fast model sees all inputs
+def test_auto_fast_inputs_follow_the_learner_not_the_field():
+    # auto: the GP and known-arm fast models see the limb state (q, qdot) whatever the field
+    # (a force field is a function of the limb's state); the LWPR-only learner's sees all
     from scenarios._setup import fast_input_indices
 
     gp, prior = GpLwprSettings(), PriorLwprSettings()
     lwpr2 = TwoRateLwprSettings()
-    assert fast_input_indices(gp, 10, "constant") == (0, 1) == fast_input_indices(gp, 10)
-    assert fast_input_indices(gp, 10, "curl") == (0, 1, 2, 3)
-    assert fast_input_indices(prior, 10, "curl") == (0, 1, 2, 3)
-    assert fast_input_indices(lwpr2, 10, "curl") == tuple(range(10))
+    assert fast_input_indices(gp, 10) == (0, 1, 2, 3) == fast_input_indices(prior, 10)
+    assert fast_input_indices(lwpr2, 10) == tuple(range(10))
     pinned = GpLwprSettings(fast_inputs="q")
-    assert fast_input_indices(pinned, 10, "curl") == (0, 1)  # an explicit choice is kept
+    assert fast_input_indices(pinned, 10) == (0, 1)  # an explicit choice is kept
+    # the resolved study is the same for every field apart from the field itself
+    base = Study.default().to_dict()
+    for field in ("constant:-1.5", "curl:0.25", "curl:-0.3", "none"):
+        other = Study.default().replace(field=field).to_dict()
+        assert {k: v for k, v in other.items() if k != "field"} == \
+            {k: v for k, v in base.items() if k != "field"}
