@@ -37,6 +37,9 @@ _EXPORTS = {
     "GaussianProcess": ".learners._gp",
     "TwoRateLearner": ".learners._two_rate",
     "InputSubset": ".learners._subset",
+    "LWR": ".learners._lwr",
+    "KNNRegressor": ".learners._knn",
+    "RBFNetwork": ".learners._rbf",
     # learned-model adapter
     "Learner": "._learned",
     "LearnedDynamics": "._learned",
