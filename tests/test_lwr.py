@@ -1,0 +1,202 @@
+"""LWR: local fits against direct NumPy solves, exact Jacobians against finite differences."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _learner_contract import CONTRACT_CHECKS, Case, central_jacobian, check_jacobian_fd, rel_error
+
+import ilqg_ld
+from ilqg_ld.learners._lwr import LWR
+
+RNG = np.random.default_rng(3)
+X2 = RNG.uniform(-1, 1, (300, 2))
+Y2 = np.c_[np.sin(2 * X2[:, 0]) * X2[:, 1], X2[:, 0] ** 2 + 0.05 * RNG.standard_normal(300)]
+Q2 = RNG.uniform(-0.8, 0.8, (8, 2))
+
+CASE = Case(make=lambda: LWR(2, 2, bandwidth=0.5), X=X2, Y=Y2, structural=("n_in", "n_out"))
+
+
+@pytest.mark.parametrize("check", CONTRACT_CHECKS, ids=lambda c: c.__name__)
+def test_contract(check, tmp_path):
+    check(CASE, tmp_path)
+
+
+def direct_fit(X, Y, xq, D, kernel, degree, ridge, radius=np.inf):
+    """The LWR value at one query by a hand-built weighted ridge system solved by lstsq."""
+    d = X - xq
+    q = (d * d) @ D
+    if kernel == "gaussian":
+        w = np.where(q < radius**2, np.exp(-q / 2), 0.0)
+    else:
+        u = np.sqrt(q)
+        w = np.where(u < 1, (1 - u**3) ** 3, 0.0)
+    cols = [np.ones(len(X)), *d.T]
+    if degree == 2:
+        a, b = np.triu_indices(X.shape[1])
+        cols += [d[:, i] * d[:, j] for i, j in zip(a, b)]
+    Z = np.column_stack(cols)
+    p = Z.shape[1]
+    lam = np.r_[0.0, np.full(p - 1, ridge * w.sum())]
+    # augmented least squares: [sqrt(W) Z; sqrt(Lambda)] beta = [sqrt(W) y; 0]
+    Za = np.vstack([np.sqrt(w)[:, None] * Z, np.diag(np.sqrt(lam))])
+    Ya = np.vstack([np.sqrt(w)[:, None] * Y, np.zeros((p, Y.shape[1]))])
+    beta = np.linalg.lstsq(Za, Ya, rcond=None)[0]
+    return beta[0], beta
+
+
+@pytest.mark.parametrize("kernel,degree,ridge", [("gaussian", 1, 0.0), ("gaussian", 1, 1e-3),
+                                                 ("tricube", 1, 1e-4), ("gaussian", 2, 1e-4),
+                                                 ("tricube", 2, 0.0)])
+def test_value_matches_direct_weighted_least_squares(kernel, degree, ridge):
+    h = 0.5 if kernel == "gaussian" else 1.2
+    m = LWR(2, 2, kernel=kernel, bandwidth=h, degree=degree, ridge=ridge, x_scale=1.0,
+            radius=np.inf, min_eff=1.0).fit(X2, Y2)
+    F = m.predict(Q2)
+    for t, xq in enumerate(Q2):
+        ref, _ = direct_fit(X2, Y2, xq, np.full(2, 1 / h**2), kernel, degree, ridge)
+        np.testing.assert_allclose(F[t], ref, rtol=1e-10, atol=1e-12)
+
+
+def test_truncated_gaussian_uses_only_the_radius():
+    m = LWR(2, 2, bandwidth=0.3, radius=2.0, x_scale=1.0, min_eff=1.0).fit(X2, Y2)
+    for xq, f in zip(Q2, m.predict(Q2)):
+        ref, _ = direct_fit(X2, Y2, xq, np.full(2, 1 / 0.09), "gaussian", 1, 1e-4, radius=2.0)
+        np.testing.assert_allclose(f, ref, rtol=1e-9, atol=1e-12)
+
+
+def test_per_input_bandwidth_and_scale_are_the_metric():
+    xs = np.array([2.0, 0.5])
+    m = LWR(2, 2, bandwidth=[0.4, 0.7], x_scale=xs, radius=np.inf).fit(X2 * xs, Y2)
+    np.testing.assert_allclose(m.D_, 1 / np.array([0.4, 0.7]) ** 2)
+    for xq, f in zip(Q2, m.predict(Q2 * xs)):
+        ref, _ = direct_fit(X2, Y2, xq, m.D_, "gaussian", 1, 1e-4)
+        np.testing.assert_allclose(f, ref, rtol=1e-9)
+
+
+def test_wide_kernel_without_ridge_is_global_ols_and_its_variance():
+    X = RNG.uniform(-1, 1, (40, 2))
+    Y = (X @ [1.0, -2.0] + 0.3 + 0.1 * RNG.standard_normal(40))[:, None]
+    m = LWR(2, 1, bandwidth=1e6, ridge=0.0, radius=np.inf, x_scale=1.0).fit(X, Y)
+    Z = np.c_[np.ones(40), X]
+    beta = np.linalg.lstsq(Z, Y, rcond=None)[0]
+    q = np.array([[0.2, -0.4], [0.9, 0.1]])
+    Zq = np.c_[np.ones(2), q]
+    np.testing.assert_allclose(m.predict(q), Zq @ beta, rtol=1e-8)
+    s2 = float(np.sum((Y - Z @ beta) ** 2) / (40 - 3))
+    var_f = s2 * np.einsum("ij,jk,ik->i", Zq, np.linalg.inv(Z.T @ Z), Zq)
+    _, conf = m.predict_conf(q)
+    np.testing.assert_allclose(conf[:, 0] ** 2, s2 + var_f, rtol=1e-6)
+
+
+def test_press_residual_equals_explicit_leave_one_out():
+    X, Y = X2[:20], Y2[:20]
+    m = LWR(2, 2, bandwidth=0.8, ridge=0.0, radius=np.inf, x_scale=1.0, min_eff=1.0).fit(X, Y)
+    out = m._evaluate(X, jac=False, var=False, loo=True)
+    press = (Y - out["f"]) / (1.0 - out["v0"])[:, None]
+    for i in range(20):
+        keep = np.arange(20) != i
+        ref, _ = direct_fit(X[keep], Y[keep], X[i], m.D_, "gaussian", 1, 0.0)
+        np.testing.assert_allclose(press[i], Y[i] - ref, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("kernel,degree", [("tricube", 1), ("gaussian", 1), ("tricube", 2),
+                                           ("gaussian", 2)])
+def test_exact_jacobian_matches_finite_differences(kernel, degree):
+    h = 0.5 if kernel == "gaussian" else 1.0
+    m = LWR(2, 2, kernel=kernel, bandwidth=h, degree=degree, radius=np.inf).fit(X2, Y2)
+    n = check_jacobian_fd(m, Q2 * m.x_scale_.mean(), x_scale=m.x_scale_, active=m.active_set,
+                          min_checked=6)
+    assert n >= 6
+
+
+def test_jacobian_with_recency_and_ridge_matches_finite_differences():
+    m = LWR(2, 2, bandwidth=0.4, radius=np.inf, ridge=1e-2, recency=0.5)
+    m.partial_fit(X2[:150], Y2[:150]).partial_fit(X2[150:], Y2[150:] + 0.3)
+    check_jacobian_fd(m, Q2, x_scale=m.x_scale_, min_checked=8)
+
+
+def test_truncated_gaussian_jacobian_where_the_active_set_is_constant():
+    m = LWR(2, 2, bandwidth=0.3, radius=3.0, x_scale=1.0).fit(X2, Y2)
+    check_jacobian_fd(m, Q2, active=m.active_set, min_checked=3)
+
+
+def test_slope_jacobian_is_not_the_derivative_on_curved_data():
+    exact = LWR(2, 2, kernel="tricube", bandwidth=1.0, x_scale=1.0).fit(X2, Y2)
+    slope = LWR(2, 2, kernel="tricube", bandwidth=1.0, x_scale=1.0,
+                jacobian="slope").fit(X2, Y2)
+    errs = [rel_error(slope.predict_jacobian(x)[1], central_jacobian(slope.predict, x))
+            for x in Q2]
+    assert max(errs) > 1e-3  # the shortcut misses the kernel-weight term
+    np.testing.assert_allclose(slope.predict(Q2), exact.predict(Q2))
+
+
+def test_linear_data_gives_the_true_slope_in_both_modes():
+    X = RNG.uniform(-1, 1, (200, 3))
+    A = np.array([[1.0, -2.0, 0.5], [0.0, 3.0, 1.0]])
+    Y = X @ A.T + [0.2, -1.0]
+    for mode in ("exact", "slope"):
+        m = LWR(3, 2, bandwidth=0.6, jacobian=mode, ridge=0.0).fit(X, Y)
+        _, J = m.predict_jacobian(X[:10] * 0.9)
+        np.testing.assert_allclose(J, np.broadcast_to(A, J.shape), atol=1e-8)
+
+
+def test_batch_equals_single_queries_and_compiled_equals_numpy():
+    m = LWR(2, 2, bandwidth=0.5).fit(X2, Y2)
+    F, J = m.predict_jacobian(Q2)
+    for t, x in enumerate(Q2):
+        f1, j1 = m.predict_jacobian(x)
+        np.testing.assert_allclose(f1, F[t], rtol=1e-13)
+        np.testing.assert_allclose(j1, J[t], rtol=1e-12, atol=1e-13)
+    c = m._checked()  # the NumPy path (quadratic model, variances) agrees with the compiled one
+    Xt = Q2 / m.x_scale_
+    idx, mask = m._neighbours(Xt, 4.0)
+    out = m._local(Xt, idx, mask, c, True, False, False)
+    np.testing.assert_allclose(out["f"], F, rtol=1e-10)
+    np.testing.assert_allclose(out["J"], J, rtol=1e-8, atol=1e-10)
+
+
+def test_thin_neighbourhood_falls_back_to_the_global_linear_model():
+    m = LWR(2, 2, bandwidth=0.05, x_scale=1.0).fit(X2, Y2)
+    far = np.array([[3.0, 3.0], [0.0, 0.0]])
+    info = m.predict_info(far)
+    assert info["fallback"][0] and info["n_eff"][0] == 0.0
+    F, J = m.predict_jacobian(far[:1])
+    coef = m.global_coef_
+    np.testing.assert_allclose(F[0], coef[0] + far[0] @ coef[1:])
+    np.testing.assert_allclose(J[0], coef[1:].T)
+    _, conf = m.predict_conf(far[:1])
+    np.testing.assert_allclose(conf[0], m.global_std_)
+
+
+def test_bandwidth_selection_by_loo_cv():
+    X = RNG.uniform(-1, 1, (400, 1))
+    Y = np.sin(6 * X) + 0.05 * RNG.standard_normal((400, 1))
+    m = LWR(1, 1, bandwidth=0.4, x_scale=1.0).fit(X, Y, select_bandwidth=True)
+    cv = m.cv_scores_
+    assert len(cv["scores"]) == 9 and cv["best"] == cv["scales"][int(np.argmin(cv["scores"]))]
+    assert cv["best"] > 1.0  # the wide start is narrowed for a wiggly target
+    np.testing.assert_allclose(m.D_, cv["best"] / 0.16)
+    g = np.linspace(-0.9, 0.9, 50)[:, None]
+    wide = LWR(1, 1, bandwidth=0.4, x_scale=1.0).fit(X, Y)
+    err = np.mean((m.predict(g) - np.sin(6 * g)) ** 2)
+    assert err < 0.02 and err < 0.5 * np.mean((wide.predict(g) - np.sin(6 * g)) ** 2)
+
+
+def test_recency_down_weights_old_batches():
+    X = RNG.uniform(-1, 1, (200, 1))
+    old = LWR(1, 1, bandwidth=0.5, recency=0.1)
+    old.partial_fit(X, np.zeros((200, 1))).partial_fit(X, np.ones((200, 1)))
+    f = old.predict(np.array([[0.0]]))[0, 0]
+    assert abs(f - 1.0 / 1.1) < 1e-6  # weights 0.1 (old) and 1 (new) at identical inputs
+
+
+def test_bad_hyperparameters_name_themselves():
+    for kw, name in [({"kernel": "box"}, "kernel"), ({"degree": 3}, "degree"),
+                     ({"bandwidth": -1.0}, "bandwidth"), ({"recency": 0.0}, "recency"),
+                     ({"jacobian": "fd"}, "jacobian"), ({"ridge": -1.0}, "ridge")]:
+        with pytest.raises(ValueError, match=name):
+            LWR(2, 2, **kw).fit(X2, Y2)
+
+
+def test_exported_and_registered():
+    assert ilqg_ld.LWR is LWR and ilqg_ld.learners.learner_class("lwr") is LWR
