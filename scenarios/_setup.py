@@ -134,14 +134,27 @@ def make_learner(learner, plant, seed: int = 0, field_kind: str = "none"):
     ``arm_models.PlantPrior(plant)`` as the slow model, already consolidated.
     ``"gp-lwpr"``: the same with an ``ilqg_ld.GaussianProcess`` (seeded by
     ``seed``, settings ``learner.gp``) as the slow model, fitted to babbling.
+    ``"lwr"``, ``"knn"``, ``"rbf"``, ... (``FAMILY_KINDS``): that learner alone
+    (:func:`family_learner` of ``learner.options``). ``"two-rate"``: an
+    ``ilqg_ld.TwoRateLearner`` of the ``learner.slow`` and ``learner.fast`` tables
+    (the fast one on ``learner.fast_inputs``).
     """
     from arm_models import PlantPrior
     from ilqg_ld import LWPR, GaussianProcess, InputSubset, TwoRateLearner
     from ilqg_ld import default_fast_lwpr_options, default_lwpr_options
 
-    from ._study_tables import _thaw
+    from ._study_tables import FAMILY_KINDS, TWO_RATE_KIND, _thaw
 
     n_in = 4 + (plant.n_act if plant.n_act else plant.n_u)
+    if learner.kind in FAMILY_KINDS:
+        return family_learner({"kind": learner.kind, **_thaw(learner.options)}, plant, seed)
+    if learner.kind == TWO_RATE_KIND:
+        slow = family_learner(_thaw(learner.slow), plant, seed)
+        idx = fast_input_indices(learner, n_in, field_kind)
+        fast = family_learner(_thaw(learner.fast), plant, seed, role="fast", inputs=idx)
+        if len(idx) < n_in:
+            fast = InputSubset(fast, idx, n_in)
+        return TwoRateLearner(slow, fast)
     if learner.kind == "prior-lwpr":
         slow = PlantPrior(plant)
     elif learner.kind == "gp-lwpr":
@@ -162,6 +175,49 @@ def make_learner(learner, plant, seed: int = 0, field_kind: str = "none"):
                 fast_opts[key] = v[list(idx)].tolist()
         fast = InputSubset(LWPR(len(idx), 2, **fast_opts), idx, n_in)
     return TwoRateLearner(slow, fast, learn_slow=learner.kind != "prior-lwpr")
+
+
+def family_learner(table, plant, seed: int = 0, *, role: str = "slow", inputs=None):
+    """The untrained learner of one table ``{"kind": <LEARNER_KINDS key>, **options}``.
+
+    ``"lwpr"``: ``ilqg_ld.LWPR`` with ``default_lwpr_options`` (``role="slow"``) or
+    ``default_fast_lwpr_options`` (``"fast"``) updated by the options. Other
+    kinds: the registered class (``ilqg_ld.learners.learner_class``) with the
+    options; ``x_scale`` defaults to the plant's input ranges (the LWPR
+    ``norm_in``) and ``seed`` to the study's, where the class has them.
+    ``inputs`` (indices) makes a model of those inputs only: per-input vectors
+    given for all inputs (``norm_in``, ``init_D``, ``x_scale``, ``bandwidth``,
+    ``widths``) are sliced to them.
+    """
+    import inspect
+
+    from ilqg_ld import default_fast_lwpr_options, default_lwpr_options
+    from ilqg_ld.learners import learner_class
+
+    n_all = 4 + (plant.n_act if plant.n_act else plant.n_u)
+    idx = list(range(n_all)) if inputs is None else list(inputs)
+    opts = dict(table)
+    kind = opts.pop("kind")
+    cls = learner_class(kind)
+    lwpr_defaults = (default_fast_lwpr_options if role == "fast" else default_lwpr_options)(plant)
+    if kind == "lwpr":
+        opts = {**lwpr_defaults, **opts}
+    else:
+        params = inspect.signature(cls.__init__).parameters
+        if "x_scale" in params and "x_scale" not in opts:
+            opts["x_scale"] = lwpr_defaults.get("norm_in", 1.0)
+        if "seed" in params and "seed" not in opts:
+            opts["seed"] = int(seed)
+        if kind == "gp":
+            opts = {k: v for k, v in opts.items() if k != "x_scale"}
+    for key in ("norm_in", "init_D", "x_scale", "bandwidth", "widths"):
+        if key in opts and opts[key] is not None:
+            v = np.asarray(opts[key], dtype=np.float64)
+            if v.ndim == 1 and v.size == n_all and len(idx) < n_all:
+                opts[key] = v[idx].tolist()
+            elif v.ndim == 1:
+                opts[key] = v.tolist()
+    return cls(len(idx), 2, **opts)
 
 
 def fast_input_indices(learner, n_in: int, field_kind: str = "none") -> tuple[int, ...]:

@@ -21,7 +21,9 @@ from typing import Any, ClassVar
 from ilqg_ld.validation import check_choice, check_int, check_real
 
 __all__ = ["FieldSpec", "CostWeights", "BabbleSettings", "LearnerSettings", "LwprSettings",
-           "TwoRateLwprSettings", "PriorLwprSettings", "GpLwprSettings", "LoopSettings"]
+           "TwoRateLwprSettings", "PriorLwprSettings", "GpLwprSettings", "LoopSettings",
+           "LwrSettings", "KnnSettings", "RbfSettings", "RfwrSettings", "BlwrSettings",
+           "CmacSettings", "TwoRateSettings"]
 
 FIELD_KINDS = ("none", "constant", "curl", "custom")
 LEARNERS = ("lwpr", "two-rate-lwpr", "prior-lwpr", "gp-lwpr")
@@ -501,6 +503,11 @@ class LearnerSettings:
         """
         names = [f.name for f in dataclasses.fields(cls) if f.name != "babble"]
         allowed = ["kind", *names, *(k for k in KIND_KEYS if k not in names), "babble"]
+        target = LEARNER_CLASSES.get(d.get("kind", cls.kind or DEFAULT_LEARNER)) \
+            if isinstance(d, Mapping) else None
+        if isinstance(target, type) and issubclass(target, cls):  # keys of the kind's own class
+            allowed[-1:-1] = [f.name for f in dataclasses.fields(target)
+                              if f.name not in allowed]
         _check_keys(d, cls, prefix, allowed=allowed)
         kwargs = dict(d)
         kind = kwargs.pop("kind", cls.kind or DEFAULT_LEARNER)
@@ -657,6 +664,158 @@ DEFAULT_LEARNER = "gp-lwpr"
 LEARNER_CLASSES: dict[str, type[LearnerSettings]] = {
     c.kind: c for c in (LwprSettings, TwoRateLwprSettings, PriorLwprSettings, GpLwprSettings)
 }
+
+
+# ------------------------------------------------- the locally weighted family (issue 17)
+#: learner kinds that are one learner of ``ilqg_ld.learners.LEARNER_KINDS`` (alone)
+FAMILY_KINDS = ("lwr", "knn", "rbf", "rfwr", "blwr", "cmac")
+#: the two-rate kind whose slow and fast parts each name a registered learner kind
+TWO_RATE_KIND = "two-rate"
+
+
+def _check_learner_table(kind, options, name: str, kind_name: str) -> None:
+    """Refuse a learner ``kind`` this version lacks, or ``options`` that are not keyword
+    arguments of its class (errors name ``<name>.<key>`` / ``kind_name``)."""
+    import inspect
+
+    from ilqg_ld.learners import learner_class
+
+    try:
+        cls = learner_class(kind)
+    except ValueError as exc:
+        raise ValueError(f"{kind_name}: {exc}") from None
+    params = [p for p in inspect.signature(cls.__init__).parameters
+              if p not in ("self", "n_in", "n_out")]
+    for key in options:
+        if key not in params:
+            hint = difflib.get_close_matches(str(key), params, n=1)
+            extra = f" (did you mean '{name}.{hint[0]}'?)" if hint else ""
+            raise ValueError(f"{name}.{key} is not an option of ilqg_ld.{cls.__name__}{extra}; "
+                             f"allowed keys: {', '.join(params)}")
+
+
+@dataclass(frozen=True)
+class _FamilySettings(LearnerSettings):
+    """One learner of the locally weighted family learns the babbling data and every
+    executed sample (``learner.kind`` = ``"lwr"``, ``"knn"``, ``"rbf"``, ``"rfwr"``,
+    ``"blwr"`` or ``"cmac"``).
+
+    Parameters
+    ----------
+    options : mapping, default={}
+        Keyword arguments of the learner's class (``ilqg_ld.LWR``,
+        ``ilqg_ld.KNNRegressor``, ``ilqg_ld.RBFNetwork``, ...), TOML table
+        ``[learner.options]``; unknown keys are refused with their name.
+        ``x_scale`` defaults to the plant's input ranges (the ``norm_in`` of
+        ``ilqg_ld.default_lwpr_options``) and ``seed`` to the study's.
+    n_babble, babble_hold_s, update_mode, target, sensor_noise, babble
+        The settings every kind shares (see :class:`LearnerSettings`).
+    """
+
+    options: Mapping[str, Any] = _field(default_factory=_empty_mapping)
+
+    def __post_init__(self):
+        super().__post_init__()
+        _set(self, "options", _freeze_mapping(self.options, "learner.options"))
+        _check_learner_table(self.kind, self.options, "learner.options", "learner.kind")
+
+    def to_dict(self) -> dict:
+        """JSON-able form: :meth:`LearnerSettings.to_dict` plus ``options``."""
+        d = super().to_dict()
+        babble = d.pop("babble")
+        return {**d, "options": _thaw(self.options), "babble": babble}
+
+
+def _family_class(kind: str, cls_name: str, learner: str):
+    doc = (f"``learner.kind = \"{kind}\"``: one ``ilqg_ld.{learner}`` learns the babbling "
+           f"data and every executed sample.\n\n    Parameters\n    ----------\n"
+           f"    options : mapping, default={{}}\n        Keyword arguments of "
+           f"``ilqg_ld.{learner}`` (TOML table ``[learner.options]``).\n"
+           f"    n_babble, babble_hold_s, update_mode, target, sensor_noise, babble\n"
+           f"        The settings every kind shares (see :class:`LearnerSettings`).\n")
+    cls = type(cls_name, (_FamilySettings,), {"__doc__": doc, "kind": kind,
+                                              "__module__": __name__,
+                                              "__annotations__": {}})
+    cls.__qualname__ = cls_name
+    return dataclass(frozen=True)(cls)
+
+
+LwrSettings = _family_class("lwr", "LwrSettings", "LWR")
+KnnSettings = _family_class("knn", "KnnSettings", "KNNRegressor")
+RbfSettings = _family_class("rbf", "RbfSettings", "RBFNetwork")
+RfwrSettings = _family_class("rfwr", "RfwrSettings", "RFWR")
+BlwrSettings = _family_class("blwr", "BlwrSettings", "BayesianLWR")
+CmacSettings = _family_class("cmac", "CmacSettings", "CMAC")
+
+
+def _part_table(value, name: str) -> Mapping[str, Any]:
+    table = _freeze_mapping(value, name)
+    if "kind" not in table:
+        raise ValueError(f"{name}.kind is required (a learner kind such as 'lwr', 'lwpr' or "
+                         f"'gp')")
+    options = {k: v for k, v in table.items() if k != "kind"}
+    _check_learner_table(table["kind"], options, name, f"{name}.kind")
+    return table
+
+
+def _lwpr_part():
+    return MappingProxyType({"kind": "lwpr"})
+
+
+@dataclass(frozen=True)
+class TwoRateSettings(LearnerSettings):
+    """``learner.kind = "two-rate"``: an ``ilqg_ld.TwoRateLearner`` whose slow and fast
+    models are any registered learners (``ilqg_ld.learners.LEARNER_KINDS``): the slow
+    model learns the babbling data and is then consolidated, the fast one learns
+    the residual of every executed sample.
+
+    Parameters
+    ----------
+    slow : mapping, default={"kind": "lwpr"}
+        TOML table ``[learner.slow]``: ``kind`` (``"lwpr"``, ``"gp"``, ``"lwr"``,
+        ``"knn"``, ``"rbf"``, ...) and that class's keyword arguments. For
+        ``"lwpr"`` they override ``ilqg_ld.default_lwpr_options``.
+    fast : mapping, default={"kind": "lwpr"}
+        TOML table ``[learner.fast]``, as ``slow``; for ``"lwpr"`` the options
+        override ``ilqg_ld.default_fast_lwpr_options``. Per-input vectors are
+        given for all inputs and sliced to ``fast_inputs``.
+    fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
+        As for :class:`TwoRateLwprSettings` (``"auto"``: ``"all"``).
+    n_babble, babble_hold_s, update_mode, target, sensor_noise, babble
+        The settings every kind shares (see :class:`LearnerSettings`).
+    """
+
+    kind: ClassVar[str] = TWO_RATE_KIND
+    two_rate: ClassVar[bool] = True
+    slow: Mapping[str, Any] = _field(default_factory=_lwpr_part)
+    fast: Mapping[str, Any] = _field(default_factory=_lwpr_part)
+    fast_inputs: str = "auto"
+
+    def __post_init__(self):
+        super().__post_init__()
+        for key in ("slow", "fast"):
+            _set(self, key, _part_table(getattr(self, key), f"learner.{key}"))
+
+    def to_dict(self) -> dict:
+        """JSON-able form: :meth:`LearnerSettings.to_dict` plus ``slow`` and ``fast``."""
+        d = super().to_dict()
+        babble = d.pop("babble")
+        return {**d, "slow": _thaw(self.slow), "fast": _thaw(self.fast), "babble": babble}
+
+
+LEARNERS = (*LEARNERS, *FAMILY_KINDS, TWO_RATE_KIND)
+LEARNER_CLASSES.update({c.kind: c for c in (LwrSettings, KnnSettings, RbfSettings, RfwrSettings,
+                                            BlwrSettings, CmacSettings, TwoRateSettings)})
+for _kind in (*FAMILY_KINDS, TWO_RATE_KIND):
+    _UNUSED_REASON[(_kind, "lwpr")] = (f"is not used with kind={_kind!r} (use "
+                                       + ("learner.slow / learner.fast" if _kind == TWO_RATE_KIND
+                                          else "learner.options") + ")")
+    _UNUSED_REASON[(_kind, "fast_lwpr")] = (f"is not used with kind={_kind!r} (use "
+                                            + ("learner.fast" if _kind == TWO_RATE_KIND
+                                               else "learner.options") + ")")
+    _UNUSED_REASON[(_kind, "gp")] = f"is not used with kind={_kind!r}"
+    _UNUSED_REASON[(_kind, "fast_inputs")] = (f"must be 'auto' or 'all' for kind={_kind!r} "
+                                              f"(no fast model)")
 
 
 # --------------------------------------------------------------------------- LoopSettings

@@ -1,0 +1,145 @@
+"""The learner registry and the study integration of the locally weighted family."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ilqg_ld
+import scenarios
+from ilqg_ld.learners import LEARNER_KINDS, available_kinds, learner_class
+from scenarios._study import Study, load_study
+from scenarios._study_tables import (FAMILY_KINDS, LEARNER_CLASSES, LearnerSettings,
+                                     TwoRateSettings)
+from scenarios._study_toml import study_to_toml
+
+MISSING = [k for k, v in LEARNER_KINDS.items() if v is None]
+PRESENT = ["lwr", "knn", "rbf"]
+
+
+# ---------------------------------------------------------------- registry
+def test_registry_resolves_every_available_kind():
+    assert {"lwpr", "gp", "lwr", "knn", "rbf"} <= set(available_kinds())
+    assert learner_class("lwpr") is ilqg_ld.LWPR
+    assert learner_class("gp") is ilqg_ld.GaussianProcess
+    for kind in available_kinds():
+        cls = learner_class(kind)
+        assert isinstance(cls(3, 2), ilqg_ld.Learner)
+
+
+@pytest.mark.parametrize("kind", MISSING or ["(none missing)"])
+def test_missing_kinds_fail_clearly(kind):
+    if kind == "(none missing)":
+        pytest.skip("every registered kind is available")
+    with pytest.raises(ValueError, match=f"'{kind}' is not available"):
+        learner_class(kind)
+    with pytest.raises(ValueError, match="learner.kind.*not available"):
+        LearnerSettings.from_dict({"kind": kind})
+
+
+def test_unknown_kind_names_the_choices():
+    with pytest.raises(ValueError, match="learner kind must be one of"):
+        learner_class("svm")
+    with pytest.raises(ValueError, match="learner.kind"):
+        LearnerSettings.from_dict({"kind": "svm"})
+
+
+# ---------------------------------------------------------------- settings
+@pytest.mark.parametrize("kind", PRESENT)
+def test_family_settings_round_trip(kind, tmp_path):
+    opts = {"lwr": {"bandwidth": 0.5, "recency": 0.9}, "knn": {"n_neighbors": 7},
+            "rbf": {"n_centers": 40}}[kind]
+    s = LearnerSettings.from_dict({"kind": kind, "n_babble": 300, "options": opts})
+    assert type(s) is LEARNER_CLASSES[kind] and dict(s.options) == opts
+    assert LearnerSettings.from_dict(s.to_dict()) == s
+    study = Study(learner=s)
+    path = tmp_path / "s.toml"
+    path.write_text(study_to_toml(study))
+    assert load_study(path) == study
+
+
+def test_two_rate_settings_round_trip(tmp_path):
+    d = {"kind": "two-rate", "slow": {"kind": "lwr", "bandwidth": 0.6},
+         "fast": {"kind": "knn", "weights": "distance"}, "fast_inputs": "q"}
+    s = LearnerSettings.from_dict(d)
+    assert isinstance(s, TwoRateSettings) and s.two_rate
+    assert LearnerSettings.from_dict(s.to_dict()) == s
+    study = Study(learner=s)
+    path = tmp_path / "s.toml"
+    path.write_text(study_to_toml(study))
+    text = path.read_text()
+    assert "[learner.slow]" in text and "[learner.fast]" in text
+    assert load_study(path) == study
+    assert TwoRateSettings().slow["kind"] == "lwpr"
+
+
+@pytest.mark.parametrize("d,match", [
+    ({"kind": "lwr", "options": {"bandwith": 0.3}}, r"learner.options.bandwith.*bandwidth"),
+    ({"kind": "knn", "lwpr": {"init_D": 3.0}}, r"learner.lwpr is not used"),
+    ({"kind": "rbf", "fast_inputs": "q"}, r"learner.fast_inputs"),
+    ({"kind": "two-rate", "slow": {"bandwidth": 1.0}}, r"learner.slow.kind is required"),
+    ({"kind": "two-rate", "fast": {"kind": "lwr", "nope": 1}}, r"learner.fast.nope"),
+    ({"kind": "two-rate", "options": {}}, r"unknown key 'learner.options'"),
+    ({"kind": "lwpr", "options": {}}, r"unknown key 'learner.options'"),
+])
+def test_bad_learner_tables_name_the_key(d, match):
+    with pytest.raises(ValueError, match=match):
+        LearnerSettings.from_dict(d)
+
+
+def test_default_study_learner_table_is_unchanged():
+    # the keys every pre-existing kind writes (and --print-study shows) stay as they were
+    for kind in ("lwpr", "two-rate-lwpr", "prior-lwpr", "gp-lwpr"):
+        d = LearnerSettings.from_dict({"kind": kind}).to_dict()
+        assert list(d) == ["kind", "n_babble", "babble_hold_s", "update_mode", "target",
+                           "sensor_noise", "lwpr", "fast_lwpr", "gp", "fast_inputs", "babble"]
+    assert Study.default("adaptation", "kawato").learner.kind == "gp-lwpr"
+
+
+# ----------------------------------------------------------- make_learner
+def test_make_learner_builds_each_kind():
+    import arm_models
+    from scenarios._setup import make_learner
+
+    plant = arm_models.KawatoArm()
+    for kind, cls in (("lwr", ilqg_ld.LWR), ("knn", ilqg_ld.KNNRegressor),
+                      ("rbf", ilqg_ld.RBFNetwork)):
+        m = make_learner(LearnerSettings.from_dict({"kind": kind}), plant, seed=4)
+        assert type(m) is cls and (m.n_in, m.n_out) == (10, 2)
+        np.testing.assert_array_equal(m.x_scale, [1.0, 1.0, 4.0, 4.0] + [1.0] * 6)
+        assert getattr(m, "seed", 4) == 4
+    s = LearnerSettings.from_dict({"kind": "two-rate", "slow": {"kind": "lwr"},
+                                   "fast": {"kind": "rbf", "widths": list(range(1, 11))},
+                                   "fast_inputs": "q_qdot"})
+    m = make_learner(s, plant, seed=1)
+    assert isinstance(m, ilqg_ld.TwoRateLearner) and isinstance(m.slow, ilqg_ld.LWR)
+    assert isinstance(m.fast, ilqg_ld.InputSubset)
+    inner = m.fast.learner
+    assert inner.n_in == 4 and inner.widths == [1.0, 2.0, 3.0, 4.0]
+
+
+def _short(kind_table):
+    base = Study.default("adaptation", "kawato").to_dict()
+    learner = {**base["learner"], "n_babble": 600, **kind_table}
+    return Study.from_dict({**base, "learner": learner, "n_baseline": 1, "n_field": 1,
+                            "n_washout": 0})
+
+
+def _check_run(res):
+    assert len(res.records) == 2
+    for r in res.records:
+        assert np.isfinite(r.mpd_m) and np.isfinite(r.cost)
+
+
+def test_short_study_runs_with_lwr():
+    _check_run(scenarios.run_adaptation(_short({"kind": "lwr"})))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("table", [
+    {"kind": "knn", "options": {"weights": "distance"}},
+    {"kind": "rbf", "options": {"n_centers": 100}},
+    {"kind": "two-rate", "slow": {"kind": "lwpr"}, "fast": {"kind": "lwr"}},
+    {"kind": "two-rate", "slow": {"kind": "rbf"}, "fast": {"kind": "knn"}},
+], ids=lambda t: t["kind"] + "-" + str(t.get("slow", t.get("options", ""))))
+def test_short_study_runs_with_the_other_kinds(table):
+    _check_run(scenarios.run_adaptation(_short(table)))
