@@ -177,13 +177,26 @@ def make_learner(learner, plant, seed: int = 0, field_kind: str = "none"):
     return TwoRateLearner(slow, fast, learn_slow=learner.kind != "prior-lwpr")
 
 
+#: Study defaults of the learner kinds whose class defaults do not suit the arm's 10-input
+#: babbling data (project choices, measured in the design notes of 2026-12-21): LWR with
+#: the compact, C^2 tricube kernel (no jumps at the support's edge, so iLQG's rollouts
+#: and linearisations agree) and bandwidth 1 in the plant's input units, wide enough
+#: for well-determined local fits in 10 dimensions; the RBF network with widths 8 times
+#: the centre spacing, ridge 1e-2 and a linear tail (with the spacing rule's narrow
+#: widths and no tail it barely beats the mean on held-out babbling).
+FAMILY_DEFAULTS = {
+    "lwr": {"kernel": "tricube", "bandwidth": 1.0},
+    "rbf": {"width_factor": 8.0, "ridge": 1e-2, "linear_tail": True},
+}
+
+
 def family_learner(table, plant, seed: int = 0, *, role: str = "slow", inputs=None):
     """The untrained learner of one table ``{"kind": <LEARNER_KINDS key>, **options}``.
 
     ``"lwpr"``: ``ilqg_ld.LWPR`` with ``default_lwpr_options`` (``role="slow"``) or
     ``default_fast_lwpr_options`` (``"fast"``) updated by the options. Other
-    kinds: the registered class (``ilqg_ld.learners.learner_class``) with the
-    options; ``x_scale`` defaults to the plant's input ranges (the LWPR
+    kinds: the registered class (``ilqg_ld.learners.learner_class``) with
+    :data:`FAMILY_DEFAULTS` updated by the options; ``x_scale`` defaults to the plant's input ranges (the LWPR
     ``norm_in``) and ``seed`` to the study's, where the class has them.
     ``inputs`` (indices) makes a model of those inputs only: per-input vectors
     given for all inputs (``norm_in``, ``init_D``, ``x_scale``, ``bandwidth``,
@@ -203,6 +216,7 @@ def family_learner(table, plant, seed: int = 0, *, role: str = "slow", inputs=No
     if kind == "lwpr":
         opts = {**lwpr_defaults, **opts}
     else:
+        opts = {**FAMILY_DEFAULTS.get(kind, {}), **opts}
         params = inspect.signature(cls.__init__).parameters
         if "x_scale" in params and "x_scale" not in opts:
             opts["x_scale"] = lwpr_defaults.get("norm_in", 1.0)

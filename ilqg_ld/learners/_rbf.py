@@ -380,8 +380,9 @@ class RBFNetwork(LearnerBase):
 def _nearest_spacing(C, Xt):
     """Median over centres of |c_j - c_nn(j)| per input (nearest other centre, Euclidean).
 
-    Inputs on which that median is 0 get the median Euclidean nearest-centre distance
-    over sqrt(N) (or the data's spread when there is one centre).
+    Inputs on which that median is (near) 0 -- centres sharing a coordinate, e.g. the
+    many exactly silent commands of babbling -- get the median Euclidean
+    nearest-centre distance over sqrt(N) (or the data's spread when there is one centre).
     """
     N = C.shape[1]
     if C.shape[0] < 2:
@@ -392,4 +393,4 @@ def _nearest_spacing(C, Xt):
     comp = np.abs(C - C[idx[:, 1]])
     sig = np.median(comp, 0)
     fill = max(float(np.median(dist[:, 1])) / np.sqrt(N), 1e-6)
-    return np.where(sig > 0, sig, fill)
+    return np.where(sig > 1e-3 * fill, sig, fill)

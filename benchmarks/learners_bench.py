@@ -1,0 +1,210 @@
+"""Comparison of the learner kinds as forward models; prints one JSON document to stdout.
+
+Usage::
+
+    python benchmarks/learners_bench.py [--n 20000] [--kinds lwr,knn,rbf,lwpr,gp] [--repeats 5]
+
+Problems
+--------
+* ``kawato``: the Kawato arm's babbling data of the default adaptation study
+  (``scenarios._babble.babble`` with the study's babbling box and settings, seed
+  0): inputs z = (q, qdot, u) (10), targets the finite-difference joint
+  accelerations (2), ``--n`` samples; held out: ``--n / 10`` (at least 1000)
+  samples of another seed stream. Each learner is built as a study builds it
+  (``scenarios._setup.family_learner``: the study's default options, input
+  scales from the plant) and learns the samples with one ``partial_fit``, as the
+  study's babbling does.
+* ``cross``: the LWPR cross function (Vijayakumar, D'Souza & Schaal 2005; the
+  data of ``tests/_cross_data.regenerate``: 500 noisy samples on [-1, 1]^2, the
+  noiseless 41 x 41 grid as test set); LWPR with the cross protocol settings of
+  ``benchmarks/lwpr_bench.py`` (20 epochs), the others with their defaults
+  except ``RBFNetwork(n_centers=100)`` (500 centres would interpolate the noise).
+
+Figures per learner and problem: ``nmse`` (held-out mean squared error over the
+target variance, per output), ``jacobian_rel_error`` (kawato: Frobenius error of
+d qddot / dz along the null-field optimal reach against the plant's own, from
+``scenarios._measures.model_quality``; cross: against the analytic gradient of
+the cross function on the test grid), ``train_s`` (the learning call),
+``predict_50_ms`` and ``values_jacobians_50_ms`` (one 50-row trajectory query:
+values only, and values plus Jacobians; the fastest of ``--repeats``),
+``pickle_bytes`` (memory: the pickled learner), ``num_rfs`` (the learner's size
+per output: receptive fields, stored samples or centres) and, for LWR, the
+fraction of reach states answered by the global fallback. Kinds registered but
+not available in this version are listed with ``"available": false``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pickle
+import platform
+import sys
+import time
+
+import numpy as np
+
+REF_LWPR_CROSS = dict(init_D=25.0, init_alpha=250.0, w_gen=0.2, diag_only=False, meta=True,
+                      meta_rate=250.0)
+CROSS_OPTIONS = {"rbf": {"n_centers": 100}}
+
+
+def _best(fn, repeats):
+    fn()  # warm-up (compilation, caches)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def _nmse(P, Y):
+    P = np.asarray(P).reshape(Y.shape)
+    return (np.mean((P - Y) ** 2, 0) / np.maximum(Y.var(0), 1e-12)).tolist()
+
+
+def kawato_data(n, seed=0):
+    """(plant, study, Z, Y, Z_held, Y_held, null reach (X, U)) of the default study."""
+    from scenarios import _setup as S
+    from scenarios._babble import babble
+    from scenarios._experiment import Experiment
+    from scenarios._study import Study
+
+    study = Study.default("adaptation", "kawato").replace(seed=seed)
+    exp = Experiment(study, all_targets=False)
+    plant, task = exp.plant, exp.tasks[0]
+    null = exp._execute(task, exp._analytic(task))
+    ls = study.learner
+    bs = ls.babble
+    lo, hi = S.babble_box(study, plant)
+    kw = dict(dt=study.dt, q_low=lo, q_high=hi, hold_s=ls.babble_hold_s, episode_s=bs.episode_s,
+              u_exponent=bs.u_exponent, p_silent=bs.p_silent, n_parallel=bs.n_parallel)
+    import ilqg_ld
+
+    shaper = ilqg_ld.LearnedDynamics(plant, study.dt)
+
+    def pairs(data):
+        Z = np.asarray(shaper.inputs(data.X, data.U), dtype=np.float64)
+        return Z, (data.X_next[:, 2:4] - data.X[:, 2:4]) / study.dt
+
+    Z, Y = pairs(babble(plant, n, seed=seed, **kw))
+    Zh, Yh = pairs(babble(plant, max(1000, n // 10), seed=seed + 7919, **kw))
+    return plant, study, Z, Y, Zh, Yh, (null.X, null.U)
+
+
+def bench_kawato(kind, data, repeats):
+    import ilqg_ld
+    from scenarios import _measures as M
+    from scenarios._setup import family_learner
+
+    plant, study, Z, Y, Zh, Yh, (Xn, Un) = data
+    learner = family_learner({"kind": kind}, plant, study.seed)
+    t0 = time.perf_counter()
+    learner.partial_fit(Z, Y)
+    train = time.perf_counter() - t0
+    model = ilqg_ld.LearnedDynamics(plant, study.dt, learner)
+    q = M.model_quality(model, plant, Xn, Un)
+    Zr = np.asarray(model.inputs(Xn[: Un.shape[0]], Un))[:50]
+    out = {"nmse": _nmse(learner.predict(Zh), Yh),
+           "jacobian_rel_error_state": q["jacobian_rel_error_state"],
+           "jacobian_rel_error_command": q["jacobian_rel_error_command"],
+           "value_rel_rmse_reach": q["value_rel_rmse"],
+           "train_s": train,
+           "predict_50_ms": 1e3 * _best(lambda: learner.predict(Zr), repeats),
+           "values_jacobians_50_ms": 1e3 * _best(lambda: learner.predict_jacobian(Zr), repeats),
+           "pickle_bytes": len(pickle.dumps(learner)),
+           "num_rfs": [int(v) for v in learner.num_rfs]}
+    if hasattr(learner, "predict_info"):
+        out["fallback_fraction_reach"] = float(np.mean(learner.predict_info(Zr)["fallback"]))
+    return out
+
+
+def cross_data():
+    rng = np.random.default_rng(20250101)  # as tests/_cross_data.regenerate
+    X = rng.uniform(-1, 1, size=(500, 2))
+    Y = (_cross(X) + 0.1 * rng.standard_normal(500))[:, None]
+    g = np.linspace(-1, 1, 41)
+    Xt = np.array([(a, b) for a in g for b in g])
+    return X, Y, Xt, _cross(Xt)[:, None], _cross_grad(Xt)
+
+
+def _cross(x):
+    x1, x2 = x[:, 0], x[:, 1]
+    return np.maximum.reduce([np.exp(-10 * x1**2), np.exp(-50 * x2**2),
+                              1.25 * np.exp(-5 * (x1**2 + x2**2))])
+
+
+def _cross_grad(x):
+    """Gradient (n, 1, 2) of the active branch of the cross function."""
+    x1, x2 = x[:, 0], x[:, 1]
+    f = np.stack([np.exp(-10 * x1**2), np.exp(-50 * x2**2),
+                  1.25 * np.exp(-5 * (x1**2 + x2**2))])
+    g = np.stack([np.stack([-20 * x1 * f[0], 0 * x1], -1),
+                  np.stack([0 * x1, -100 * x2 * f[1]], -1),
+                  np.stack([-10 * x1 * f[2], -10 * x2 * f[2]], -1)])
+    return g[np.argmax(f, 0), np.arange(len(x))][:, None, :]
+
+
+def bench_cross(kind, data, repeats):
+    import ilqg_ld
+    from ilqg_ld.learners import learner_class
+
+    X, Y, Xt, Yt, Gt = data
+    t0 = time.perf_counter()
+    if kind == "lwpr":
+        learner = ilqg_ld.LWPR(2, 1, **REF_LWPR_CROSS).fit(X, Y, n_epochs=20, seed=0)
+    else:
+        learner = learner_class(kind)(2, 1, **CROSS_OPTIONS.get(kind, {}))
+        learner.partial_fit(X, Y)
+    train = time.perf_counter() - t0
+    P, J = learner.predict_jacobian(Xt)
+    Zr = Xt[::33][:50]
+    return {"nmse": _nmse(P, Yt),
+            "jacobian_rel_error": float(np.linalg.norm(np.asarray(J).reshape(Gt.shape) - Gt)
+                                        / np.linalg.norm(Gt)),
+            "train_s": train,
+            "predict_50_ms": 1e3 * _best(lambda: learner.predict(Zr), repeats),
+            "values_jacobians_50_ms": 1e3 * _best(lambda: learner.predict_jacobian(Zr), repeats),
+            "pickle_bytes": len(pickle.dumps(learner)),
+            "num_rfs": [int(v) for v in learner.num_rfs]}
+
+
+def main(argv=None):
+    from ilqg_ld.learners import LEARNER_KINDS, available_kinds
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=20000, help="babbling samples (default 20000)")
+    ap.add_argument("--kinds", default=",".join(LEARNER_KINDS),
+                    help="comma-separated learner kinds (default: every registered kind)")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--problems", default="kawato,cross")
+    args = ap.parse_args(argv)
+    kinds = [k for k in args.kinds.split(",") if k]
+    unknown = [k for k in kinds if k not in LEARNER_KINDS]
+    if unknown:
+        ap.error(f"unknown kinds {unknown}; registered: {sorted(LEARNER_KINDS)}")
+    problems = args.problems.split(",")
+    doc = {"benchmark": "learners", "n": args.n, "repeats": args.repeats,
+           "python": platform.python_version(), "machine": platform.machine(),
+           "results": {}}
+    data = {}
+    if "kawato" in problems:
+        data["kawato"] = kawato_data(args.n)
+    if "cross" in problems:
+        data["cross"] = cross_data()
+    bench = {"kawato": bench_kawato, "cross": bench_cross}
+    for kind in kinds:
+        entry = {}
+        if kind not in available_kinds():
+            doc["results"][kind] = {"available": False}
+            continue
+        for prob in problems:
+            entry[prob] = bench[prob](kind, data[prob], args.repeats)
+            print(f"{kind} {prob} done", file=sys.stderr, flush=True)
+        doc["results"][kind] = {"available": True, **entry}
+    json.dump(doc, sys.stdout, indent=1)
+    print()
+
+
+if __name__ == "__main__":
+    main()
