@@ -21,7 +21,8 @@ Training.
   from the data, then the ridge least-squares weights: minimise
   ||Phi w - y||^2 + lambda ||w_rbf||^2 on the design Phi = [1, phi (, x~)], with
   lambda = ``ridge`` trace(Phi'Phi) / J and the bias and tail unpenalised
-  (solved as the augmented least-squares system [Phi; sqrt(lambda) I'] w = [y; 0]).
+  (the Cholesky solve of the normal equations when lambda > 0, else the
+  least-squares problem [Phi; sqrt(lambda) I'] w = [y; 0]).
 - later ``partial_fit``/``update``: one step per sample, in row order, of the
   delta rule on the **global** error E = 1/2 ||y - y(x)||^2 (the lecture's
   global criterion): w <- w + eta (y - y(x)) phi_bar / (eps + ||phi_bar||^2)
@@ -256,14 +257,26 @@ class RBFNetwork(LearnerBase):
         n, p = F.shape
         J = C.shape[0]
         pen = self._penalty(J, p)
-        lam = float(self.ridge) * float(np.sum(F[:, 1:1 + J] ** 2)) / J
-        Fa = np.vstack([F, np.diag(np.sqrt(lam * pen))[pen > 0]])
-        Ya = np.vstack([Y, np.zeros((int(pen.sum()), Y.shape[1]))])
-        coef = np.linalg.lstsq(Fa, Ya, rcond=None)[0]
-        G = F.T @ F + np.diag(lam * pen)
-        cov = np.linalg.pinv(G, hermitian=True)
+        FtF = F.T @ F
+        lam = float(self.ridge) * float(np.trace(FtF[1:1 + J, 1:1 + J])) / J
+        G = FtF + np.diag(lam * pen)
+        coef = cov = None
+        if lam > 0.0:  # a ridge makes G positive definite: Cholesky of the normal equations
+            from scipy.linalg import LinAlgError, cho_factor, cho_solve
+
+            try:
+                factor = cho_factor(G, lower=True, check_finite=False)
+                coef = cho_solve(factor, F.T @ Y, check_finite=False)
+                cov = cho_solve(factor, np.eye(p), check_finite=False)
+            except LinAlgError:
+                coef = None
+        if coef is None:  # no ridge (or a singular G): the augmented least-squares problem
+            Fa = np.vstack([F, np.diag(np.sqrt(lam * pen))[pen > 0]])
+            Ya = np.vstack([Y, np.zeros((int(pen.sum()), Y.shape[1]))])
+            coef = np.linalg.lstsq(Fa, Ya, rcond=None)[0]
+            cov = np.linalg.pinv(G, hermitian=True)
         res = Y - F @ coef
-        p_eff = float(np.sum(cov * (F.T @ F)))
+        p_eff = float(np.sum(cov * FtF))
         noise = np.sum(res**2, 0) / max(n - p_eff, 1.0)
         self.x_scale_, self.centers_, self.widths_ = xs, C, sig
         self.coef_, self.cov_, self.noise_var_, self.n_updates_ = coef, cov, noise, 0
