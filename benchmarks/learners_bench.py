@@ -3,6 +3,7 @@
 Usage::
 
     python benchmarks/learners_bench.py [--n 20000] [--kinds lwr,knn,rbf,lwpr,gp] [--repeats 5]
+        [--problems kawato,cross] [--options '{"lwr": {"bandwidth": 0.8}}']
 
 Problems
 --------
@@ -12,8 +13,8 @@ Problems
   accelerations (2), ``--n`` samples; held out: ``--n / 10`` (at least 1000)
   samples of another seed stream. Each learner is built as a study builds it
   (``scenarios._setup.family_learner``: the study's default options, input
-  scales from the plant) and learns the samples with one ``partial_fit``, as the
-  study's babbling does.
+  scales from the plant, then ``--options`` of the kind) and learns the samples
+  with one ``partial_fit``, as the study's babbling does.
 * ``cross``: the LWPR cross function (Vijayakumar, D'Souza & Schaal 2005; the
   data of ``tests/_cross_data.regenerate``: 500 noisy samples on [-1, 1]^2, the
   noiseless 41 x 41 grid as test set); LWPR with the cross protocol settings of
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pickle
 import platform
 import sys
@@ -92,13 +94,13 @@ def kawato_data(n, seed=0):
     return plant, study, Z, Y, Zh, Yh, (null.X, null.U)
 
 
-def bench_kawato(kind, data, repeats):
+def bench_kawato(kind, data, repeats, options=None):
     import ilqg_ld
     from scenarios import _measures as M
     from scenarios._setup import family_learner
 
     plant, study, Z, Y, Zh, Yh, (Xn, Un) = data
-    learner = family_learner({"kind": kind}, plant, study.seed)
+    learner = family_learner({"kind": kind, **(options or {})}, plant, study.seed)
     t0 = time.perf_counter()
     learner.partial_fit(Z, Y)
     train = time.perf_counter() - t0
@@ -145,7 +147,7 @@ def _cross_grad(x):
     return g[np.argmax(f, 0), np.arange(len(x))][:, None, :]
 
 
-def bench_cross(kind, data, repeats):
+def bench_cross(kind, data, repeats, options=None):
     import ilqg_ld
     from ilqg_ld.learners import learner_class
 
@@ -154,7 +156,8 @@ def bench_cross(kind, data, repeats):
     if kind == "lwpr":
         learner = ilqg_ld.LWPR(2, 1, **REF_LWPR_CROSS).fit(X, Y, n_epochs=20, seed=0)
     else:
-        learner = learner_class(kind)(2, 1, **CROSS_OPTIONS.get(kind, {}))
+        learner = learner_class(kind)(2, 1, **{**CROSS_OPTIONS.get(kind, {}),
+                                               **(options or {})})
         learner.partial_fit(X, Y)
     train = time.perf_counter() - t0
     P, J = learner.predict_jacobian(Xt)
@@ -178,13 +181,17 @@ def main(argv=None):
                     help="comma-separated learner kinds (default: every registered kind)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--problems", default="kawato,cross")
+    ap.add_argument("--options", default="{}",
+                    help='JSON {kind: {option: value}} on top of each kind\'s defaults')
     args = ap.parse_args(argv)
+    options = json.loads(args.options)
     kinds = [k for k in args.kinds.split(",") if k]
     unknown = [k for k in kinds if k not in LEARNER_KINDS]
     if unknown:
         ap.error(f"unknown kinds {unknown}; registered: {sorted(LEARNER_KINDS)}")
     problems = args.problems.split(",")
-    doc = {"benchmark": "learners", "n": args.n, "repeats": args.repeats,
+    doc = {"benchmark": "learners", "n": args.n, "repeats": args.repeats, "options": options,
+           "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
            "python": platform.python_version(), "machine": platform.machine(),
            "results": {}}
     data = {}
@@ -199,7 +206,7 @@ def main(argv=None):
             doc["results"][kind] = {"available": False}
             continue
         for prob in problems:
-            entry[prob] = bench[prob](kind, data[prob], args.repeats)
+            entry[prob] = bench[prob](kind, data[prob], args.repeats, options.get(kind))
             print(f"{kind} {prob} done", file=sys.stderr, flush=True)
         doc["results"][kind] = {"available": True, **entry}
     json.dump(doc, sys.stdout, indent=1)
