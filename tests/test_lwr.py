@@ -200,3 +200,18 @@ def test_bad_hyperparameters_name_themselves():
 
 def test_exported_and_registered():
     assert ilqg_ld.LWR is LWR and ilqg_ld.learners.learner_class("lwr") is LWR
+
+
+def test_set_params_keeps_a_searched_bandwidth_unless_the_bandwidth_changes():
+    X = RNG.uniform(-1, 1, (300, 1))
+    Y = np.sin(6 * X)
+    m = LWR(1, 1, bandwidth=0.4, x_scale=1.0).fit(X, Y, select_bandwidth=True)
+    D = m.D_.copy()
+    m.set_params(ridge=1e-3, recency=0.5)
+    m.predict(X[:3])
+    np.testing.assert_array_equal(m.D_, D)
+    ref = LWR(1, 1, bandwidth=0.4, x_scale=1.0, ridge=1e-3, recency=0.5).fit(X, Y)
+    np.testing.assert_allclose(m.global_coef_, ref.global_coef_)
+    m.set_params(bandwidth=0.2)
+    m.predict(X[:3])
+    np.testing.assert_allclose(m.D_, [25.0])

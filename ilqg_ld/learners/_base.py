@@ -106,11 +106,11 @@ class LearnerBase:
                                      f"{value!r}); create a new model")
         for key, value in params.items():
             setattr(self, key, value)
-        self._params_changed()
+        self._params_changed(set(params))
         return self
 
-    def _params_changed(self):
-        """Hook: drop caches that depend on hyperparameters."""
+    def _params_changed(self, names):
+        """Hook: drop caches that depend on the hyperparameters ``names`` just set."""
 
     def __repr__(self):
         defaults = {p.name: p.default for p in

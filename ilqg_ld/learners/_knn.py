@@ -98,7 +98,7 @@ class KNNRegressor(LearnerBase):
     def _is_fitted(self):
         return "X_" in self.__dict__
 
-    def _params_changed(self):
+    def _params_changed(self, names):
         self.__dict__.pop("_tree", None)
 
     def _checked(self):

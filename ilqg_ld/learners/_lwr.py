@@ -157,11 +157,23 @@ class LWR(LearnerBase):
     def _is_fitted(self):
         return "X_" in self.__dict__
 
-    def _params_changed(self):
-        # a new bandwidth replaces the metric in use (and any searched one)
+    def _params_changed(self, names):
+        # a new bandwidth replaces the metric in use (and any searched one); a new ridge or
+        # recency refits the global fallback; both at the next (validated) call
         self._drop_caches()
-        if self._is_fitted():
+        if self._is_fitted() and "bandwidth" in names:
+            self.__dict__["_stale_metric"] = True
+        if self._is_fitted() and names & {"ridge", "recency"}:
+            self.__dict__["_stale_global"] = True
+
+    def _refresh(self):
+        """Apply hyperparameters set since the last call (after validation)."""
+        if self.__dict__.pop("_stale_metric", False):
             self.D_ = self._metric()
+        if self.__dict__.pop("_stale_global", False):
+            self.global_coef_, self.global_std_ = _global_linear(
+                self.X_ / self.x_scale_, self.Y_,
+                self._recency_weights(self.age_batch_, self.n_batches_), float(self.ridge))
 
     def _checked(self):
         """Validated hyperparameters as a dict."""
@@ -223,7 +235,8 @@ class LWR(LearnerBase):
         D = self._metric()
         self._scale_from(X)
         for key in ("X_", "Y_", "age_batch_", "n_batches_", "x_scale_", "D_", "global_coef_",
-                    "global_std_", "cv_scores_", "_tree", "_tables"):
+                    "global_std_", "cv_scores_", "_tree", "_tables", "_stale_metric",
+                    "_stale_global"):
             self.__dict__.pop(key, None)
         self._store(X, Y, D)
         if select_bandwidth:
@@ -249,6 +262,9 @@ class LWR(LearnerBase):
         """
         self._checked()
         X, Y = self._check_XY(X, Y)
+        if self._is_fitted():
+            self._metric()  # validated before anything changes
+            self._refresh()
         D = self.D_ if self._is_fitted() else self._metric()
         if not self._is_fitted():
             self._scale_from(X)
@@ -338,6 +354,7 @@ class LWR(LearnerBase):
     def _evaluate(self, X, *, jac, var, loo=False):
         """Local fits at the raw-unit rows X (B, n_in): a dict of values and statistics."""
         c = self._checked()
+        self._refresh()
         if self.degree == 1 and not var:
             return self._compiled(X, c, jac)
         Xt = X / self.x_scale_
