@@ -134,3 +134,11 @@ def test_bad_hyperparameters_name_themselves():
 def test_exported_and_registered():
     assert ilqg_ld.RBFNetwork is RBFNetwork
     assert ilqg_ld.learners.learner_class("rbf") is RBFNetwork
+
+
+def test_rf_centers_are_the_centres_in_raw_units():
+    m = RBFNetwork(2, 2, n_centers=12, x_scale=[2.0, 0.5]).fit(X * [2.0, 0.5], Y)
+    np.testing.assert_allclose(m.rf_centers(1), m.centers_ * [2.0, 0.5])
+    assert RBFNetwork(2, 2).rf_centers().shape == (0, 2)
+    with pytest.raises(ValueError, match="output"):
+        m.rf_centers(2)

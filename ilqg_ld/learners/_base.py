@@ -180,6 +180,22 @@ class LearnerBase:
                          np.reshape(as_float_array(y, "y"), (1, -1)))
         return self.predict(np.reshape(x, -1))
 
+    def rf_centers(self, output=0):
+        """Receptive-field centres for plots and results: none for a memory-based learner.
+
+        Parameters
+        ----------
+        output : int, default=0
+            Output index in [0, n_out).
+
+        Returns
+        -------
+        ndarray, shape (0, n_in)
+        """
+        n_in, n_out = self._dims()
+        check_int(output, "output", low=0, high=n_out - 1)
+        return np.empty((0, n_in))
+
     # ------------------------------------------------------------ persistence
     def config(self):
         """JSON-able description: ``{"kind": ..., "params": hyperparameters}``.

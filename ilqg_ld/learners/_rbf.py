@@ -380,6 +380,24 @@ class RBFNetwork(LearnerBase):
         conf = np.sqrt(self.noise_var_[None, :] * (1.0 + quad[:, None]))
         return (Y[0], conf[0]) if single else (Y, conf)
 
+    def rf_centers(self, output=0):
+        """The centres in raw input units (shared by all outputs).
+
+        Parameters
+        ----------
+        output : int, default=0
+            Output index in [0, n_out).
+
+        Returns
+        -------
+        ndarray, shape (J, n_in)
+            (0, n_in) before fitting.
+        """
+        if not self._is_fitted():
+            return super().rf_centers(output)
+        check_int(output, "output", low=0, high=int(self.n_out) - 1)
+        return self.centers_ * self.x_scale_
+
     @property
     def num_rfs(self):
         """Centres per output, list of int."""
