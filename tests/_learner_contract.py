@@ -130,7 +130,10 @@ class Case:
 
     ``make()`` returns a fresh unfitted model; ``fit(model, X, Y)`` fits it (default
     ``model.fit(X, Y)``); ``X`` (n, n_in), ``Y`` (n, n_out) raw-unit training data;
-    ``structural`` names parameters that ``set_params`` refuses once fitted.
+    ``structural`` names parameters that ``set_params`` refuses once fitted;
+    ``unfitted_predict_raises``: ``predict`` before any learning raises ValueError
+    (memory-based learners), else it must return finite values (LWPR-style models
+    that predict 0 before learning).
     """
 
     make: Callable
@@ -138,6 +141,7 @@ class Case:
     Y: np.ndarray
     fit: Callable = field(default=lambda m, X, Y: m.fit(X, Y))
     structural: tuple = ()
+    unfitted_predict_raises: bool = True
 
     def fitted(self):
         model = self.make()
@@ -257,8 +261,11 @@ def check_bad_input(case: Case, tmp_path=None):
     fresh = case.make()
     with pytest.raises(ValueError, match="X"):
         case.fit(fresh, np.vstack([Xnan, case.X]), np.vstack([Y, case.Y]))
-    with pytest.raises(ValueError):
-        fresh.predict(case.X[:2])  # not fitted: a clear error, not a crash or NaN
+    if case.unfitted_predict_raises:
+        with pytest.raises(ValueError):
+            fresh.predict(case.X[:2])  # not fitted: a clear error, not a crash or NaN
+    else:
+        assert np.all(np.isfinite(fresh.predict(case.X[:2])))
 
 
 def check_pickle(case: Case, tmp_path=None):
