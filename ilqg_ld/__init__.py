@@ -37,6 +37,9 @@ _EXPORTS = {
     "GaussianProcess": ".learners._gp",
     "TwoRateLearner": ".learners._two_rate",
     "InputSubset": ".learners._subset",
+    "RFWR": ".learners._rfwr",
+    "BayesianLWR": ".learners._blwr",
+    "CMAC": ".learners._cmac",
     # learned-model adapter
     "Learner": "._learned",
     "LearnedDynamics": "._learned",

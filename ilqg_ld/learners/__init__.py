@@ -14,6 +14,9 @@ _EXPORTS = {
     "GaussianProcess": "._gp",
     "TwoRateLearner": "._two_rate",
     "InputSubset": "._subset",
+    "RFWR": "._rfwr",
+    "BayesianLWR": "._blwr",
+    "CMAC": "._cmac",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
