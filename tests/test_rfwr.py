@@ -112,6 +112,10 @@ def test_metric_gradient_terms_against_finite_differences(diag):
     G_p = np.zeros((n, n))
     K.metric_gradient(M, D, dx, -0.5 * w, 1.0, 0.0, 0.0, 1, diag, G_w)
     K.metric_gradient(M, D, dx, -0.5 * w, 0.0, 1.0, gamma / n, 1, diag, G_p)
+    # the update passes a workspace row longer than N as dx: only N entries count
+    G_pad = np.zeros((n, n))
+    K.metric_gradient(M, D, np.append(dx, 99.0), -0.5 * w, 1.0, 0.0, 0.0, 1, diag, G_pad)
+    np.testing.assert_array_equal(G_pad, G_w)
     for r in range(n):
         for m in range(r, n):
             if diag and m != r:

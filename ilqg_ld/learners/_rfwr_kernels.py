@@ -81,9 +81,10 @@ def metric_gradient(M, D, dx, dwdq, dJ1dw, wW, penalty_n, nout, diag, G):
 
     dJ/dM_rm = (dw/dM_rm) (dJ1/dw) / K + (w / W') dJ2/dM_rm, with
     dw/dM_rm = K'(q) 2 dx_m (M dx)_r and dJ2/dM_rm = 4 (gamma / N) sum_{j>=r} D_mj M_rj
-    (J2 = (gamma / N) sum D_ij^2, D = M'M); with ``diag`` only the diagonal.
+    (J2 = (gamma / N) sum D_ij^2, D = M'M); with ``diag`` only the diagonal. ``dx``
+    may be longer than N (a workspace row); only its first N entries are read.
     """
-    n = dx.shape[0]
+    n = M.shape[0]
     for r in range(n):
         for m in range(n):
             G[r, m] = 0.0
