@@ -195,6 +195,9 @@ def test_bad_input_and_coverage(trained):
     ("continuous", 1, TypeError), ("table_size", 0, ValueError)])
 def test_bad_hyperparameters_name_the_argument(name, value, exc):
     m = ilqg_ld.CMAC(2, 1, **{name: value})
+    if name == "n_tilings":
+        with pytest.raises(ValueError, match=name):
+            ilqg_ld.CMAC(2, 1, n_tilings=1, continuous=True).predict(np.zeros(2))
     with pytest.raises(exc, match=name):
         m.update(np.zeros(2), [0.0])
     assert snapshot(m) is None

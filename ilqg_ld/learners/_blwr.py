@@ -59,7 +59,10 @@ prod_m q_km is below ``w_gen`` creates a model centred on it; each model runs EM
 on the stored points with weight above ``trunc`` (a truncation: the Cauchy-type
 weights never vanish). ``partial_fit`` appends the samples, adds models where
 they are not covered and re-runs a warm-started EM for every model whose weight
-on a new sample exceeds ``refit_threshold``. Prediction is the normalised blend
+on a new sample exceeds ``refit_threshold``. EM changes the bandwidths, so
+a learning call then checks the coverage of every stored point again and adds
+and fits models for the uncovered ones, for up to ``coverage_rounds`` rounds in
+all. Prediction is the normalised blend
 y = sum_k w_k yhat_k / sum_k w_k with w_k(x) = prod_m 1/(1 + h_km (x_m - c_km)^2)
 and yhat_k = mu_k' xbar_k(x); its Jacobian is the exact blend formula with
 dyhat_k/dx = mu_k[1:] and dw_k/dx_m = -2 h_km (x_m - c_km) q_km w_k. The predictive
@@ -277,6 +280,10 @@ class BayesianLWR(ArrayStateLearner):
         Inverse-Gamma prior IG(n0/2, n0 psi0/2) on psi_y (and psi0/(d+1) on each
         psi_zm), psi0 the believed noise variance in normalised output units;
         None: maximum likelihood.
+    coverage_rounds : int, default=3
+        Rounds of (add models, EM) per learning call: after EM the fitted
+        bandwidths can leave stored points uncovered, and the next round adds
+        models there. >= 1.
 
     Attributes
     ----------
@@ -308,7 +315,7 @@ class BayesianLWR(ArrayStateLearner):
     def __init__(self, n_in, n_out, *, init_h=1.0 / 0.3 ** 2, norm_in=1.0, norm_out=1.0,
                  w_gen=0.1, trunc=1e-4, refit_threshold=1e-3, sigma_b0=1e3, a0=1e-6, b0=1e-6,
                  max_iter=200, tol=1e-6, h_clip=(1e-8, 1e8), update_h=True, update_w=True,
-                 update_psi=True, exact_mean=False, likelihood="marginal", noise_prior=None):
+                 update_psi=True, exact_mean=False, likelihood="marginal", noise_prior=None, coverage_rounds=3):
         self.n_in = n_in
         self.n_out = n_out
         self.init_h = init_h
@@ -329,6 +336,7 @@ class BayesianLWR(ArrayStateLearner):
         self.exact_mean = exact_mean
         self.likelihood = likelihood
         self.noise_prior = noise_prior
+        self.coverage_rounds = coverage_rounds
 
     # -------------------------------------------------------------- validation
     def _validated(self):
@@ -363,6 +371,7 @@ class BayesianLWR(ArrayStateLearner):
                                 high_open=True),
             "trunc": check_real(self.trunc, "trunc", low=0, high=1, high_open=True),
             "refit": check_real(self.refit_threshold, "refit_threshold", low=0, high=1),
+            "rounds": check_int(self.coverage_rounds, "coverage_rounds", low=1),
             "em": dict(sigma_b0=check_real(self.sigma_b0, "sigma_b0", low=0, low_open=True),
                        a0=check_real(self.a0, "a0", low=0, low_open=True),
                        b0=check_real(self.b0, "b0", low=0, low_open=True),
@@ -497,48 +506,44 @@ class BayesianLWR(ArrayStateLearner):
         n0 = st["X"].shape[0]
         Xall = np.vstack([st["X"], Xn])
         Yall = np.vstack([st["Y"], Yn])
-        C, H = st["C"], st["H"]
+        K, d = p["nout"], p["n"]
+        C, H = st["C"], st["H"].copy()
+        MU, PSIY, PSIZ, SB, ITER = (st[k] for k in ("MU", "PSIY", "PSIZ", "SB", "ITER"))
         r0 = C.shape[0]
         # models whose weight on a new sample exceeds the refit threshold
+        todo = np.zeros(r0, dtype=bool)
         if r0:
-            lw = self._log_weights(Xn, C, H)                    # (B, R)
-            refit = np.exp(lw.max(0)) > p["refit"]
-            covered = np.exp(lw.max(1)) >= p["w_gen"]
-        else:
-            refit = np.zeros(0, dtype=bool)
-            covered = np.zeros(Xn.shape[0], dtype=bool)
-        new_c = []
-        for t in np.flatnonzero(~covered):
-            if new_c:
-                lw_new = self._log_weights(Xn[t:t + 1], np.array(new_c),
-                                           np.tile(p["init_h"], (len(new_c), 1)))
-                if np.exp(lw_new.max()) >= p["w_gen"]:
-                    continue
-            new_c.append(Xn[t])
-        n_new = len(new_c)
-        K, d = p["nout"], p["n"]
-        if n_new:
-            C = np.vstack([C, np.array(new_c)])
-            H = np.vstack([H, np.tile(p["init_h"], (n_new, 1))])
-        R = C.shape[0]
-        MU = np.concatenate([st["MU"], np.zeros((n_new, d + 1, K))])
-        PSIY = np.concatenate([st["PSIY"], np.ones((n_new, K))])
-        PSIZ = np.concatenate([st["PSIZ"], np.ones((n_new, d + 1, K))])
-        SB = np.concatenate([st["SB"], np.zeros((n_new, K, d + 1, d + 1))])
-        ITER = np.concatenate([st["ITER"], np.zeros(n_new, dtype=np.int64)])
-        H = H.copy()
-        todo = np.concatenate([refit, np.ones(n_new, dtype=bool)])
-        for k in np.flatnonzero(todo):
-            warm = k < r0
-            Xl = Xall - C[k]
-            wk = np.exp(-np.log1p(H[k] * Xl * Xl).sum(1))
-            sel = wk > p["trunc"]
-            res = em_local_model(Xl[sel], Yall[sel], H[k],
-                                 mu=MU[k] if warm else None, psi_y=PSIY[k] if warm else None,
-                                 psi_z=PSIZ[k] if warm else None, **p["em"])
-            MU[k], PSIY[k], PSIZ[k], SB[k] = res["mu"], res["psi_y"], res["psi_z"], res["Sigma_b"]
-            H[k] = res["h"]
-            ITER[k] = res["n_iter"]
+            todo = np.exp(self._log_weights(Xn, C, H).max(0)) > p["refit"]
+        candidates = Xn
+        for _ in range(p["rounds"]):
+            # add models at the candidates that no model (current bandwidths) covers
+            new_c = self._uncovered(candidates, C, H, p)
+            n_new = len(new_c)
+            if n_new:
+                C = np.vstack([C, new_c])
+                H = np.vstack([H, np.tile(p["init_h"], (n_new, 1))])
+                MU = np.concatenate([MU, np.zeros((n_new, d + 1, K))])
+                PSIY = np.concatenate([PSIY, np.ones((n_new, K))])
+                PSIZ = np.concatenate([PSIZ, np.ones((n_new, d + 1, K))])
+                SB = np.concatenate([SB, np.zeros((n_new, K, d + 1, d + 1))])
+                ITER = np.concatenate([ITER, np.full(n_new, -1, dtype=np.int64)])
+                todo = np.concatenate([todo, np.ones(n_new, dtype=bool)])
+            if not todo.any():
+                break
+            for k in np.flatnonzero(todo):
+                warm = ITER[k] >= 0
+                Xl = Xall - C[k]
+                sel = -np.log1p(H[k] * Xl * Xl).sum(1) > np.log(max(p["trunc"], 1e-300))
+                res = em_local_model(Xl[sel], Yall[sel], H[k],
+                                     mu=MU[k] if warm else None, psi_y=PSIY[k] if warm else None,
+                                     psi_z=PSIZ[k] if warm else None, **p["em"])
+                MU[k], PSIY[k], PSIZ[k], SB[k] = (res["mu"], res["psi_y"], res["psi_z"],
+                                                  res["Sigma_b"])
+                H[k] = res["h"]
+                ITER[k] = res["n_iter"]
+            # the fitted bandwidths may have left stored points uncovered: next round
+            todo = np.zeros(C.shape[0], dtype=bool)
+            candidates = Xall
         new = {"X": Xall, "Y": Yall, "C": C, "H": H, "MU": MU, "PSIY": PSIY, "PSIZ": PSIZ,
                "SB": SB, "ITER": ITER, "cnt": np.array([n0 + X.shape[0]], dtype=np.int64),
                "norm": st["norm"]}
@@ -547,6 +552,25 @@ class BayesianLWR(ArrayStateLearner):
                 raise FloatingPointError(f"BayesianLWR: EM produced non-finite {key}; the model "
                                          f"is unchanged")
         object.__setattr__(self, "_state", new)
+
+    def _uncovered(self, Xc, C, H, p):
+        """Greedy new centres: the rows of Xc (in order) whose largest weight under the models
+        (C, H) and the centres chosen before them (with ``init_h``) is below ``w_gen``."""
+        if len(Xc) == 0:
+            return np.zeros((0, Xc.shape[1]))
+        log_gen = np.log(p["w_gen"])
+        best = np.full(len(Xc), -np.inf)
+        for s in range(0, C.shape[0], 256):                # chunks bound the (B, R, d) memory
+            best = np.maximum(best, self._log_weights(Xc, C[s:s + 256], H[s:s + 256]).max(1,
+                              initial=-np.inf))
+        chosen = []
+        h0 = p["init_h"]
+        for t in np.flatnonzero(best < log_gen):
+            if chosen and self._log_weights(Xc[t:t + 1], np.array(chosen),
+                                            np.tile(h0, (len(chosen), 1))).max() >= log_gen:
+                continue
+            chosen.append(Xc[t])
+        return np.array(chosen).reshape(-1, Xc.shape[1])
 
     @staticmethod
     def _log_weights(Xn, C, H):

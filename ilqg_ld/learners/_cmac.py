@@ -37,6 +37,12 @@ saved model reproduces exactly.
   exact: da_t/dx_m = g'(u_tm)(2 / (rho Delta_m)) prod_{k != m} g(u_tk) (0 where x_m
   is clipped), J = sum_t W_t grad a_t (quotient rule when normalised).
 
+The normalised update divides by sum_s a_s^2, which is small where every active
+cell is near its edge; in many dimensions the products of N factors are small
+almost everywhere, and the unnormalised output then amplifies the steps (and
+hash collisions) into large weights. The normalised output (``normalize=True``)
+is the stable choice beyond two or three inputs (figures in the design notes).
+
 Inputs outside [low, high] are clamped (constant extrapolation, J = 0 across the
 clamped inputs). Bad input raises before any state changes.
 """
@@ -236,6 +242,9 @@ class CMAC(ArrayStateLearner):
         for name in ("continuous", "normalize"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
+        if self.continuous and rho < 2:
+            raise ValueError("n_tilings must be >= 2 with continuous=True (with one tiling the "
+                             "graded activations vanish on every tile boundary)")
         check_choice(self.offsets, "offsets", ("uniform", "asymmetric"))
         check_choice(self.shape, "shape", _SHAPES)
         check_choice(self.secant_step, "secant_step", ("tile", "quantum"))

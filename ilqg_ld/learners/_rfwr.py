@@ -150,7 +150,7 @@ class RFWR(ArrayStateLearner):
     >>> import numpy as np, ilqg_ld
     >>> rng = np.random.default_rng(0)
     >>> X = rng.uniform(-1, 1, (2000, 1)); Y = np.sin(3 * X)
-    >>> model = ilqg_ld.RFWR(1, 1, init_D=20.0).fit(X, Y, n_epochs=3)
+    >>> model = ilqg_ld.RFWR(1, 1, init_D=100.0).fit(X, Y, n_epochs=3)
     >>> bool(abs(model.predict(np.array([0.3]))[0] - np.sin(0.9)) < 0.05)
     True
     """
