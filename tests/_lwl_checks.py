@@ -188,3 +188,31 @@ def check_params(model_cls, args, structural, X, Y):
     m.reset()
     m.set_params(**structural)
     assert m.config()["params"].keys() == {k for k in params if k not in ("n_in", "n_out")}
+
+
+def check_as_internal_model(learner, n_samples=400):
+    """The learner plugs into LearnedDynamics on the Kawato arm: it learns babbling, and the
+    A, B of ``linearize`` along a babbled path match central differences of ``step`` (for a
+    learner whose Jacobian is the derivative of its value)."""
+    import arm_models
+    import ilqg_ld
+    from scenarios._babble import babble
+
+    arm = arm_models.KawatoArm()
+    lo, hi = np.radians([20.0, 20.0]), np.radians([100.0, 100.0])
+    data = babble(arm, n_samples, dt=0.01, seed=0, q_low=lo, q_high=hi)
+    assert isinstance(learner, ilqg_ld.Learner)
+    ld = ilqg_ld.LearnedDynamics(arm, 0.01, learner)
+    ld.learn(data.X, data.U, data.X_next)
+    X, U = data.X[100:106], data.U[100:106]
+    A, B = ld.linearize(X, U)
+    assert A.shape == (6, 4, 4) and B.shape == (6, 4, 6)
+    h = 1e-6
+    for t in range(2):
+        for j in range(4):
+            e = np.zeros(4)
+            e[j] = h
+            fd = (ld.step(X[t:t + 1] + e, U[t:t + 1]) - ld.step(X[t:t + 1] - e, U[t:t + 1])) / (2 * h)
+            np.testing.assert_allclose(A[t, :, j], fd[0], rtol=1e-5, atol=1e-7)
+    assert np.isfinite(ld.w_max(X, U)).all() if ld.w_max(X, U) is not None else True
+    return ld

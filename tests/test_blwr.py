@@ -7,7 +7,7 @@ import pytest
 
 import ilqg_ld
 from ilqg_ld.learners._blwr import em_local_model
-from _lwl_checks import (assert_jacobian_matches_fd, assert_unchanged,
+from _lwl_checks import (assert_jacobian_matches_fd, assert_unchanged, check_as_internal_model,
                          check_bad_input_leaves_model_unchanged, check_params,
                          check_pickle_copy, check_save_load, snapshot)
 
@@ -181,3 +181,9 @@ def test_pickle_save_load_params_determinism(trained, tmp_path):
     b = ilqg_ld.BayesianLWR(2, 2, max_iter=10).fit(X[:60], Y[:60])
     assert_unchanged(snapshot(a), b)
     assert a.config()["kind"] == "blwr"
+
+
+def test_usable_as_the_internal_model_of_an_arm():
+    check_as_internal_model(ilqg_ld.BayesianLWR(10, 2, norm_in=[1, 1, 4, 4] + [1] * 6,
+                                                norm_out=[30, 30], init_h=1.0, max_iter=20),
+                            n_samples=200)

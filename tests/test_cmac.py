@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import ilqg_ld
-from _lwl_checks import (assert_jacobian_matches_fd, assert_unchanged,
+from _lwl_checks import (assert_jacobian_matches_fd, assert_unchanged, check_as_internal_model,
                          check_bad_input_leaves_model_unchanged, check_params,
                          check_pickle_copy, check_save_load, fd_jacobian, snapshot)
 
@@ -218,3 +218,11 @@ def test_pickle_save_load_params_determinism(trained, tmp_path):
         c.update(x, y)
     assert_unchanged(snapshot(c), ilqg_ld.CMAC(2, 2).partial_fit(X, Y))
     assert a.config()["kind"] == "cmac"
+
+
+def test_usable_as_the_internal_model_of_an_arm():
+    check_as_internal_model(ilqg_ld.CMAC(10, 2, norm_in=[1, 1, 4, 4] + [1] * 6,
+                                         norm_out=[30, 30], quantum=0.25, table_size=2 ** 16,
+                                         low=[0, 0, -2, -2] + [0] * 6,
+                                         high=[2, 2, 2, 2] + [1] * 6, continuous=True,
+                                         normalize=True))

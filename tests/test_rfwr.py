@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import ilqg_ld
-from _lwl_checks import (assert_jacobian_matches_fd, assert_unchanged,
+from _lwl_checks import (assert_jacobian_matches_fd, assert_unchanged, check_as_internal_model,
                          check_bad_input_leaves_model_unchanged, check_params,
                          check_pickle_copy, check_save_load, snapshot)
 
@@ -228,3 +228,8 @@ def test_params_and_determinism(data):
     assert_unchanged(snapshot(c), d)
     assert a.config() == {"kind": "rfwr", "params": {k: v for k, v in a.get_params().items()
                                                      if k not in ("n_in", "n_out")}}
+
+
+def test_usable_as_the_internal_model_of_an_arm():
+    check_as_internal_model(ilqg_ld.RFWR(10, 2, norm_in=[1, 1, 4, 4] + [1] * 6,
+                                         norm_out=[30, 30], init_D=4.0, w_gen=0.2))

@@ -293,8 +293,8 @@ class BayesianLWR(ArrayStateLearner):
         Number of local models.
     num_rfs : ndarray of int, shape (n_out,)
         Number of local models (repeated per output).
-    em_iterations_ : ndarray of int, shape (n_models_,)
-        EM iterations of each model's last fit.
+    em_iterations_ : ndarray of int, shape (R,)
+        EM iterations of each of the R = ``n_models_`` models in its last fit.
 
     Examples
     --------

@@ -185,7 +185,7 @@ class ArrayStateLearner:
             arr = arr[None, :]
         if arr.ndim != 2:
             raise ValueError(f"{name} must have shape ({n},) or (n_samples, {n}), got "
-                             f"{arr.shape}")
+                             f"{np.shape(X)}")
         if arr.shape[1] != n:
             raise ValueError(f"{name} has {arr.shape[1]} features, but {what} is expecting "
                              f"{n} features as input.")
