@@ -32,7 +32,8 @@ they may differ from it in the priors on b and psi and in the bound used for h):
 2. q(b_m): mean sum_i <w_i> xbar_im <z_im> / (1/sigma_b0 + sum_i <w_i> xbar_im^2),
    variance psi_zm / (1/sigma_b0 + sum_i <w_i> xbar_im^2) (1/sigma_b0 -> 0 for m = 0).
 3. psi by maximum likelihood under q (floored at 1e-10 var(y)).
-4. Weights: <w_im> = sigmoid(logit q_im + <prod_{k != m} w_ik> l_i); a point with
+4. Weights: <w_im> = sigmoid(logit q_im + <prod_{k != m} w_ik> l_i), all m at once
+   from the previous weights; a point with
    a large residual gets a small l_i and so a small weight (automatic outlier
    rejection). With ``likelihood="marginal"`` (default) l_i is the log predictive
    density sum_k log N(y_ik; mu_k' xbar_i, s_k) of the regression; with
@@ -145,59 +146,53 @@ def em_local_model(Xl, Y, h, *, mu=None, psi_y=None, psi_z=None, sigma_b0=1e3, a
             h_old = h.copy()
             s = psi_y + psi_z.sum(0)                                   # (K,)
             sw = max(w.sum(), 1e-300)
-            # 1. q(z)
+            Sxx = w @ (Xb * Xb)                                        # (d+1,)
+            den = prior + Sxx
+            # 1-2. q(z), then q(b). With <z_im> - mu_m xbar_im = (psi_zm / s) r_i, the b
+            # update sum_i <w_i> xbar_im <z_im> / den_m needs only Xb' W r (O(n d K))
             r = Y - Xb @ mu                                            # (n, K)
-            Ez = mu[None] * Xb[:, :, None] + (psi_z / s)[None] * r[:, None, :]
-            cz = psi_z - psi_z ** 2 / s                                # (d+1, K), unit weight
-            # 2. q(b)
-            den = prior + w @ (Xb * Xb)                                # (d+1,)
             if exact_mean:
                 mu = _posterior_mean(Xb, Y, w, s, psi_z, sigma_b0)
             else:
-                mu = np.einsum("i,im,imk->mk", w, Xb, Ez) / den[:, None]
+                mu = (mu * Sxx[:, None] + (psi_z / s) * ((Xb * w[:, None]).T @ r)) / den[:, None]
             var_b = psi_z / den[:, None]
-            # 3. psi (ML)
             r = Y - Xb @ mu
-            res_y = r * (psi_y / s)                                     # y - 1'<z> (new mu)
-            Ez = mu[None] * Xb[:, :, None] + (psi_z / s)[None] * r[:, None, :]
-            dz2 = (Ez - mu[None] * Xb[:, :, None]) ** 2                # (n, d+1, K)
+            # 3. psi (ML, or MAP under the inverse-Gamma noise prior)
             if update_psi:
-                tr1 = psi_z.sum(0) - psi_z.sum(0) ** 2 / s             # 1' cov 1, times 1/w_i
-                if noise_prior is None:
-                    psi_y_new = ((w[:, None] * res_y ** 2).sum(0) + sw * tr1) / sw
-                else:
-                    n0, p0 = noise_prior
-                    psi_y_new = ((w[:, None] * res_y ** 2).sum(0) + sw * tr1 + n0 * p0) \
-                        / (sw + n0 + 2.0)
-                ez2 = (w[:, None, None] * dz2).sum(0) + sw * cz + var_b * (w @ (Xb * Xb))[:, None]
+                wr2 = w @ (r * r)                                      # (K,)
+                tr1 = psi_z.sum(0) * psi_y / s                         # 1' cov 1 (unit weight)
+                cz = psi_z - psi_z ** 2 / s                            # diag cov (unit weight)
+                ey2 = (psi_y / s) ** 2 * wr2 + sw * tr1                # sum_i w_i <(y - 1'z)^2>
+                ez2 = (psi_z / s) ** 2 * wr2[None] + sw * cz + var_b * Sxx[:, None]
                 extra = np.where(prior[:, None] > 0, (mu ** 2 + var_b) * prior[:, None], 0.0)
                 denz = sw + (prior > 0)
                 if noise_prior is None:
+                    psi_y = np.maximum(ey2 / sw, floor)
                     psi_z = np.maximum((ez2 + extra) / denz[:, None], floor[None])
                 else:
+                    n0, p0 = noise_prior
+                    psi_y = np.maximum((ey2 + n0 * p0) / (sw + n0 + 2.0), floor)
                     psi_z = np.maximum((ez2 + extra + n0 * p0 / (d + 1))
                                        / (denz[:, None] + n0 + 2.0), floor[None])
-                psi_y = np.maximum(psi_y_new, floor)
                 s = psi_y + psi_z.sum(0)
-                cz = psi_z - psi_z ** 2 / s
-                r = Y - Xb @ mu
-                res_y = r * (psi_y / s)
-                Ez = mu[None] * Xb[:, :, None] + (psi_z / s)[None] * r[:, None, :]
-                dz2 = (Ez - mu[None] * Xb[:, :, None]) ** 2
-            # 4. weights
+            # 4. weights (Jacobi sweep over the inputs: prod_{k != m} by prefix/suffix products)
             if update_w:
-                tr1 = psi_z.sum(0) - psi_z.sum(0) ** 2 / s
-                ey = res_y ** 2 + tr1[None]                            # (n, K)
-                ezz = dz2 + cz[None] + var_b[None] * (Xb * Xb)[:, :, None]
                 if likelihood == "complete":
-                    ll = (-0.5 * (np.log(2 * np.pi * psi_y)[None] + ey / psi_y[None])).sum(1) \
-                        + (-0.5 * (np.log(2 * np.pi * psi_z)[None] + ezz / psi_z[None])).sum((1, 2))
+                    tr1 = psi_z.sum(0) * psi_y / s
+                    cz = psi_z - psi_z ** 2 / s
+                    r2 = r * r
+                    ll = (-0.5 * (np.log(2 * np.pi * psi_y)[None]
+                                  + ((psi_y / s) ** 2 * r2 + tr1) / psi_y)).sum(1)
+                    ll += -0.5 * (np.log(2 * np.pi * psi_z).sum() + (cz / psi_z).sum())
+                    ll += -0.5 * (r2 @ ((psi_z / s) ** 2 / psi_z).sum(0)
+                                  + (Xb * Xb) @ (var_b / psi_z).sum(1))
                 else:
-                    ll = (-0.5 * (np.log(2 * np.pi * s)[None] + r ** 2 / s[None])).sum(1)
+                    ll = (-0.5 * (np.log(2 * np.pi * s)[None] + r * r / s[None])).sum(1)
                 logit_q = -np.log(h[None] * X2)                        # logit(q_im)
-                for m in range(d):
-                    others = np.prod(np.delete(wd, m, axis=1), axis=1)
-                    wd[:, m] = _sigmoid(logit_q[:, m] + others * ll)
+                ones = np.ones((n, 1))
+                pre = np.cumprod(np.hstack([ones, wd[:, :-1]]), axis=1)
+                suf = np.cumprod(np.hstack([ones, wd[:, :0:-1]]), axis=1)[:, ::-1]
+                wd = _sigmoid(logit_q + (pre * suf) * ll[:, None])
                 w = np.prod(wd, axis=1)
             # 5. bandwidths
             if update_h:
