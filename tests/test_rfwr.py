@@ -233,3 +233,35 @@ def test_params_and_determinism(data):
 def test_usable_as_the_internal_model_of_an_arm():
     check_as_internal_model(ilqg_ld.RFWR(10, 2, norm_in=[1, 1, 4, 4] + [1] * 6,
                                          norm_out=[30, 30], init_D=4.0, w_gen=0.2))
+
+
+def test_bisquare_jacobian_where_the_active_set_is_fixed(data):
+    X, Y = data
+    m = ilqg_ld.RFWR(2, 2, init_D=10.0, w_gen=0.3, kernel="bisquare", norm_in=[2.0, 0.5],
+                     norm_out=[3.0, 1.0]).fit(X, Y, n_epochs=3, seed=2)
+    rf = m.receptive_fields()
+
+    def active(x):
+        d = x / [2.0, 0.5] - rf["centre"]
+        q = np.einsum("ki,kij,kj->k", d, rf["D"], d)
+        return tuple(np.flatnonzero((q < 4.0) & rf["trustworthy"]).tolist())
+
+    Xq = np.random.default_rng(7).uniform(-1, 1, (20, 2)) * [2.0, 0.5]
+    assert_jacobian_matches_fd(m, Xq, [2.0, 0.5], active=active, min_checked=10)
+
+
+@pytest.mark.parametrize("options", [
+    {"safeguard": "rfwr_m"}, {"prune_rule": "lwpr_c"}, {"metric_gate": "any"},
+    {"clip_transient": False}, {"w_prune": 0.5}, {"w_prune": 0.5, "prune_rule": "lwpr_c"}])
+def test_options_learn_and_stay_finite(options, data):
+    X, Y = data
+    m = ilqg_ld.RFWR(2, 2, init_D=40.0, w_gen=0.3, norm_in=[2.0, 0.5], norm_out=[3.0, 1.0],
+                     **options).fit(X, Y, n_epochs=2, seed=0)
+    Yp, J = m.predict_jacobian(X[:20])
+    assert np.isfinite(Yp).all() and np.isfinite(J).all() and m.num_rfs[0] > 3
+    if options.get("w_prune") == 0.5:
+        assert m.n_pruned_ > 0
+    rf = m.receptive_fields()
+    # a pruned store stays consistent: D = M'M for every remaining RF
+    np.testing.assert_allclose(rf["D"], np.einsum("kai,kaj->kij", rf["M"], rf["M"]),
+                               rtol=1e-12, atol=1e-12)
