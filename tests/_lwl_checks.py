@@ -163,6 +163,21 @@ def check_save_load(model, X, Y, Xq, tmp_path):
     np.savez(tmp_path / "nan.npz", **bad)
     with pytest.raises(ValueError, match="corrupt"):
         cls.load(tmp_path / "nan.npz")
+    # atomic: a failing write leaves the previous file intact and no temporary behind
+    before = path.read_bytes()
+
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    real = np.savez
+    np.savez = boom
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            model.save(path)
+    finally:
+        np.savez = real
+    assert path.read_bytes() == before
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
     with zipfile.ZipFile(tmp_path / "noheader.npz", "w") as zf:
         zf.writestr("x.npy", b"")
     with pytest.raises(ValueError):

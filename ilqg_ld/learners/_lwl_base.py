@@ -243,12 +243,54 @@ class ArrayStateLearner:
         """The inverse of :meth:`_compact_state` (writeable, C-contiguous arrays)."""
         return {k: np.array(v, copy=True, order="C") for k, v in st.items()}
 
+    def _members(self):
+        """(JSON-able header, dict of arrays) of the file format.
+
+        Also the form in which a container (e.g. a ``TwoRateLearner``) can store this
+        model as one of its parts; :meth:`_from_members` is the inverse.
+        """
+        params = {k: _encode(v) for k, v in self.get_params().items()}
+        header = {"format": self._FORMAT, "version": self._VERSION, "params": params}
+        st = self.__dict__.get("_state")
+        arrays = {} if st is None else self._compact_state()
+        header["learned"] = st is not None
+        try:
+            json.dumps(header, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"cannot save {type(self).__name__}: a hyperparameter is not "
+                             f"serialisable ({exc})") from None
+        return header, arrays
+
+    @classmethod
+    def _from_members(cls, path, header, arrays):
+        """The model of a header and arrays from :meth:`_members`; ValueError naming ``path``."""
+        what = f"{cls.__name__} model"
+        check_format(path, header, cls._FORMAT, cls._VERSION, what, cls.__name__)
+        try:
+            model = cls(**{k: _decode(v) for k, v in header["params"].items()})
+            model._validated()
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ValueError(f"{path!r}: invalid {cls.__name__} parameters in header "
+                             f"({exc})") from None
+        if not header.get("learned", False):
+            return model
+        missing = [k for k in cls._STATE_KEYS if k not in arrays]
+        if missing:
+            raise ValueError(f"{path!r}: {cls.__name__} state is incomplete (missing {missing})")
+        st = {k: arrays[k] for k in cls._STATE_KEYS}
+        try:
+            model._check_state(st)
+        except ValueError as exc:
+            raise ValueError(f"{path!r}: corrupt {cls.__name__} state ({exc})") from None
+        object.__setattr__(model, "_state", model._expand_state(st))
+        return model
+
     def save(self, path):
         """Save hyperparameters and learned state atomically.
 
         The file is an ``.npz`` archive with a JSON ``header`` member
-        (``format``, ``version``, ``params``) and one member per state array;
-        it is written to a temporary file in the destination folder and moved
+        (``format``, ``version``, ``params``, ``learned``) and one member per state
+        array; it is written to a temporary file in the destination folder and moved
         into place (:func:`ilqg_ld.io.write_npz`).
 
         Parameters
@@ -261,16 +303,7 @@ class ArrayStateLearner:
         ValueError
             If a hyperparameter cannot be stored as JSON (nothing is written).
         """
-        params = {k: _encode(v) for k, v in self.get_params().items()}
-        header = {"format": self._FORMAT, "version": self._VERSION, "params": params}
-        st = self.__dict__.get("_state")
-        arrays = {} if st is None else self._compact_state()
-        header["learned"] = st is not None
-        try:
-            json.dumps(header, allow_nan=False)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"cannot save {type(self).__name__}: a hyperparameter is not "
-                             f"serialisable ({exc})") from None
+        header, arrays = self._members()
         write_npz(path, header, arrays)
 
     @classmethod
@@ -295,27 +328,8 @@ class ArrayStateLearner:
             If the file is corrupt, foreign, or of an unsupported version.
         """
         path = os.fspath(path)
-        what = f"{cls.__name__} model"
-        header, arrays = read_npz(path, what)
-        check_format(path, header, cls._FORMAT, cls._VERSION, what, cls.__name__)
-        try:
-            model = cls(**{k: _decode(v) for k, v in header["params"].items()})
-            model._validated()
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise ValueError(f"{path!r}: invalid {cls.__name__} parameters in header "
-                             f"({exc})") from None
-        if not header.get("learned", False):
-            return model
-        missing = [k for k in cls._STATE_KEYS if k not in arrays]
-        if missing:
-            raise ValueError(f"{path!r}: {cls.__name__} state is incomplete (missing {missing})")
-        st = {k: arrays[k] for k in cls._STATE_KEYS}
-        try:
-            model._check_state(st)
-        except ValueError as exc:
-            raise ValueError(f"{path!r}: corrupt {cls.__name__} state ({exc})") from None
-        object.__setattr__(model, "_state", model._expand_state(st))
-        return model
+        header, arrays = read_npz(path, f"{cls.__name__} model")
+        return cls._from_members(path, header, arrays)
 
     def _check_state(self, st):  # pragma: no cover - every subclass overrides it
         raise NotImplementedError
