@@ -265,3 +265,46 @@ def test_options_learn_and_stay_finite(options, data):
     # a pruned store stays consistent: D = M'M for every remaining RF
     np.testing.assert_allclose(rf["D"], np.einsum("kai,kaj->kij", rf["M"], rf["M"]),
                                rtol=1e-12, atol=1e-12)
+
+
+def test_centred_form_approximates_batch_least_squares():
+    """rfwr.m's centred form recentres each sample with the running mean, so its local model
+    is only close to batch WLS (spec check: relative error < 1e-3 after 500 samples, lambda 1)."""
+    rng = np.random.default_rng(8)
+    n, m = 3, 500
+    X = rng.uniform(-1, 1, (m + 1, n))
+    Y = (X @ [[1.0], [-2.0], [0.5]]) + np.sin(2 * X[:, :1]) + 0.05 * rng.standard_normal((m + 1, 1))
+    model = ilqg_ld.RFWR(n, 1, init_D=0.3, update_D=False, w_gen=1e-8, w_prune=1.0,
+                         init_lambda=1.0, final_lambda=1.0, tau_lambda=1.0,
+                         local_model="centred").partial_fit(X, Y)
+    rf = model.receptive_fields()
+    c = X[0]
+    w = np.exp(-0.5 * 0.3 * ((X[1:] - c) ** 2).sum(1))
+    Z = np.hstack([X[1:], np.ones((m, 1))])
+    coef = np.linalg.lstsq(Z * np.sqrt(w)[:, None], Y[1:, 0] * np.sqrt(w), rcond=None)[0]
+    slope = rf["beta"][0, :n, 0]
+    assert np.linalg.norm(slope - coef[:n]) / np.linalg.norm(coef[:n]) < 1e-3
+    # its prediction at the weighted mean of x is the weighted mean of y, as batch WLS's
+    xbar = (w[:, None] * X[1:]).sum(0) / w.sum()
+    np.testing.assert_allclose(rf["mean_x"][0], xbar, rtol=1e-10)
+    np.testing.assert_allclose(rf["beta"][0, n, 0], (w * Y[1:, 0]).sum() / w.sum(), rtol=1e-10)
+
+
+def test_centred_form_jacobian_and_save(data, tmp_path):
+    X, Y = data
+    m = ilqg_ld.RFWR(2, 2, init_D=25.0, w_gen=0.2, local_model="centred", norm_in=[2.0, 0.5],
+                     norm_out=[3.0, 1.0]).fit(X, Y, n_epochs=3, seed=1)
+    Xq = np.random.default_rng(9).uniform(-1, 1, (20, 2)) * [2.0, 0.5]
+    assert_jacobian_matches_fd(m, Xq, [2.0, 0.5], min_checked=20)
+    Yb, Jb = m.predict_jacobian(Xq)
+    y1, J1 = m.predict_jacobian(Xq[0])
+    np.testing.assert_allclose(J1, Jb[0], rtol=1e-12, atol=1e-14)
+    rf = m.receptive_fields()
+    xn = Xq / [2.0, 0.5]
+    d = xn[:, None, :] - rf["centre"][None]
+    w = np.exp(-0.5 * np.einsum("bki,kij,bkj->bk", d, rf["D"], d)) * rf["trustworthy"]
+    yk = np.einsum("bki,kio->bko", xn[:, None, :] - rf["mean_x"][None], rf["beta"][:, :2]) \
+        + rf["beta"][None, :, 2]
+    np.testing.assert_allclose(m.predict(Xq), (w[..., None] * yk).sum(1) / w.sum(1)[:, None]
+                               * [3.0, 1.0], rtol=1e-12)
+    check_save_load(m, X[:30], Y[:30], Xq, tmp_path)

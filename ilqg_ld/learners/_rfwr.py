@@ -13,10 +13,13 @@ and pruned where two overlap.
 
 Choices where the sources leave room (each a parameter)
 -------------------------------------------------------
-1. **Augmented local model.** An RF regresses y on xh = [x - c; 1] (c its
-   centre), so its RLS solution is exactly the forgetting-weighted batch
-   least-squares solution with the prior term lambda^(n-1) P0^-1 (rfwr.m's
-   centred form, which recentres with a running mean, is not provided).
+1. **Local model** ``local_model``. ``"augmented"`` (default): an RF regresses
+   y on xh = [x - c; 1] (c its centre), so its RLS solution is exactly the
+   forgetting-weighted batch least-squares solution with the prior term
+   lambda^(n-1) P0^-1. ``"centred"`` (rfwr.m): the intercept is the weighted
+   running mean beta0 of y and the slopes regress y - beta0 on x - mean_x with
+   the running mean of x at each sample, which matches batch least squares only
+   approximately; predictions are beta0 + B' (x - mean_x).
 2. **Transient multiplier** ``clip_transient=True``: T = min(1, (SSE/E)^4)
    as in the LWPR C library (rfwr.m does not clip).
 3. **Step safeguard** ``safeguard``: where a step of M_rm exceeds 0.1 max|M|,
@@ -122,6 +125,8 @@ class RFWR(ArrayStateLearner):
         Which of two overlapping RFs is removed (module notes, 5).
     metric_gate : {"all", "any"}, default="all"
         Skip the metric update while all/any variance inflation factor > 5.
+    local_model : {"augmented", "centred"}, default="augmented"
+        The RF's regression (module notes, 1).
 
     Attributes
     ----------
@@ -158,13 +163,14 @@ class RFWR(ArrayStateLearner):
     _FORMAT = "ilqg_ld.RFWR"
     _VERSION = 1
     _KIND = "rfwr"
-    _STRUCTURAL = ("n_in", "n_out", "norm_in", "norm_out", "kernel", "diag_only")
+    _STRUCTURAL = ("n_in", "n_out", "norm_in", "norm_out", "kernel", "diag_only",
+                   "local_model")
 
     def __init__(self, n_in, n_out, *, init_D=25.0, init_alpha=50.0, norm_in=1.0,
                  norm_out=1.0, diag_only=True, update_D=True, penalty=1e-6, w_gen=0.1,
                  w_prune=0.9, init_lambda=0.999, final_lambda=0.9999, tau_lambda=0.99999,
                  init_P=1e10, kernel="gaussian", clip_transient=True, safeguard="lwpr_c",
-                 prune_rule="rfwr_m", metric_gate="all"):
+                 prune_rule="rfwr_m", metric_gate="all", local_model="augmented"):
         self.n_in = n_in
         self.n_out = n_out
         self.init_D = init_D
@@ -185,6 +191,7 @@ class RFWR(ArrayStateLearner):
         self.safeguard = safeguard
         self.prune_rule = prune_rule
         self.metric_gate = metric_gate
+        self.local_model = local_model
 
     # -------------------------------------------------------------- validation
     def _validated(self):
@@ -245,6 +252,8 @@ class RFWR(ArrayStateLearner):
                                                  ("rfwr_m", "lwpr_c")) == "lwpr_c")
         par[K.P_GATE_ANY] = float(check_choice(self.metric_gate, "metric_gate",
                                                ("all", "any")) == "any")
+        par[K.P_CENTRED] = float(check_choice(self.local_model, "local_model",
+                                              ("augmented", "centred")) == "centred")
         packed = {"n": n, "nout": nout, "par": par, "init_D": np.ascontiguousarray(D),
                   "init_M": np.ascontiguousarray(M), "init_alpha": np.ascontiguousarray(A),
                   "norm_in": _vector(self.norm_in, "norm_in", n),
@@ -411,18 +420,21 @@ class RFWR(ArrayStateLearner):
             # the diagonal-metric case is LWPR's batched blend (bit-for-bit the same sums)
             from ._lwpr_predict import _jacobian_diag_rows
 
-            Cc, Dg, MX, G, B0, T, cnt = self._diag_tables(st, nout, nrf)
+            Cc, Dg, MX, G, B0, T, cnt = self._diag_tables(st, nout, nrf,
+                                                          p["par"][K.P_CENTRED] != 0.0)
             _jacobian_diag_rows(Xa, Cc, Dg, MX, G, B0, T, cnt, int(p["par"][K.P_KERNEL]),
                                 p["norm_in"], p["norm_out"], cutoff, Y, J)
         else:
+            centred = p["par"][K.P_CENTRED] != 0.0
             K.predict_rows(Xa, st["C"], st["D"], st["B"], st["P"], st["E"], st["S"], st["TR"],
-                           nrf, int(p["par"][K.P_KERNEL]), p["par"][K.P_DIAG_ONLY] != 0.0,
-                           p["norm_in"], p["norm_out"], cutoff, want_J, want_conf, Y, J, C, W)
+                           st["MX"] if centred else st["C"], nrf, int(p["par"][K.P_KERNEL]),
+                           p["par"][K.P_DIAG_ONLY] != 0.0, centred, p["norm_in"], p["norm_out"],
+                           cutoff, want_J, want_conf, Y, J, C, W)
         if single:
             return Y[0], J[0], C[0], W[:1]
         return Y, J, C, W
 
-    def _diag_tables(self, st, nout, nrf):
+    def _diag_tables(self, st, nout, nrf, centred):
         cache = self.__dict__.get("_cache")
         if cache is None:
             cache = {}
@@ -437,7 +449,9 @@ class RFWR(ArrayStateLearner):
             T = np.ascontiguousarray(np.broadcast_to(st["TR"][:nrf] != 0, (nout, nrf)))
             cnt = np.zeros((nout, 3), dtype=np.int64)
             cnt[:, 0] = nrf
-            cache["diag"] = (Cc, Dg, Cc, G, B0, T, cnt)
+            MX = (np.ascontiguousarray(np.broadcast_to(st["MX"][:nrf], (nout, nrf, n)))
+                  if centred else Cc)
+            cache["diag"] = (Cc, Dg, MX, G, B0, T, cnt)
         return cache["diag"]
 
     def predict(self, X, cutoff=0.0):

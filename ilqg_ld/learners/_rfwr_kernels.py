@@ -44,8 +44,9 @@ from ._lwpr_kernels import _kernel
 SW, SN, SLAM, SWL = 0, 1, 2, 3
 N_SCAL = 4
 (P_INIT_LAMBDA, P_FINAL_LAMBDA, P_TAU_LAMBDA, P_PENALTY, P_W_GEN, P_W_PRUNE, P_INIT_P,
- P_DIAG_ONLY, P_UPDATE_D, P_KERNEL, P_CLIP_T, P_SAFEGUARD_M, P_PRUNE_LWPR, P_GATE_ANY) = range(14)
-N_PAR = 14
+ P_DIAG_ONLY, P_UPDATE_D, P_KERNEL, P_CLIP_T, P_SAFEGUARD_M, P_PRUNE_LWPR, P_GATE_ANY,
+ P_CENTRED) = range(15)
+N_PAR = 15
 
 W_UPDATE = 0.001        # rfwr.m: an RF is updated only if w > 0.001
 VIF_TRUST = 10.0        # rfwr.m: trustworthy once max(vif) < 10 ...
@@ -125,15 +126,23 @@ def _update_rf(i, xn, yn, w, dwdq, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, T
     for a in range(n):
         d = xn[a] - MX[i, a]
         VX[i, a] = (Sacc * VX[i, a] + w * d * d) / (Sacc + w)
+    centred = par[P_CENTRED] != 0.0
     for a in range(n):
         dx[a] = xn[a] - C[i, a]
-        xh[a] = dx[a]
-    xh[n] = 1.0
+        xh[a] = xn[a] - MX[i, a] if centred else dx[a]
+    # augmented: xh = [x - c; 1]; centred: xh = [x - mean_x; 0] and the intercept row of B
+    # is the weighted running mean of y (rfwr.m), the RLS target t = y - beta0
+    xh[n] = 0.0 if centred else 1.0
+    if centred:
+        for o in range(nout):
+            B[i, n, o] = (Sacc * B[i, n, o] + w * yn[o]) / (Sacc + w)
     # 5. weighted RLS with forgetting
     for o in range(nout):
-        acc = yn[o]
-        for a in range(n1):
+        acc = yn[o] - (B[i, n, o] if centred else 0.0)
+        for a in range(n):
             acc -= B[i, a, o] * xh[a]
+        if not centred:
+            acc -= B[i, n, o]
         e_cv[o] = acc
     xPx = 0.0
     for a in range(n1):
@@ -157,8 +166,8 @@ def _update_rf(i, xn, yn, w, dwdq, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, T
         for o in range(nout):
             B[i, a, o] += w * Px[a] * e_cv[o]
     for o in range(nout):
-        acc = yn[o]
-        for a in range(n1):
+        acc = yn[o] - B[i, n, o]
+        for a in range(n):
             acc -= B[i, a, o] * xh[a]
         e[o] = acc
         yrf[o] = yn[o] - acc
@@ -267,17 +276,21 @@ def _init_rf(j, xn, yn, tmpl, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, pa
             P[j, a, b] = 0.0
             R[j, a, b] = 0.0
         P[j, a, a] = par[P_INIT_P]
+    if par[P_CENTRED] != 0.0:
+        P[j, n, n] = 0.0      # the intercept is not an RLS coefficient in the centred form
     if tmpl >= 0:
         for a in range(n):
             for b in range(n):
                 M[j, a, b] = M[tmpl, a, b]
                 D[j, a, b] = D[tmpl, a, b]
                 AL[j, a, b] = AL[tmpl, a, b]
-        # intercept: the template's local model at the new centre
+        # intercept: rfwr.m copies beta0 (centred form); the augmented form takes the
+        # template's local model at the new centre
         for o in range(nout):
             acc = B[tmpl, n, o]
-            for a in range(n):
-                acc += B[tmpl, a, o] * (xn[a] - C[tmpl, a])
+            if par[P_CENTRED] == 0.0:
+                for a in range(n):
+                    acc += B[tmpl, a, o] * (xn[a] - C[tmpl, a])
             B[j, n, o] = acc
     else:
         for a in range(n):
@@ -416,11 +429,12 @@ def update_stream(X, Y, start, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, c
 
 
 @njit(cache=True, error_model="numpy")
-def predict_rows(X, C, D, B, P, E, S, TR, nrf, kern, diag, norm_in, norm_out, cutoff, want_J,
-                 want_conf, Y, J, CONF, WMAX):
+def predict_rows(X, C, D, B, P, E, S, TR, REF, nrf, kern, diag, centred, norm_in, norm_out,
+                 cutoff, want_J, want_conf, Y, J, CONF, WMAX):
     """Blended prediction of raw rows X over the trustworthy RFs with w > cutoff.
 
-    y = sum_k w_k yhat_k / sum_k w_k with yhat_k = beta_k' [x - c_k; 1]; the
+    y = sum_k w_k yhat_k / sum_k w_k with yhat_k = beta0_k + B_k' (x - r_k), r_k = REF[k]
+    (the centre c_k, or mean_x in the centred form); the
     Jacobian (``want_J``) is [sum_k w_k slope_k + sum_k (yhat_k - y) grad w_k'] /
     sum_k w_k with grad w_k = 2 K'(q_k) D_k (x - c_k) (normalised units, then
     scaled by norm_out / norm_in); conf (``want_conf``) is
@@ -460,10 +474,13 @@ def predict_rows(X, C, D, B, P, E, S, TR, nrf, kern, diag, norm_in, norm_out, cu
                 wmax = w
             if not (w > cutoff and TR[i] != 0):
                 continue
+            for a in range(n):
+                xh[a] = xn[a] - REF[i, a]
+            xh[n] = 0.0 if centred else 1.0
             for o in range(nout):
                 acc = B[i, n, o]
                 for a in range(n):
-                    acc += B[i, a, o] * dx[a]
+                    acc += B[i, a, o] * xh[a]
                 yk[o] = acc
                 sy[o] += w * acc
             sw += w
@@ -475,9 +492,6 @@ def predict_rows(X, C, D, B, P, E, S, TR, nrf, kern, diag, norm_in, norm_out, cu
                     for a in range(n):
                         sydw[o, a] += yk[o] * two * Dd[a] + w * B[i, a, o]
             if want_conf:
-                for a in range(n):
-                    xh[a] = dx[a]
-                xh[n] = 1.0
                 xPx = 0.0
                 for a in range(n + 1):
                     acc = 0.0
