@@ -14,7 +14,8 @@ Parts
   the model size (``num_rfs``) and the nMSE per output on rows 1000-1999. ``LWPR`` with
   ``ilqg_ld.default_lwpr_options`` is the baseline in the same process; ratios are to it.
   The numba kernels are compiled before any timing.
-* ``figures``: RFWR on the LWPR cross protocol (``tests/data/lwpr_cross``, 20 epochs);
+* ``figures``: RFWR on the LWPR cross protocol (``tests/data/lwpr_cross``, 20 epochs, with
+  and without meta-learning);
   BayesianLWR's mean-field / exact posterior variance ratio, its kernel opening on a line
   and its 1-D fit of sin(3x) with both weight evidences; CMAC on sin(2 pi x) against the
   number of tilings (the lecture's exercise) and on a 10-input function with and without
@@ -112,11 +113,11 @@ def figures():
     out = {}
     Xtr, Ytr, Xte, Yte = load()
     Ytr, Yte = Ytr.reshape(len(Ytr), -1), Yte.reshape(len(Yte), -1)
-    for diag in (False, True):
+    for diag, meta in ((False, True), (False, False), (True, False)):
         m = ilqg_ld.RFWR(2, 1, init_D=25.0, w_gen=0.2, init_alpha=250.0, penalty=1e-6,
-                         diag_only=diag).fit(Xtr, Ytr, n_epochs=20, seed=0)
+                         diag_only=diag, meta=meta).fit(Xtr, Ytr, n_epochs=20, seed=0)
         P = m.predict(Xte)
-        out[f"rfwr_cross_20_epochs_diag_only_{diag}"] = {
+        out[f"rfwr_cross_20_epochs_diag_only_{diag}_meta_{meta}"] = {
             "num_rfs": int(m.num_rfs[0]), "n_pruned": m.n_pruned_,
             "nmse": round(float(np.mean((P - Yte) ** 2) / np.var(Yte)), 4)}
     rng = np.random.default_rng(0)

@@ -308,3 +308,57 @@ def test_centred_form_jacobian_and_save(data, tmp_path):
     np.testing.assert_allclose(m.predict(Xq), (w[..., None] * yk).sum(1) / w.sum(1)[:, None]
                                * [3.0, 1.0], rtol=1e-12)
     check_save_load(m, X[:30], Y[:30], Xq, tmp_path)
+
+
+@pytest.mark.parametrize("diag", [True, False])
+def test_metric_curvature_against_finite_differences_of_the_gradient(diag):
+    """d2w/dM_rm^2 and d2J2/dM_rm^2 (meta-learning) against central differences of the exact
+    gradient terms (themselves checked against FD above)."""
+    from ilqg_ld.learners import _rfwr_kernels as K
+
+    rng = np.random.default_rng(12)
+    n = 3
+    M = np.triu(rng.uniform(0.5, 2.0, (n, n)))
+    if diag:
+        M = np.diag(np.diag(M))
+    dx = rng.uniform(-0.5, 0.5, n)
+    pen = 0.7
+
+    def grad(Mx, part):
+        w = np.exp(-0.5 * dx @ Mx.T @ Mx @ dx)
+        G = np.zeros((n, n))
+        if part == "w":
+            K.metric_gradient(Mx, Mx.T @ Mx, dx, -0.5 * w, 1.0, 0.0, 0.0, 1, diag, G)
+        else:
+            K.metric_gradient(Mx, Mx.T @ Mx, dx, -0.5 * w, 0.0, 1.0, pen, 1, diag, G)
+        return G
+
+    w = np.exp(-0.5 * dx @ M.T @ M @ dx)
+    Hw = np.zeros((n, n))
+    Hp = np.zeros((n, n))
+    K.metric_curvature(M, M.T @ M, dx, -0.5 * w, 0.25 * w, 1.0, 0.0, 0.0, 0.0, 1, diag, Hw)
+    K.metric_curvature(M, M.T @ M, dx, -0.5 * w, 0.25 * w, 0.0, 0.0, 1.0, pen, 1, diag, Hp)
+    for r in range(n):
+        for m in range(r, n):
+            if diag and m != r:
+                continue
+            E = np.zeros((n, n))
+            E[r, m] = 1e-6
+            for part, Hc in (("w", Hw), ("p", Hp)):
+                fd = (grad(M + E, part)[r, m] - grad(M - E, part)[r, m]) / 2e-6
+                np.testing.assert_allclose(Hc[r, m], fd, rtol=1e-6, atol=1e-9)
+
+
+def test_meta_learning_adapts_the_rates_and_stays_finite(cross_data):
+    Xtr, Ytr, Xte, Yte = cross_data
+    m = ilqg_ld.RFWR(2, 1, init_D=25.0, w_gen=0.2, init_alpha=250.0, diag_only=False,
+                     meta=True).fit(Xtr, Ytr.reshape(-1, 1), n_epochs=5, seed=0)
+    rf = m.receptive_fields()
+    assert np.isfinite(rf["M"]).all() and np.isfinite(rf["log_alpha"]).all()
+    upper = np.triu(np.ones((2, 2), dtype=bool))
+    assert np.any(np.abs(rf["alpha"][:, upper] - 250.0) > 1.0)
+    # alpha = exp(b) after each meta step (unless the step safeguard halved it since)
+    assert np.mean(np.isclose(rf["alpha"][:, upper], np.exp(rf["log_alpha"][:, upper]),
+                              rtol=1e-12)) > 0.8
+    P = m.predict(Xte)[:, 0]
+    assert np.mean((P - Yte.ravel()) ** 2) / np.var(Yte) < 0.2

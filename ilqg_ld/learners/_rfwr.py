@@ -41,7 +41,10 @@ Choices where the sources leave room (each a parameter)
 7. **Confidence** (not in rfwr.m, heuristic): per RF
    sigma_k^2 = (E_k / W_k)(1 + xh' P_k xh) per output, blended as
    sqrt(sum w_k (sigma_k^2 + (yhat_k - y)^2) / sum w_k).
-8. **No meta-learning** of alpha.
+8. **Meta-learning** (``meta``, off by default): before the metric step each
+   element's log rate b = log alpha moves by -clip(meta_rate T dJ/dM h, +-0.1)
+   (b clipped to [-10, 10]) and its trace h <- h max(0, 1 - alpha T d2J/dM^2)
+   - alpha T dJ/dM, as in LWPR, with rfwr.m's d2J1/dw2.
 
 Bad input (non-finite, wrong shape or type) raises before any state changes.
 Far from every trustworthy RF the prediction is 0, J = 0 and conf = 1e20 norm_out.
@@ -56,7 +59,8 @@ from ..validation import as_float_array, check_choice, check_int, check_real
 __all__ = ["RFWR"]
 
 _KERNELS = {"gaussian": 0, "bisquare": 1}
-_STATE = ("C", "M", "D", "AL", "B", "P", "H", "R", "MX", "VX", "E", "SSE", "S", "TR", "cnt")
+_STATE = ("C", "M", "D", "AL", "MB", "MH", "B", "P", "H", "R", "MX", "VX", "E", "SSE", "S", "TR",
+          "cnt")
 
 
 def _kern():
@@ -127,6 +131,11 @@ class RFWR(ArrayStateLearner):
         Skip the metric update while all/any variance inflation factor > 5.
     local_model : {"augmented", "centred"}, default="augmented"
         The RF's regression (module notes, 1).
+    meta : bool, default=False
+        Meta-learning of the rates alpha (incremental delta-bar-delta, Sutton 1992),
+        with rfwr.m's second derivative of the cost.
+    meta_rate : float, default=250.0
+        Meta learning rate, > 0.
 
     Attributes
     ----------
@@ -170,7 +179,8 @@ class RFWR(ArrayStateLearner):
                  norm_out=1.0, diag_only=True, update_D=True, penalty=1e-6, w_gen=0.1,
                  w_prune=0.9, init_lambda=0.999, final_lambda=0.9999, tau_lambda=0.99999,
                  init_P=1e10, kernel="gaussian", clip_transient=True, safeguard="lwpr_c",
-                 prune_rule="rfwr_m", metric_gate="all", local_model="augmented"):
+                 prune_rule="rfwr_m", metric_gate="all", local_model="augmented", meta=False,
+                 meta_rate=250.0):
         self.n_in = n_in
         self.n_out = n_out
         self.init_D = init_D
@@ -192,6 +202,8 @@ class RFWR(ArrayStateLearner):
         self.prune_rule = prune_rule
         self.metric_gate = metric_gate
         self.local_model = local_model
+        self.meta = meta
+        self.meta_rate = meta_rate
 
     # -------------------------------------------------------------- validation
     def _validated(self):
@@ -200,7 +212,7 @@ class RFWR(ArrayStateLearner):
             return packed
         n = check_int(self.n_in, "n_in", low=1)
         nout = check_int(self.n_out, "n_out", low=1)
-        for name in ("diag_only", "update_D", "clip_transient"):
+        for name in ("diag_only", "update_D", "clip_transient", "meta"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
         D = as_float_array(self.init_D, "init_D")
@@ -252,6 +264,8 @@ class RFWR(ArrayStateLearner):
                                                  ("rfwr_m", "lwpr_c")) == "lwpr_c")
         par[K.P_GATE_ANY] = float(check_choice(self.metric_gate, "metric_gate",
                                                ("all", "any")) == "any")
+        par[K.P_META] = float(bool(self.meta))
+        par[K.P_META_RATE] = check_real(self.meta_rate, "meta_rate", low=0, low_open=True)
         par[K.P_CENTRED] = float(check_choice(self.local_model, "local_model",
                                               ("augmented", "centred")) == "centred")
         packed = {"n": n, "nout": nout, "par": par, "init_D": np.ascontiguousarray(D),
@@ -266,7 +280,8 @@ class RFWR(ArrayStateLearner):
         n1 = n + 1
         z = np.zeros
         return {"C": z((cap, n)), "M": z((cap, n, n)), "D": z((cap, n, n)),
-                "AL": z((cap, n, n)), "B": z((cap, n1, nout)), "P": z((cap, n1, n1)),
+                "AL": z((cap, n, n)), "MB": z((cap, n, n)), "MH": z((cap, n, n)),
+                "B": z((cap, n1, nout)), "P": z((cap, n1, n1)),
                 "H": z((cap, n1, nout)), "R": z((cap, n1, n1)), "MX": z((cap, n)),
                 "VX": z((cap, n)), "E": z((cap, nout)), "SSE": z((cap, nout)),
                 "S": z((cap, 4)), "TR": z(cap, dtype=np.int64), "cnt": z(3, dtype=np.int64),
@@ -387,7 +402,8 @@ class RFWR(ArrayStateLearner):
         K = _kern()
         t = 0
         while t < X.shape[0]:
-            t = K.update_stream(X, Y, t, st["C"], st["M"], st["D"], st["AL"], st["B"], st["P"],
+            t = K.update_stream(X, Y, t, st["C"], st["M"], st["D"], st["AL"], st["MB"], st["MH"],
+                                st["B"], st["P"],
                                 st["H"], st["R"], st["MX"], st["VX"], st["E"], st["SSE"],
                                 st["S"], st["TR"], st["cnt"], p["par"], p["init_M"], p["init_D"],
                                 p["init_alpha"], p["norm_in"], p["norm_out"], Yp)
@@ -570,6 +586,7 @@ class RFWR(ArrayStateLearner):
         st = self._fitted()
         r = int(st["cnt"][0])
         out = {"centre": st["C"][:r], "D": st["D"][:r], "M": st["M"][:r], "alpha": st["AL"][:r],
+               "log_alpha": st["MB"][:r], "meta_trace": st["MH"][:r],
                "beta": st["B"][:r], "P": st["P"][:r], "W": st["S"][:r, 0],
                "n_data": st["S"][:r, 1], "lambda": st["S"][:r, 2], "w": st["S"][:r, 3],
                "E": st["E"][:r], "SSE": st["SSE"][:r], "trustworthy": st["TR"][:r] != 0,
@@ -592,6 +609,7 @@ class RFWR(ArrayStateLearner):
         n, nout = p["n"], p["nout"]
         n1 = n + 1
         shapes = {"C": (None, n), "M": (None, n, n), "D": (None, n, n), "AL": (None, n, n),
+                  "MB": (None, n, n), "MH": (None, n, n),
                   "B": (None, n1, nout), "P": (None, n1, n1), "H": (None, n1, nout),
                   "R": (None, n1, n1), "MX": (None, n), "VX": (None, n), "E": (None, nout),
                   "SSE": (None, nout), "S": (None, 4)}

@@ -17,6 +17,8 @@ array     shape              content (normalised units)
 ``M``     (cap, N, N)        upper-triangular factor, D = M'M
 ``D``     (cap, N, N)        distance metric
 ``AL``    (cap, N, N)        learning rates alpha of M
+``MB``    (cap, N, N)        log learning rates b (meta-learning)
+``MH``    (cap, N, N)        meta-learning memory trace h
 ``B``     (cap, N1, K)       local model beta: slopes (rows 0..N-1), intercept (row N)
 ``P``     (cap, N1, N1)      RLS inverse covariance
 ``H``     (cap, N1, K)       PRESS memory trace H
@@ -45,8 +47,8 @@ SW, SN, SLAM, SWL = 0, 1, 2, 3
 N_SCAL = 4
 (P_INIT_LAMBDA, P_FINAL_LAMBDA, P_TAU_LAMBDA, P_PENALTY, P_W_GEN, P_W_PRUNE, P_INIT_P,
  P_DIAG_ONLY, P_UPDATE_D, P_KERNEL, P_CLIP_T, P_SAFEGUARD_M, P_PRUNE_LWPR, P_GATE_ANY,
- P_CENTRED) = range(15)
-N_PAR = 15
+ P_CENTRED, P_META, P_META_RATE) = range(17)
+N_PAR = 17
 
 W_UPDATE = 0.001        # rfwr.m: an RF is updated only if w > 0.001
 VIF_TRUST = 10.0        # rfwr.m: trustworthy once max(vif) < 10 ...
@@ -106,8 +108,37 @@ def metric_gradient(M, D, dx, dwdq, dJ1dw, wW, penalty_n, nout, diag, G):
 
 
 @njit(cache=True, error_model="numpy")
-def _update_rf(i, xn, yn, w, dwdq, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, par, ws,
-               yrf):
+def metric_curvature(M, D, dx, dwdq, ddwdqdq, dJ1dw, ddJ1dw, wW, penalty_n, nout, diag, Hc):
+    """Diagonal second derivatives d2J/dM_rm^2 (upper triangle of Hc), for meta-learning.
+
+    d2J/dM_rm^2 = (w / W') d2J2/dM_rm^2 + [d2w/dM_rm^2 dJ1/dw + (dw/dM_rm)^2 d2J1/dw2] / K with
+    d2w/dM_rm^2 = K''(q) (dq/dM_rm)^2 + K'(q) 2 dx_m^2 and
+    d2J2/dM_rm^2 = 4 (gamma / N)(D_mm + sum_{j>=r} M_rj^2 + M_rm^2).
+    """
+    n = M.shape[0]
+    for r in range(n):
+        for m in range(n):
+            Hc[r, m] = 0.0
+    for r in range(n):
+        mdx = 0.0
+        msq = 0.0
+        for j in range(r, n):
+            mdx += M[r, j] * dx[j]
+            msq += M[r, j] * M[r, j]
+        for m in range(r, n):
+            if diag and m != r:
+                continue
+            dq = 2.0 * dx[m] * (M[r, r] * dx[r] if diag else mdx)
+            dw = dwdq * dq
+            d2w = ddwdqdq * dq * dq + dwdq * 2.0 * dx[m] * dx[m]
+            s2 = M[r, r] * M[r, r] if diag else msq
+            d2J2 = 4.0 * penalty_n * (D[m, m] + s2 + M[r, m] * M[r, m])
+            Hc[r, m] = wW * d2J2 + (d2w * dJ1dw + dw * dw * ddJ1dw) / nout
+
+
+@njit(cache=True, error_model="numpy")
+def _update_rf(i, xn, yn, w, dwdq, ddwdqdq, C, M, D, AL, MB, MH, B, P, H, R, MX, VX, E, SSE, S,
+               TR, par, ws, yrf):
     """One sample into RF i (rfwr.m order); writes the RF's post-update prediction to yrf."""
     n = xn.shape[0]
     n1 = n + 1
@@ -216,6 +247,35 @@ def _update_rf(i, xn, yn, w, dwdq, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, T
             G = ws[5:5 + n, :n]
             metric_gradient(M[i], D[i], dx, dwdq, dJ1dw, w / Wn, par[P_PENALTY] / n, nout,
                             diag, G)
+            if par[P_META] != 0.0:
+                # rfwr.m's d2J1/dw2, then the incremental delta-bar-delta step (Sutton 1992)
+                # on b = log(alpha), clipped as in LWPR (step +-0.1, b in [-10, 10])
+                s1 = 0.0
+                s2 = 0.0
+                for a in range(n1):
+                    for o in range(nout):
+                        pxe = Px[a] * e[o]
+                        s1 += (-pxe / Wn - 2.0 * Px[a] * xPx * e[o]) * H[i, a, o]
+                        s2 += pxe * H[i, a, o]
+                ddJ1 = (-e_cv2 / (Wn * Wn) - 2.0 / Wn * s1 + 2.0 / Wn * e2 * xPx
+                        - (e_cv2 - 2.0 * s2) / (Wn * Wn) + 2.0 * Et / (Wn * Wn * Wn))
+                Hc = ws[5 + n:5 + 2 * n, :n]
+                metric_curvature(M[i], D[i], dx, dwdq, ddwdqdq, dJ1dw, ddJ1, w / Wn,
+                                 par[P_PENALTY] / n, nout, diag, Hc)
+                rate = par[P_META_RATE]
+                for r in range(n):
+                    for m in range(r, n):
+                        if diag and m != r:
+                            continue
+                        aux = rate * T * G[r, m] * MH[i, r, m]
+                        aux = 0.1 if aux > 0.1 else (-0.1 if aux < -0.1 else aux)
+                        bb = MB[i, r, m] - aux
+                        bb = 10.0 if bb > 10.0 else (-10.0 if bb < -10.0 else bb)
+                        MB[i, r, m] = bb
+                        al = np.exp(bb)
+                        AL[i, r, m] = al
+                        f = 1.0 - al * Hc[r, m] * T
+                        MH[i, r, m] = MH[i, r, m] * (f if f > 0.0 else 0.0) - al * T * G[r, m]
             maxM = 0.0
             for r in range(n):
                 for m in range(r, n):
@@ -258,8 +318,8 @@ def _update_rf(i, xn, yn, w, dwdq, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, T
 
 
 @njit(cache=True, error_model="numpy")
-def _init_rf(j, xn, yn, tmpl, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, par, init_M,
-             init_D, init_alpha):
+def _init_rf(j, xn, yn, tmpl, C, M, D, AL, MB, MH, B, P, H, R, MX, VX, E, SSE, S, TR, par,
+             init_M, init_D, init_alpha):
     """RF j at centre xn: metric from template RF ``tmpl`` (or the initial one if < 0)."""
     n = xn.shape[0]
     n1 = n + 1
@@ -284,6 +344,8 @@ def _init_rf(j, xn, yn, tmpl, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, pa
                 M[j, a, b] = M[tmpl, a, b]
                 D[j, a, b] = D[tmpl, a, b]
                 AL[j, a, b] = AL[tmpl, a, b]
+                MB[j, a, b] = MB[tmpl, a, b]
+                MH[j, a, b] = 0.0
         # intercept: rfwr.m copies beta0 (centred form); the augmented form takes the
         # template's local model at the new centre
         for o in range(nout):
@@ -298,6 +360,8 @@ def _init_rf(j, xn, yn, tmpl, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, pa
                 M[j, a, b] = init_M[a, b]
                 D[j, a, b] = init_D[a, b]
                 AL[j, a, b] = init_alpha[a, b]
+                MB[j, a, b] = np.log(init_alpha[a, b] + 1e-10)
+                MH[j, a, b] = 0.0
         for o in range(nout):
             B[j, n, o] = yn[o]
     for o in range(nout):
@@ -311,12 +375,14 @@ def _init_rf(j, xn, yn, tmpl, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, pa
 
 
 @njit(cache=True, error_model="numpy")
-def _remove_rf(j, last, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR):
+def _remove_rf(j, last, C, M, D, AL, MB, MH, B, P, H, R, MX, VX, E, SSE, S, TR):
     if j < last:
         C[j] = C[last]
         M[j] = M[last]
         D[j] = D[last]
         AL[j] = AL[last]
+        MB[j] = MB[last]
+        MH[j] = MH[last]
         B[j] = B[last]
         P[j] = P[last]
         H[j] = H[last]
@@ -330,7 +396,7 @@ def _remove_rf(j, last, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR):
 
 
 @njit(cache=True, error_model="numpy")
-def update_stream(X, Y, start, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, cnt, par,
+def update_stream(X, Y, start, C, M, D, AL, MB, MH, B, P, H, R, MX, VX, E, SSE, S, TR, cnt, par,
                   init_M, init_D, init_alpha, norm_in, norm_out, Yp):
     """Learn rows start.. of (X, Y) (raw units, finite) in order; returns the next row.
 
@@ -350,9 +416,10 @@ def update_stream(X, Y, start, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, c
     Dd = np.empty(n)
     yrf = np.empty(nout)
     ysum = np.empty(nout)
-    ws = np.zeros((5 + n, n + 1 if n + 1 > nout else nout))
+    ws = np.zeros((5 + 2 * n, n + 1 if n + 1 > nout else nout))
     wk = np.empty(cap)
     dk = np.empty(cap)
+    ddk = np.empty(cap)
     for t in range(start, npt):
         nrf = cnt[0]
         if nrf >= cap:
@@ -367,9 +434,10 @@ def update_stream(X, Y, start, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, c
         i_sec = -1
         for i in range(nrf):
             q = _distance(xn, C, D, i, diag, dx, Dd)
-            w, dwdq, _ = _kernel(q, kern)
+            w, dwdq, ddwdqdq = _kernel(q, kern)
             wk[i] = w
             dk[i] = dwdq
+            ddk[i] = ddwdqdq
             if w > w_max:
                 w_sec = w_max
                 i_sec = i_max
@@ -385,8 +453,8 @@ def update_stream(X, Y, start, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, c
             if wk[i] <= W_UPDATE:
                 S[i, SWL] = 0.0
                 continue
-            _update_rf(i, xn, yn, wk[i], dk[i], C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S,
-                       TR, par, ws, yrf)
+            _update_rf(i, xn, yn, wk[i], dk[i], ddk[i], C, M, D, AL, MB, MH, B, P, H, R, MX, VX,
+                       E, SSE, S, TR, par, ws, yrf)
             if TR[i] != 0:
                 sw += wk[i]
                 for o in range(nout):
@@ -398,8 +466,8 @@ def update_stream(X, Y, start, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, c
             tmpl = -1
             if w_max > 0.1 * par[P_W_GEN] and TR[i_max] != 0:
                 tmpl = i_max
-            _init_rf(nrf, xn, yn, tmpl, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, par,
-                     init_M, init_D, init_alpha)
+            _init_rf(nrf, xn, yn, tmpl, C, M, D, AL, MB, MH, B, P, H, R, MX, VX, E, SSE, S, TR,
+                     par, init_M, init_D, init_alpha)
             cnt[0] = nrf + 1
             added = True
         prune_lwpr = par[P_PRUNE_LWPR] != 0.0
@@ -421,7 +489,7 @@ def update_stream(X, Y, start, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR, c
                 # rfwr.m: remove the RF whose sum of D entries is larger (the narrower one)
                 j = i_max if s_max > s_sec else i_sec
             last = cnt[0] - 1
-            _remove_rf(j, last, C, M, D, AL, B, P, H, R, MX, VX, E, SSE, S, TR)
+            _remove_rf(j, last, C, M, D, AL, MB, MH, B, P, H, R, MX, VX, E, SSE, S, TR)
             cnt[0] = last
             cnt[1] += 1
         cnt[2] += 1
