@@ -60,10 +60,10 @@ prod_m q_km is below ``w_gen`` creates a model centred on it; each model runs EM
 on the stored points with weight above ``trunc`` (a truncation: the Cauchy-type
 weights never vanish). ``partial_fit`` appends the samples, adds models where
 they are not covered and re-runs a warm-started EM for every model whose weight
-on a new sample exceeds ``refit_threshold``. EM changes the bandwidths, so
-a learning call then checks the coverage of every stored point again and adds
-and fits models for the uncovered ones, for up to ``coverage_rounds`` rounds in
-all. Prediction is the normalised blend
+on a new sample exceeds ``refit_threshold`` (for ``refit_iter`` iterations). EM changes the bandwidths, so
+a learning call then checks the coverage of its samples again and adds and fits
+models for the uncovered ones, for up to ``coverage_rounds`` rounds in all (in
+``fit`` every sample is new, so every stored point is checked). Prediction is the normalised blend
 y = sum_k w_k yhat_k / sum_k w_k with w_k(x) = prod_m 1/(1 + h_km (x_m - c_km)^2)
 and yhat_k = mu_k' xbar_k(x); its Jacobian is the exact blend formula with
 dyhat_k/dx = mu_k[1:] and dw_k/dx_m = -2 h_km (x_m - c_km) q_km w_k. The predictive
@@ -277,8 +277,11 @@ class BayesianLWR(ArrayStateLearner):
         None: maximum likelihood.
     coverage_rounds : int, default=3
         Rounds of (add models, EM) per learning call: after EM the fitted
-        bandwidths can leave stored points uncovered, and the next round adds
-        models there. >= 1.
+        bandwidths can leave samples of the call uncovered, and the next round
+        adds models there. >= 1.
+    refit_iter : int, default=10
+        EM iterations of a warm-started refit (an existing model that new samples
+        affect); a new model runs up to ``max_iter``. >= 1.
 
     Attributes
     ----------
@@ -310,7 +313,8 @@ class BayesianLWR(ArrayStateLearner):
     def __init__(self, n_in, n_out, *, init_h=1.0 / 0.3 ** 2, norm_in=1.0, norm_out=1.0,
                  w_gen=0.1, trunc=1e-4, refit_threshold=1e-3, sigma_b0=1e3, a0=1e-6, b0=1e-6,
                  max_iter=200, tol=1e-6, h_clip=(1e-8, 1e8), update_h=True, update_w=True,
-                 update_psi=True, exact_mean=False, likelihood="marginal", noise_prior=None, coverage_rounds=3):
+                 update_psi=True, exact_mean=False, likelihood="marginal", noise_prior=None, coverage_rounds=3,
+                 refit_iter=10):
         self.n_in = n_in
         self.n_out = n_out
         self.init_h = init_h
@@ -332,6 +336,7 @@ class BayesianLWR(ArrayStateLearner):
         self.likelihood = likelihood
         self.noise_prior = noise_prior
         self.coverage_rounds = coverage_rounds
+        self.refit_iter = refit_iter
 
     # -------------------------------------------------------------- validation
     def _validated(self):
@@ -367,6 +372,7 @@ class BayesianLWR(ArrayStateLearner):
             "trunc": check_real(self.trunc, "trunc", low=0, high=1, high_open=True),
             "refit": check_real(self.refit_threshold, "refit_threshold", low=0, high=1),
             "rounds": check_int(self.coverage_rounds, "coverage_rounds", low=1),
+            "refit_iter": check_int(self.refit_iter, "refit_iter", low=1),
             "em": dict(sigma_b0=check_real(self.sigma_b0, "sigma_b0", low=0, low_open=True),
                        a0=check_real(self.a0, "a0", low=0, low_open=True),
                        b0=check_real(self.b0, "b0", low=0, low_open=True),
@@ -529,16 +535,16 @@ class BayesianLWR(ArrayStateLearner):
                 warm = ITER[k] >= 0
                 Xl = Xall - C[k]
                 sel = -np.log1p(H[k] * Xl * Xl).sum(1) > np.log(max(p["trunc"], 1e-300))
+                em = p["em"] if not warm else dict(p["em"], max_iter=p["refit_iter"])
                 res = em_local_model(Xl[sel], Yall[sel], H[k],
                                      mu=MU[k] if warm else None, psi_y=PSIY[k] if warm else None,
-                                     psi_z=PSIZ[k] if warm else None, **p["em"])
+                                     psi_z=PSIZ[k] if warm else None, **em)
                 MU[k], PSIY[k], PSIZ[k], SB[k] = (res["mu"], res["psi_y"], res["psi_z"],
                                                   res["Sigma_b"])
                 H[k] = res["h"]
                 ITER[k] = res["n_iter"]
-            # the fitted bandwidths may have left stored points uncovered: next round
+            # the fitted bandwidths may have left samples of this call uncovered: next round
             todo = np.zeros(C.shape[0], dtype=bool)
-            candidates = Xall
         new = {"X": Xall, "Y": Yall, "C": C, "H": H, "MU": MU, "PSIY": PSIY, "PSIZ": PSIZ,
                "SB": SB, "ITER": ITER, "cnt": np.array([n0 + X.shape[0]], dtype=np.int64),
                "norm": st["norm"]}
