@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/lwl_family_bench.py [--part speed|figures|all] [--repeats 3]
+    python benchmarks/lwl_family_bench.py [--part speed|blwr_trial|figures|all] [--repeats 3]
 
 Parts
 -----
@@ -14,6 +14,8 @@ Parts
   the model size (``num_rfs``) and the nMSE per output on rows 1000-1999. ``LWPR`` with
   ``ilqg_ld.default_lwpr_options`` is the baseline in the same process; ratios are to it.
   The numba kernels are compiled before any timing.
+* ``blwr_trial``: BayesianLWR fitted to 5000 babbling samples (50 interleaved arms), then
+  one ``partial_fit`` of 100 more: times [s] and model counts.
 * ``figures``: RFWR on the LWPR cross protocol (``tests/data/lwpr_cross``, 20 epochs, with
   and without meta-learning);
   BayesianLWR's mean-field / exact posterior variance ratio, its kernel opening on a line
@@ -105,6 +107,32 @@ def speed(repeats):
     return out
 
 
+def blwr_trial():
+    """BayesianLWR learning cost in a study-like pattern: fit 5000 babbling samples, then one
+    ``partial_fit`` of 100 new samples (one trial's worth)."""
+    import arm_models
+    from scenarios._babble import babble
+
+    arm = arm_models.KawatoArm()
+    lo, hi = np.radians([20.0, 20.0]), np.radians([100.0, 100.0])
+    data = babble(arm, 5100, dt=0.01, seed=0, q_low=lo, q_high=hi, u_exponent=2.0,
+                  p_silent=0.5, n_parallel=50)
+    ld = ilqg_ld.LearnedDynamics(arm, 0.01)
+    Z, Y = ld.inputs(data.X, data.U), ld.targets(data.X, data.X_next)
+    opts = ilqg_ld.default_lwpr_options(arm)
+    m = ilqg_ld.BayesianLWR(10, 2, norm_in=opts["norm_in"], norm_out=opts["norm_out"],
+                            init_h=1.0, max_iter=50)
+    t0 = time.perf_counter()
+    m.partial_fit(Z[:5000], Y[:5000])
+    t_fit, r_fit = time.perf_counter() - t0, m.n_models_
+    t0 = time.perf_counter()
+    m.partial_fit(Z[5000:], Y[5000:])
+    return {"settings": "init_h 1, max_iter 50, refit_iter 10",
+            "fit_5000_s": round(t_fit, 2), "models_after_fit": r_fit,
+            "partial_fit_100_more_s": round(time.perf_counter() - t0, 2),
+            "models_after": m.n_models_}
+
+
 def figures():
     sys.path.insert(0, str(ROOT / "tests"))
     from _cross_data import load
@@ -181,12 +209,14 @@ def figures():
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--part", choices=("speed", "figures", "all"), default="all")
+    ap.add_argument("--part", choices=("speed", "blwr_trial", "figures", "all"), default="all")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
     out = {}
     if args.part in ("speed", "all"):
         out["speed"] = speed(args.repeats)
+    if args.part in ("blwr_trial", "all"):
+        out["blwr_trial"] = blwr_trial()
     if args.part in ("figures", "all"):
         out["figures"] = figures()
     print(json.dumps(out, indent=1))
