@@ -40,6 +40,9 @@ _EXPORTS = {
     "LWR": ".learners._lwr",
     "KNNRegressor": ".learners._knn",
     "RBFNetwork": ".learners._rbf",
+    "RFWR": ".learners._rfwr",
+    "BayesianLWR": ".learners._blwr",
+    "CMAC": ".learners._cmac",
     # learned-model adapter
     "Learner": "._learned",
     "LearnedDynamics": "._learned",

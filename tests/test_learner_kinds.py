@@ -12,13 +12,13 @@ from scenarios._study_tables import (FAMILY_KINDS, LEARNER_CLASSES, LearnerSetti
                                      TwoRateSettings)
 from scenarios._study_toml import study_to_toml
 
-MISSING = [k for k, v in LEARNER_KINDS.items() if v is None]
 PRESENT = ["lwr", "knn", "rbf"]
 
 
 # ---------------------------------------------------------------- registry
 def test_registry_resolves_every_available_kind():
-    assert {"lwpr", "gp", "lwr", "knn", "rbf"} <= set(available_kinds())
+    assert set(available_kinds()) == set(LEARNER_KINDS) == {"lwpr", "gp", "lwr", "knn", "rbf",
+                                                            "rfwr", "blwr", "cmac"}
     assert learner_class("lwpr") is ilqg_ld.LWPR
     assert learner_class("gp") is ilqg_ld.GaussianProcess
     for kind in available_kinds():
@@ -26,14 +26,14 @@ def test_registry_resolves_every_available_kind():
         assert isinstance(cls(3, 2), ilqg_ld.Learner)
 
 
-@pytest.mark.parametrize("kind", MISSING or ["(none missing)"])
-def test_missing_kinds_fail_clearly(kind):
-    if kind == "(none missing)":
-        pytest.skip("every registered kind is available")
-    with pytest.raises(ValueError, match=f"'{kind}' is not available"):
-        learner_class(kind)
+def test_a_kind_not_in_this_version_fails_clearly(monkeypatch):
+    from ilqg_ld.learners import _registry
+
+    monkeypatch.setitem(_registry.LEARNER_KINDS, "cmac", None)
+    with pytest.raises(ValueError, match="'cmac' is not available"):
+        learner_class("cmac")
     with pytest.raises(ValueError, match="learner.kind.*not available"):
-        LearnerSettings.from_dict({"kind": kind})
+        LearnerSettings.from_dict({"kind": "cmac"})
 
 
 def test_unknown_kind_names_the_choices():

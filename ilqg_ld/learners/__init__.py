@@ -22,6 +22,9 @@ _EXPORTS = {
     "LEARNER_KINDS": "._registry",
     "learner_class": "._registry",
     "available_kinds": "._registry",
+    "RFWR": "._rfwr",
+    "BayesianLWR": "._blwr",
+    "CMAC": "._cmac",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)

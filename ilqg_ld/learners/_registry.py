@@ -15,9 +15,9 @@ LEARNER_KINDS = {
     "lwr": ("._lwr", "LWR"),
     "knn": ("._knn", "KNNRegressor"),
     "rbf": ("._rbf", "RBFNetwork"),
-    "rfwr": None,  # RFWR (issue 17), not in this version yet
-    "blwr": None,  # BayesianLWR (issue 17), not in this version yet
-    "cmac": None,  # CMAC (issue 17), not in this version yet
+    "rfwr": ("._rfwr", "RFWR"),
+    "blwr": ("._blwr", "BayesianLWR"),
+    "cmac": ("._cmac", "CMAC"),
 }
 
 
