@@ -77,9 +77,12 @@ def _one(job):
     study = _study(args, field, seed)
     res = scenarios.run_adaptation(study)
     gap = 0.4 if study.learner.kind == "two-rate-lwpr" else 0.25
-    return {"field": field, "seed": seed, "learner": study.learner.kind,
-            "plant": study.plant, "wall_time_s": res.config["wall_time_s"],
-            **claim_figures(res, gap_ratio=gap)}
+    run = {"field": field, "seed": seed, "learner": study.learner.kind,
+           "plant": study.plant, "wall_time_s": res.config["wall_time_s"],
+           **claim_figures(res, gap_ratio=gap)}
+    # one line per finished run on stderr: progress, and the figures if the sweep is cut short
+    print(json.dumps(run), file=sys.stderr, flush=True)
+    return run
 
 
 def _summary(runs):
