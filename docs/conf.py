@@ -232,20 +232,21 @@ def generate_api_pages() -> None:
 
 # -- results page: the claims benchmark --------------------------------------------------
 CLAIM_ROWS = [
-    # (figure key, criterion, unit scale, unit, holds key)
-    ("r1_endpoint_m", "R1 endpoint after babbling + baseline <= 1 cm", 1e3, "mm", "r1_endpoint"),
-    ("r1_cost_ratio", "R1 cost <= 1.05 x analytic", 1, "x", "r1_cost"),
+    # (figure key, criterion, unit scale, unit, holds key); the criteria of
+    # scenarios.CLAIM_CRITERIA, judged on blocks of 5 trials
+    ("r1_endpoint_m", "R1 baseline block: mean endpoint <= 1 cm", 1e3, "mm", "r1_endpoint"),
+    ("r1_cost_ratio", "R1 baseline block: cost <= 1.05 x analytic", 1, "x", "r1_cost"),
     ("r3_first_gap_m", "R3 field trial 1: oracle gap >= 1 cm", 1e3, "mm", "r3_first_trial"),
-    ("r3_first_endpoint_over_baseline", "R3 field trial 1: endpoint >= 3 x baseline", 1, "x",
-     "r3_first_trial"),
-    ("r3_last_endpoint_m", "R3 last field trial: endpoint <= 5 mm", 1e3, "mm", "r3_last_endpoint"),
-    ("r3_last_cost_over_oracle", "R3 last field trial: cost <= 1.1 x oracle", 1, "x",
+    ("r3_last_endpoint_m", "R3 last field block: mean endpoint <= 5 mm", 1e3, "mm",
+     "r3_last_endpoint"),
+    ("r3_last_cost_over_oracle", "R3 last field block: cost <= 1.1 x oracle", 1, "x",
      "r3_last_cost"),
-    ("r3_last_gap_over_first", "R3 last field trial: gap <= 25 % of trial 1", 1e2, "%",
-     "r3_last_gap"),
+    ("r3_last_gap_over_first", "R3 last field block: gap <= 25 % (LWPR-only 40 %) of trial 1",
+     1e2, "%", "r3_last_gap"),
     ("r4_first_washout_deviation_m", "R4 washout 1 opposite to field 1, >= 1 cm", 1e3, "mm",
      "r4_sign"),
-    ("r4_last_over_first_washout", "R4 washout decays to <= 30 %", 1e2, "%", "r4_decay"),
+    ("r4_last_over_first_washout", "R4 last washout block <= 30 % of washout 1", 1e2, "%",
+     "r4_decay"),
 ]
 
 
@@ -271,16 +272,25 @@ def _claims_tables(data: dict) -> str:
             rng = f"{fmt(lo * scale)} ... {fmt(hi * scale)} {unit}"
             mark = f"{held} of {n}" + ("" if held == n else " (**not met**)")
             out += [f"   * - {label}", f"     - {rng}", f"     - {mark}"]
+        if res.get("per_field"):
+            holds = [h for *_, h in CLAIM_ROWS]
+            holds = list(dict.fromkeys(holds))
+            out += ["", ".. list-table:: Pass counts per field (runs passing / runs)",
+                    "   :header-rows: 1", "", "   * - field"]
+            out += [f"     - {h}" for h in holds]
+            for field, pf in res["per_field"].items():
+                out += [f"   * - {field}"]
+                out += [f"     - {pf['holds'][h]} / {pf['n_runs']}" for h in holds]
         if not res.get("runs"):
             out += [""]
             continue
         out += ["", ".. list-table:: Runs", "   :header-rows: 1", "",
-                "   * - seed", "     - field [N]", "     - R3 final gap [%]",
+                "   * - seed", "     - field", "     - R3 last block gap [%]",
                 "     - R4 decay [%]", "     - every claim"]
         for run in res["runs"]:
             every = "yes" if all(run["holds"].values()) else \
                 "no: " + ", ".join(k for k, v in run["holds"].items() if not v)
-            out += [f"   * - {run['seed']}", f"     - {run['force_n']:g}",
+            out += [f"   * - {run['seed']}", f"     - {run['field']}",
                     f"     - {_fmt(run['r3_last_gap_over_first'] * 100)}",
                     f"     - {_fmt(run['r4_last_over_first_washout'] * 100)}",
                     f"     - {every}"]

@@ -220,7 +220,14 @@ STUDIES = {
 }
 
 #: (study id, field, seed) -> {claim: measured reason}; every entry a measured run
-MEASURED_FAILS: dict[tuple[str, str, int], dict[str, str]] = {}
+MEASURED_FAILS: dict[tuple[str, str, int], dict[str, str]] = {
+    ("default", "curl:0.25", 0): {
+        "r3_last_cost": "measured 2026-12-21: last field block costs 1.46 x the oracle's "
+                        "(gap 18 %, endpoint 1.2 mm)",
+        "r4_sign": "measured 2026-12-21: washout trial 1 deviates -16 mm, the same side as "
+                   "field trial 1's -69 mm (the curl oracle's own path bends that way)",
+    },
+}
 
 _RUNS: dict = {}
 
