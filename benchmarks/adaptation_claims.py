@@ -19,8 +19,10 @@ Usage::
         [--set KEY=VALUE ...] [--jobs N]
 
 ``--seeds`` takes integers and ranges ``a-b``; the default fields are the six of the
-claims table (constant +-1.5 N, +-3 N, curl +-0.25). ``--jobs`` runs studies in that many
-worker processes (each with one BLAS thread); results do not depend on it.
+claims table (constant +-1.5 N, +-3 N, curl +-0.25). Every study runs with one BLAS and
+numba thread (set before numpy is imported; other thread counts round the GP fit
+differently and move the figures); ``--jobs`` runs studies in that many worker
+processes, and the results do not depend on it.
 """
 from __future__ import annotations
 
@@ -106,11 +108,14 @@ def main(argv=None):
                         help="a study key, dotted, value in TOML syntax (as ilqg-ld --set)")
     parser.add_argument("--jobs", type=int, default=1)
     args = parser.parse_args(argv)
+    # one BLAS and numba thread per study, with or without --jobs: the GP fit rounds
+    # differently on other thread counts, which moves the figures
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                "NUMBA_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     jobs = [(args, f, s) for f in args.fields for s in _seeds(args.seeds)]
     _study(args, *jobs[0][1:])  # a bad option fails here, before any run
     if args.jobs > 1:
-        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-        os.environ.setdefault("NUMBA_NUM_THREADS", "1")
         with ProcessPoolExecutor(args.jobs) as pool:
             runs = list(pool.map(_one, jobs))
     else:

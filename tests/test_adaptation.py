@@ -219,8 +219,38 @@ STUDIES = {
     "ablation": (lambda **kw: _shipped("plant_derivatives", **kw), 0.25),
 }
 
-#: (study id, field, seed) -> {claim: measured reason}; every entry a measured run
+#: the figure each claim is judged on (for the reasons of measured failures)
+CLAIM_FIGURE = {"r1_cost": "r1_cost_ratio", "r1_endpoint": "r1_endpoint_m",
+                "r3_first_trial": "r3_first_gap_m", "r3_last_gap": "r3_last_gap_over_first",
+                "r3_last_endpoint": "r3_last_endpoint_m",
+                "r3_last_cost": "r3_last_cost_over_oracle",
+                "r4_sign": "r4_first_washout_deviation_m",
+                "r4_decay": "r4_last_over_first_washout"}
+
+
+def _measured_fails(study_id: str) -> dict:
+    """(study id, field, seed) -> {claim: reason} from the stored claims benchmark output
+    ``tests/data/claims/<study id>.json`` (``benchmarks/adaptation_claims.py --jobs 2``,
+    one BLAS and numba thread per study; other thread counts can round the GP fit
+    differently and move the figures)."""
+    path = Path(__file__).parent / "data" / "claims" / f"{study_id}.json"
+    if not path.exists():
+        return {}
+    import json
+
+    out = {}
+    for run in json.loads(path.read_text())["runs"]:
+        fails = {c: f"measured 2026-12-21 (claims benchmark): {CLAIM_FIGURE[c]} = "
+                    f"{run[CLAIM_FIGURE[c]]:.4g}" for c, ok in run["holds"].items() if not ok}
+        if fails:
+            out[(study_id, run["field"], run["seed"])] = fails
+    return out
+
+
+#: (study id, field, seed) -> {claim: measured reason}; every entry a measured run. The
+#: default-suite runs were measured in the test's own setting (default thread counts).
 MEASURED_FAILS: dict[tuple[str, str, int], dict[str, str]] = {
+    **_measured_fails("default"), **_measured_fails("lwpr"),
     ("default", "curl:0.25", 0): {
         "r3_last_cost": "measured 2026-12-21: last field block costs 1.46 x the oracle's "
                         "(gap 18 %, endpoint 1.2 mm)",
