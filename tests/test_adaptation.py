@@ -81,7 +81,9 @@ def test_model_oracle_cost_is_the_planning_models_view_of_the_best_plan(short_ru
     model, _ = S.build_model(study, plant)
     options = S.solver_options(study)
     null_res, _ = plan(S.analytic_problem(task), task.x0, np.full((task.n_steps, 6), 0.1), options)
-    S.explore(model, plant, task, study, null_res.U, options)  # as run_adaptation does
+    cold = study.loop.first_warm_start == "u_init"
+    U0 = np.full((task.n_steps, 6), study.u_init) if cold else null_res.U
+    S.explore(model, plant, task, study, U0, options)  # as run_adaptation does
     U = res.trajectories["null_U"]
     X = np.empty((U.shape[0] + 1, plant.n_x))
     X[0] = task.x0
