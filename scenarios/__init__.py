@@ -31,6 +31,13 @@ _EXPORTS = {
     "run_adaptation": "._adaptation",
     "claim_figures": "._claims",
     "CLAIM_CRITERIA": "._claims",
+    "Sweep": "._sweep",
+    "SweepPoint": "._sweep",
+    "load_sweep": "._sweep",
+    "run_sweep": "._sweep_run",
+    "sweep_table": "._sweep_report",
+    "sweep_claims": "._sweep_report",
+    "write_sweep_report": "._sweep_report",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)

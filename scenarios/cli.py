@@ -7,6 +7,8 @@ Usage (see ``ilqg-ld <command> --help`` and the user guide, "Studies and the com
                   [--seed S] [--out DIR] [--no-figures] [--quiet]
     ilqg-ld reach [--study FILE] [--target Q1,Q2 ...] [--centre-out K] [...]
     ilqg-ld plot DIR
+    ilqg-ld sweep SWEEP.toml [--out DIR] [--workers N | --scheduler ADDRESS]
+    ilqg-ld sweep-report DIR
 
 Options given together with ``--study`` override the file's keys; keys that
 neither sets take the defaults of ``scenarios.Study.default(kind, plant)``.
@@ -120,7 +122,8 @@ def _toml_scalar(text: str):
 
 # --------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    """The ``ilqg-ld`` argument parser (subcommands ``adapt``, ``reach``, ``plot``)."""
+    """The ``ilqg-ld`` argument parser (subcommands ``adapt``, ``reach``, ``plot``, ``sweep``,
+    ``sweep-report``)."""
     from ilqg_ld import __version__
     from scenarios import Study
 
@@ -131,7 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="iLQG-LD: optimal reaching with learned internal models on muscle-actuated arms.",
     )
     parser.add_argument("--version", action="version", version=f"ilqg-ld {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="{adapt,reach,plot}")
+    sub = parser.add_subparsers(dest="command",
+                                metavar="{adapt,reach,plot,sweep,sweep-report}")
     sub.required = True
 
     common = argparse.ArgumentParser(add_help=False)
@@ -197,7 +201,102 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("dir", type=Path, metavar="DIR", help="a folder written by adapt or reach")
     plot.add_argument("--out", type=Path, metavar="DIR", help="where to write the PNGs (default DIR)")
     plot.set_defaults(subparser=plot)
+    _add_sweep_parsers(sub)
     return parser
+
+
+def _figure_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--format", action="append", choices=("png", "pdf", "svg"), dest="formats",
+                   help="figure file format; repeat for several (default png)")
+    p.add_argument("--dpi", type=_number_dpi, default=150, metavar="DPI",
+                   help="resolution of PNG figures (default 150)")
+    p.add_argument("--no-figures", action="store_true", help="tables and claims.json only")
+
+
+def _number_dpi(text: str) -> int:
+    return _number(text, int, lambda n: n >= 10, "a whole number of dots per inch >= 10")
+
+
+def _add_sweep_parsers(sub) -> None:
+    sweep = sub.add_parser(
+        "sweep", usage="ilqg-ld sweep SWEEP.toml [--out DIR] [--workers N | --scheduler ADDRESS]",
+        help="run a sweep of studies on Dask (seeds x fields x learners ...)",
+        description="Run every point of a sweep file (a study, [set] overrides and [axes] of "
+                    "study keys) on a Dask LocalCluster (or an existing scheduler), each in "
+                    "DIR/points/<id>/; points with a results.json are skipped, so re-running "
+                    "resumes. Then write DIR/sweep.parquet, sweep.csv, claims.json and figures.")
+    sweep.add_argument("sweep_file", type=Path, metavar="SWEEP.toml",
+                       help="the sweep file (see the user guide, 'Running many studies')")
+    sweep.add_argument("--out", type=Path, metavar="DIR",
+                       help="sweep folder (default out/sweeps/<name of the sweep file>)")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_count, metavar="N",
+                       help="worker processes of the LocalCluster, one thread each (default: "
+                            "the CPU count); 0 runs the points in this process, without Dask")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="submit to a running Dask scheduler (e.g. tcp://host:8786) "
+                            "instead of starting a LocalCluster")
+    sweep.add_argument("--point-figures", action="store_true",
+                       help="draw every point's study figures too")
+    _figure_options(sweep)
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument("--traceback", action="store_true",
+                       help="show the full traceback if the sweep itself fails")
+    sweep.set_defaults(subparser=sweep)
+
+    report = sub.add_parser(
+        "sweep-report", help="re-write the tables, claims.json and figures of a sweep folder",
+        description="Re-read the points of a sweep folder and write sweep.parquet, sweep.csv, "
+                    "claims.json and the sweep figures again.")
+    report.add_argument("dir", type=Path, metavar="DIR", help="a folder written by 'ilqg-ld sweep'")
+    _figure_options(report)
+    report.set_defaults(subparser=report)
+
+
+def _sweep_report(out: Path, args) -> int:
+    from scenarios import write_sweep_report
+
+    try:
+        written = write_sweep_report(out, figures=not args.no_figures,
+                                     formats=tuple(args.formats or ("png",)), dpi=args.dpi)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    print(f"wrote {os.fspath(out)}/: {', '.join(sorted(p.name for p in written.values()))}")
+    return 0
+
+
+def _sweep(args) -> int:
+    from scenarios import load_sweep, run_sweep
+
+    try:
+        sweep = load_sweep(args.sweep_file)
+    except FileNotFoundError:
+        raise CLIError(f"sweep file {os.fspath(args.sweep_file)!r} not found") from None
+    except (TypeError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    out = args.out if args.out is not None else Path("out/sweeps") / args.sweep_file.stem
+    _check_out_dir(out)
+    say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr))
+    try:
+        report = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler,
+                           figures=args.point_figures, progress=not args.quiet, say=say)
+    except KeyboardInterrupt:
+        print(f"ilqg-ld: interrupted; finished points keep their results, re-run the same "
+              f"command to resume {os.fspath(out)!r}", file=sys.stderr)
+        return 130
+    except (OSError, TimeoutError) as exc:
+        if args.traceback:
+            raise
+        print(f"ilqg-ld: error: the sweep could not run: {type(exc).__name__}: {exc}",
+              file=sys.stderr)
+        return 1
+    status = _sweep_report(out, args)
+    if report["failed"]:
+        shown = ", ".join(report["failed"][:5]) + (" ..." if len(report["failed"]) > 5 else "")
+        print(f"ilqg-ld: {len(report['failed'])} point(s) failed ({shown}); see "
+              f"{os.fspath(out)}/points/<id>/error.json", file=sys.stderr)
+        return 1
+    return status
 
 
 # --------------------------------------------------------------------------- study resolution
@@ -503,8 +602,8 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit status: 0 success, 1 run failure, 2 bad options or study file,
-        130 interrupted.
+        Exit status: 0 success, 1 run failure (a sweep: some point failed), 2 bad
+        options, study or sweep file, 130 interrupted.
     """
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -514,6 +613,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "plot":
             return _replot(args)
+        if args.command == "sweep":
+            return _sweep(args)
+        if args.command == "sweep-report":
+            return _sweep_report(args.dir, args)
         study = study_from_args(args, COMMAND_KIND[args.command])
         if args.print_study:
             from scenarios import study_to_toml

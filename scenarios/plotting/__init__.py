@@ -20,6 +20,11 @@ _EXPORTS = {
     "plot_receptive_fields": "._study",
     "plot_reaching": "._study",
     "save_study_figures": "._study",
+    # sweeps (scenarios.sweep_table / sweep_claims)
+    "plot_sweep_learning_curves": "._sweep",
+    "plot_sweep_claims_vs_axis": "._sweep",
+    "plot_sweep_pass_counts": "._sweep",
+    "save_sweep_figures": "._sweep",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
