@@ -19,24 +19,46 @@ holds, plus the range of every figure over the runs:
   to the first field trial's, |.| >= 1 cm) and the last washout trial's
   deviation / the first's (<= 0.3 in magnitude).
 
-This is a measurement, not a timing; each run is a full adaptation study. The slow
-tests in ``tests/test_adaptation.py`` assert the same criteria.
+This is a measurement, not a timing; each run is a full adaptation study, one point of
+a sweep (``scenarios.run_sweep``, zip mode over ``seed`` and ``field``) run on a Dask
+LocalCluster with one thread per worker (``--workers``, default the CPU count; 0 runs
+them in this process). The point folders are kept in ``--out`` (default: a temporary
+folder, removed afterwards); the claims come from ``scenarios.sweep_claims``, which
+judges every point with ``scenarios.claim_figures``. The slow tests in
+``tests/test_adaptation.py`` assert the same criteria.
 
 Usage: ``python benchmarks/adaptation_claims.py [--seeds 0 1 2] [--forces 2 1.5 3]
-[--learner KIND | --study lwpr_adaptation | prior_adaptation | plant_derivatives]``
+[--learner KIND | --study lwpr_adaptation | prior_adaptation | plant_derivatives]
+[--workers N] [--out DIR]``
 (every seed at the first force, then
 seed ``seeds[0]`` at the other forces; ``--study`` starts from a study file or
 shipped study instead of the default, e.g. ``lwpr_adaptation``, the papers'
 LWPR-only learner with its trust region; ``--learner`` only swaps
-``learner.kind`` and keeps the study's loop settings).
+``learner.kind`` and keeps the study's loop settings). The same points as one sweep
+file: ``scenarios/studies/claims_sweep.toml``.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import warnings
 
-from scenarios import claim_figures
+
+def claims_sweep(seeds, forces, learner=None, study=None):
+    """The benchmark's points as a zip sweep: every seed at ``forces[0]``, then
+    ``seeds[0]`` at the other forces."""
+    from scenarios import Sweep
+    from scenarios._study import read_study_dict
+    from scenarios._sweep import resolve_study_path
+
+    pairs = [(s, forces[0]) for s in seeds] + [(seeds[0], f) for f in forces[1:]]
+    base = read_study_dict(resolve_study_path(study or "default_adaptation"))
+    settings = {} if learner is None else {"learner.kind": learner}
+    axes = (("seed", tuple(s for s, _ in pairs)),
+            ("field", tuple(f"constant:{f:g}" for _, f in pairs)))
+    return Sweep(base=base, settings=settings, axes=axes, mode="zip",
+                 source=study or "default_adaptation")
 
 
 def main(argv=None):
@@ -48,27 +70,33 @@ def main(argv=None):
     parser.add_argument("--study", default=None,
                         help="study file or shipped study name to start from instead of the "
                              "default (e.g. prior_adaptation)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="LocalCluster worker processes (default: the CPU count; 0: run "
+                             "in this process)")
+    parser.add_argument("--out", default=None,
+                        help="sweep folder to keep (and resume); default a temporary folder")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
 
+    import tempfile
     from pathlib import Path
 
     import scenarios
-    from scenarios.cli import _study_path
-    from scenarios._study import FieldSpec, Study
 
-    pairs = [(s, args.forces[0]) for s in args.seeds]
-    pairs += [(args.seeds[0], f) for f in args.forces[1:]]
-    base = (Study.default("adaptation", "kawato") if args.study is None
-            else scenarios.load_study(_study_path(Path(args.study))))
+    sweep = claims_sweep(args.seeds, args.forces, args.learner, args.study)
+    with tempfile.TemporaryDirectory(prefix="adaptation-claims-") as tmp:
+        out = Path(args.out) if args.out is not None else Path(tmp)
+        report = scenarios.run_sweep(sweep, out, workers=args.workers, progress=False,
+                                     say=lambda text: print(text, file=sys.stderr))
+        if report["failed"]:
+            raise SystemExit(f"points failed: {report['failed']} (see {out}/points/<id>/"
+                             f"error.json)")
+        by_id = {p["id"]: p for p in scenarios.sweep_claims(out)["points"]}
     runs = []
-    for seed, force in pairs:
-        study = base.replace(seed=seed, field=FieldSpec("constant", force))
-        if args.learner is not None:
-            study = study.replace(learner={"kind": args.learner})
-        res = scenarios.run_adaptation(study)
-        runs.append({"seed": seed, "force_n": force, "learner": study.learner.kind,
-                     **claim_figures(res)})
+    for point in sweep.points:
+        claims = {k: v for k, v in by_id[point.id].items() if k not in ("id", "axes")}
+        runs.append({"seed": point.study.seed, "force_n": point.study.field.magnitude,
+                     "learner": point.study.learner.kind, **claims})
     keys = [k for k in runs[0] if k not in ("seed", "force_n", "learner", "holds")]
     summary = {k: [min(r[k] for r in runs), max(r[k] for r in runs)] for k in keys}
     holds = {k: sum(r["holds"][k] for r in runs) for k in runs[0]["holds"]}

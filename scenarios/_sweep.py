@@ -277,8 +277,14 @@ def point_id(study: Study) -> str:
 
 
 def shipped_studies() -> list[Path]:
-    """The study files shipped in ``scenarios/studies/``, sorted."""
-    return sorted((Path(__file__).parent / "studies").glob("*.toml"))
+    """The study files shipped in ``scenarios/studies/``, sorted (sweeps excluded)."""
+    return [p for p in sorted((Path(__file__).parent / "studies").glob("*.toml"))
+            if not p.stem.endswith("_sweep")]
+
+
+def shipped_sweeps() -> list[Path]:
+    """The sweep files shipped in ``scenarios/studies/`` (``*_sweep.toml``), sorted."""
+    return sorted((Path(__file__).parent / "studies").glob("*_sweep.toml"))
 
 
 def resolve_study_path(name: str, base_dir=".") -> Path:

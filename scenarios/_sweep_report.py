@@ -233,7 +233,8 @@ def write_sweep_report(out, *, figures: bool = True, formats=("png",), dpi: int 
         A folder written by :func:`scenarios.run_sweep`.
     figures : bool, default=True
         Also draw ``sweep_learning_curves``, ``sweep_claims_vs_<axis>`` (per
-        condition axis) and ``sweep_pass_counts``.
+        condition axis with more than one value) and ``sweep_pass_counts``
+        (:func:`scenarios.plotting.save_sweep_figures`).
     formats : sequence of {"png", "pdf", "svg"}, default=("png",)
         File formats of every figure.
     dpi : int, default=150

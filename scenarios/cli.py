@@ -265,17 +265,35 @@ def _sweep_report(out: Path, args) -> int:
     return 0
 
 
+def _missing_sweep_modules(local: bool) -> list[str]:
+    import importlib.util
+
+    names = ["pandas", "pyarrow", "threadpoolctl"] + ([] if local else ["distributed"])
+    return [n for n in names if importlib.util.find_spec(n) is None]
+
+
 def _sweep(args) -> int:
     from scenarios import load_sweep, run_sweep
+    from scenarios._sweep import shipped_sweeps
 
+    path = args.sweep_file
+    if not path.exists() and len(path.parts) == 1:  # a shipped sweep by name
+        path = next((p for p in shipped_sweeps() if path.name in (p.name, p.stem)), path)
     try:
-        sweep = load_sweep(args.sweep_file)
+        sweep = load_sweep(path)
     except FileNotFoundError:
-        raise CLIError(f"sweep file {os.fspath(args.sweep_file)!r} not found") from None
+        names = ", ".join(p.stem for p in shipped_sweeps())
+        raise CLIError(f"sweep file {os.fspath(args.sweep_file)!r} not found "
+                       f"(shipped sweeps: {names})") from None
     except (TypeError, ValueError) as exc:
         raise CLIError(str(exc)) from None
     out = args.out if args.out is not None else Path("out/sweeps") / args.sweep_file.stem
     _check_out_dir(out)
+    missing = _missing_sweep_modules(args.workers == 0)
+    if missing:
+        print(f"ilqg-ld: error: 'ilqg-ld sweep' needs {', '.join(missing)}: "
+              f"pip install 'ilqg-ld[sweep]'", file=sys.stderr)
+        return 1
     say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr))
     try:
         report = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler,
@@ -345,7 +363,8 @@ def centre_out_targets(start_deg, k: int, radius_deg: float) -> list[list[float]
 def _shipped_studies() -> list[Path]:
     import scenarios
 
-    return sorted((Path(scenarios.__file__).parent / "studies").glob("*.toml"))
+    return sorted(p for p in (Path(scenarios.__file__).parent / "studies").glob("*.toml")
+                  if not p.stem.endswith("_sweep"))  # *_sweep.toml are sweeps (ilqg-ld sweep)
 
 
 def _study_path(path: Path) -> Path:

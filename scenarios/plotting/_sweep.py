@@ -26,6 +26,7 @@ CURVE_MEASURES = (("oracle_gap_m", "gap to the oracle [mm]"),
                   ("deviation_m", "signed deviation [mm]"),
                   ("endpoint_error_m", "endpoint error [mm]"))
 FIGURE_FORMATS = ("png", "pdf", "svg")
+FIGURE_PREFIXES = ("sweep_learning_curves", "sweep_claims_vs_", "sweep_pass_counts")
 
 
 def _condition_label(axes: dict) -> str:
@@ -195,6 +196,11 @@ def plot_sweep_claims_vs_axis(claims, axis, *, fig=None):
     return fig
 
 
+def _varying_axes(claims) -> list[str]:
+    """The condition axes that take more than one value among the conditions."""
+    return [a for a in claims["condition_axes"] if len(_axis_values(claims, a)) > 1]
+
+
 def _pass_matrix(claims, criterion, row_axis, col_axis):
     rows = _axis_values(claims, row_axis) if row_axis else [None]
     cols = _axis_values(claims, col_axis) if col_axis else [None]
@@ -216,8 +222,8 @@ def plot_sweep_pass_counts(claims, *, axes=None, fig=None):
     claims : dict
         The claims summary (:func:`scenarios.sweep_claims`).
     axes : (str, str), optional
-        Row and column axes (default: the first two condition axes). Conditions that
-        differ only in other axes are pooled.
+        Row and column axes (default: the first two condition axes with more than one
+        value). Conditions that differ only in other axes are pooled.
     fig : matplotlib.figure.Figure, optional
 
     Returns
@@ -234,8 +240,9 @@ def plot_sweep_pass_counts(claims, *, axes=None, fig=None):
     conds = claims["conditions"]
     if conds:
         criteria = [c for c in conds[0]["passes"]] or criteria
-    if axes is None and len(cond_axes) >= 2:
-        axes = tuple(cond_axes[:2])
+    varying = _varying_axes(claims)
+    if axes is None and len(varying) >= 2:
+        axes = tuple(varying[:2])
     norm = mcolors.Normalize(0.0, 1.0)
     if axes is not None:
         for a in axes:
@@ -285,8 +292,9 @@ def _heat(ax, k, n, norm, row_labels, col_labels) -> None:
 def save_sweep_figures(table, claims, out_dir, *, formats=("png",), dpi: int = 150) -> dict:
     """Draw the sweep figures and save them in ``out_dir`` (each file atomically).
 
-    ``sweep_learning_curves``, ``sweep_claims_vs_<axis>`` for every condition axis
-    (``.`` in the axis name written as ``_``) and ``sweep_pass_counts``; the claim
+    ``sweep_learning_curves``, ``sweep_claims_vs_<axis>`` for every condition axis with
+    more than one value (``.`` in the axis name written as ``_``) and
+    ``sweep_pass_counts``; the claim
     figures only if some point has claims.
 
     Parameters
@@ -303,7 +311,8 @@ def save_sweep_figures(table, claims, out_dir, *, formats=("png",), dpi: int = 1
     Returns
     -------
     dict of str to Path
-        ``<figure>.<format>`` -> file written.
+        ``<figure>.<format>`` -> file written. Sweep figures of an earlier report in
+        ``out_dir`` are removed first.
     """
     from ilqg_ld.io import atomic_write_bytes
 
@@ -315,9 +324,12 @@ def save_sweep_figures(table, claims, out_dir, *, formats=("png",), dpi: int = 1
         raise ValueError(f"dpi must be a whole number >= 10, got {dpi!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob("sweep_*.*"):  # figures of an earlier report (e.g. of another axis)
+        if old.suffix[1:] in FIGURE_FORMATS and old.stem.startswith(FIGURE_PREFIXES):
+            old.unlink()
     figs = {"sweep_learning_curves": plot_sweep_learning_curves(table, claims["condition_axes"])}
     if claims["conditions"]:
-        for axis in claims["condition_axes"]:
+        for axis in _varying_axes(claims):
             figs[f"sweep_claims_vs_{axis.replace('.', '_')}"] = plot_sweep_claims_vs_axis(
                 claims, axis)
         figs["sweep_pass_counts"] = plot_sweep_pass_counts(claims)
