@@ -13,6 +13,7 @@ the documentation follows the code without hand-copied lists:
   ``docs/results/claims.json``;
 - ``_generated/trial_record.rst``: the per-trial record schema, from the dataclass
   ``scenarios.TrialRecord``;
+- ``_generated/sweep_table.rst``: the columns of a sweep's table, from the same dataclass;
 - ``_generated/readme_solver_example.py``: the README's solver example, shown on the
   solver page.
 """
@@ -331,6 +332,34 @@ def generate_trial_record_schema() -> None:
     _write(GENERATED / "trial_record.rst", "\n".join(lines) + "\n")
 
 
+def generate_sweep_table_schema() -> None:
+    """Columns of a sweep's table (``scenarios.sweep_table``): its own columns, the axes, and
+    every ``scenarios.TrialRecord`` field (tuples split), from the dataclass."""
+    import scenarios
+    from scenarios._sweep_report import SWEEP_TABLE_COLUMNS
+
+    lines = ["Generated from ``scenarios.sweep_table``'s own columns and the fields of "
+             ":class:`scenarios.TrialRecord` (meanings in :doc:`results_schema`); a "
+             "column exists if some record sets it.", "",
+             ".. list-table::", "   :header-rows: 1", "   :widths: 30 70", "",
+             "   * - column", "     - content"]
+    for name, meaning in SWEEP_TABLE_COLUMNS.items():
+        lines += [f"   * - ``{name}``", f"     - {meaning}"]
+    lines += ["   * - one per axis", "     - the point's value of that axis, named by its "
+              "dotted study key (``seed``, ``field``, ``learner.kind``, ...); lists and tables "
+              "as JSON text"]
+    for f in dataclasses.fields(scenarios.TrialRecord):
+        t = f.type if isinstance(f.type, str) else str(f.type)
+        if t.startswith("tuple["):
+            names = f"``{f.name}_0``, ``{f.name}_1``, ..."
+            what = "one column per entry of the record's tuple"
+        else:
+            names = f"``{f.name}``"
+            what = "the record's value"
+        lines += [f"   * - {names}", f"     - {what} (``{_cell(t)}``; empty where None)"]
+    _write(GENERATED / "sweep_table.rst", "\n".join(lines) + "\n")
+
+
 def extract_readme_example() -> None:
     """The README's solver example (the block tests/test_readme_example.py runs), for the
     solver page to include verbatim."""
@@ -346,4 +375,5 @@ def extract_readme_example() -> None:
 generate_api_pages()
 generate_results_page()
 generate_trial_record_schema()
+generate_sweep_table_schema()
 extract_readme_example()
