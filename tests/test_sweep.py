@@ -163,7 +163,7 @@ def _log_events(out: Path, pid: str) -> list[str]:
 @pytest.fixture(scope="module")
 def cluster_sweep(tmp_path_factory):
     """The 9-point sweep on a 4-worker LocalCluster: the client is killed once 3 points are
-    done, then the same sweep resumes it. Returns (sweep, out, done_before_kill,
+    done, then the same sweep resumes on a scheduler with 2 workers. Returns (sweep, out, done_before_kill,
     second run's CompletedProcess)."""
     import psutil
 
@@ -188,9 +188,22 @@ def cluster_sweep(tmp_path_factory):
     assert not alive, "worker processes outlived their killed client"
     done_before = _done(out)
     assert 3 <= len(done_before) < 9
-    # resumed on 2 workers: resuming does not depend on the cluster (and starts faster)
-    second = subprocess.run(_sweep_cmd(sweep_file, out, 2), env=_env(), cwd=tmp,
-                            capture_output=True, text=True, timeout=240)
+    # resumed on "another" cluster: 2 workers of a scheduler started here, reached over TCP
+    from distributed import LocalCluster
+
+    from scenarios._sweep_run import _pinned_environment
+
+    with _pinned_environment():
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", host="127.0.0.1")
+    try:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        cmd = _sweep_cmd(sweep_file, out, 0)[:-3] + ["--scheduler", cluster.scheduler_address,
+                                                     "--quiet"]
+        second = subprocess.run(cmd, env=_env(), cwd=tmp, capture_output=True, text=True,
+                                timeout=240)
+    finally:
+        cluster.close()
     return sweep, out, done_before, second
 
 
@@ -282,19 +295,18 @@ def test_report_figures_and_redraw(cluster_sweep, tmp_path, capsys):
     assert (out / "sweep_pass_counts.svg").read_text().lstrip().startswith("<?xml")
 
 
-def test_a_point_alone_equals_the_cluster_bitwise(cluster_sweep, tmp_path):
-    """The same points run in this process, one after another, without Dask."""
-    sweep, out, _, _ = cluster_sweep
-    alone = load_sweep(_write(tmp_path / "alone.toml", TINY + CLUSTER_AXES.replace(
-        "[0, 1, 2, 3, 0, 1, 2, 3, 4]", "[0, 1]").replace(
-        '"constant:2", "constant:2", "constant:2", "constant:2",\n         "constant:-2", '
-        '"constant:-2", "constant:-2", "constant:-2", "constant:2"', '"constant:2", "constant:2"'
-    ).replace("[1, 1, 1, 1, 1, 1, 1, 1, 0]", "[1, 1]")))
-    assert [p.id for p in alone.points] == [p.id for p in sweep.points[:2]]
-    report = scenarios.run_sweep(alone, tmp_path / "alone", workers=0, progress=False,
+def test_points_alone_equal_the_clusters_bitwise(cluster_sweep, tmp_path):
+    """The 8 points run again in this process, one after another, without Dask: identical
+    to those of the LocalCluster (done before the kill) and of the scheduler (after)."""
+    sweep, out, done_before, _ = cluster_sweep
+    good = load_sweep(_write(tmp_path / "good.toml", TINY + CLUSTER_AXES.replace(
+        ", 4]", "]").replace(', "constant:2"]', "]").replace(", 0]", "]")))
+    assert [p.id for p in good.points] == [p.id for p in sweep.points[:8]]
+    assert 0 < len(done_before) < 8  # both clusters ran some of them
+    report = scenarios.run_sweep(good, tmp_path / "alone", workers=0, progress=False,
                                  say=lambda text: None)
-    assert report["done"] == [p.id for p in alone.points]
-    for p in alone.points:
+    assert report["done"] == [p.id for p in good.points]
+    for p in good.points:
         a = scenarios.StudyResult.load(tmp_path / "alone" / "points" / p.id)
         b = scenarios.StudyResult.load(out / "points" / p.id)
         for ra, rb in zip(a.records, b.records, strict=True):
