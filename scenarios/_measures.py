@@ -253,9 +253,11 @@ def fit_exponential(values) -> dict:
     Returns
     -------
     dict
-        ``{"a", "b", "tau_trials", "ok"}`` with tau in trials; when the fit
-        fails (e.g. on a flat or noisy curve) ``ok`` is False and the three
-        parameters are None, never NaN.
+        ``{"a", "b", "tau_trials", "r2", "ok"}`` with tau in trials and ``r2`` the
+        coefficient of determination 1 - SS_res / SS_tot of the fit (None for a
+        flat curve); when the fit fails (e.g. on a flat or noisy curve) ``ok`` is
+        False and the parameters are None, never NaN. Whether the model describes
+        the curve at all is :func:`learning_curve_fit`'s question.
     """
     y = as_float_array(values, "values", ndim=1)
     if y.size < 3:
@@ -275,8 +277,73 @@ def fit_exponential(values) -> dict:
         if not np.all(np.isfinite(popt)):
             raise RuntimeError("non-finite fit")
     except (RuntimeError, ValueError):
-        return {"a": None, "b": None, "tau_trials": None, "ok": False}
-    return {"a": float(popt[0]), "b": float(popt[1]), "tau_trials": float(popt[2]), "ok": True}
+        return {"a": None, "b": None, "tau_trials": None, "r2": None, "ok": False}
+    ss_tot = float(np.sum((y - y.mean()) ** 2))
+    ss_res = float(np.sum((y - model(j, *popt)) ** 2))
+    r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else None
+    return {"a": float(popt[0]), "b": float(popt[1]), "tau_trials": float(popt[2]),
+            "r2": r2, "ok": True}
+
+
+#: smallest R^2 of an accepted learning-curve fit (a project choice)
+FIT_MIN_R2 = 0.8
+#: accepted time constants [trials]: below, the curve is a step the trials cannot resolve;
+#: above ``FIT_MAX_TAU_PER_TRIAL`` x the phase's trials it does not decay within the phase
+FIT_MIN_TAU = 0.5
+FIT_MAX_TAU_PER_TRIAL = 5.0
+
+
+def learning_curve_fit(values) -> dict:
+    """An exponential a + b exp(-j/tau) fitted to one phase's learning curve, accepted
+    only when the model describes it (project criteria).
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        The measure per trial of one phase (e.g. ``oracle_gap_m``), n >= 1.
+
+    Returns
+    -------
+    dict
+        ``a``, ``b`` (units of ``values``), ``tau_trials``, ``r2`` (as
+        :func:`fit_exponential`; None where not fitted), ``n`` (trials) and
+        ``accepted`` with ``reason`` (why not, ``""`` if accepted). A fit is accepted
+        when the phase has at least 4 finite trials (three parameters), the fit
+        converges with ``r2 >= FIT_MIN_R2`` and ``FIT_MIN_TAU <= tau_trials <=
+        FIT_MAX_TAU_PER_TRIAL * n``. A step (an overshooting washout that is back
+        after one trial) is therefore refused rather than reported as tau ~ 0.
+    """
+    y = as_float_array(values, "values", ndim=1, finite=False)
+    out = {"a": None, "b": None, "tau_trials": None, "r2": None, "n": int(y.size),
+           "accepted": False, "reason": ""}
+    if y.size < 4:
+        out["reason"] = f"{y.size} trial(s); a fit of 3 parameters needs >= 4"
+        return out
+    if not np.all(np.isfinite(y)):
+        out["reason"] = "non-finite values"
+        return out
+    import warnings
+
+    with warnings.catch_warnings():  # an exact fit has no covariance; only popt is used
+        warnings.simplefilter("ignore")
+        fit = fit_exponential(y)
+    if not fit["ok"]:
+        out["reason"] = "the fit did not converge"
+        return out
+    out.update({k: fit[k] for k in ("a", "b", "tau_trials", "r2")})
+    tau, r2 = fit["tau_trials"], fit["r2"]
+    if r2 is None:
+        out["reason"] = "a flat curve"
+    elif r2 < FIT_MIN_R2:
+        out["reason"] = f"R^2 {r2:.2f} < {FIT_MIN_R2:g}"
+    elif tau < FIT_MIN_TAU:
+        out["reason"] = f"a step (tau {tau:.2g} < {FIT_MIN_TAU:g} trials)"
+    elif tau > FIT_MAX_TAU_PER_TRIAL * y.size:
+        out["reason"] = (f"no decay within the phase (tau {tau:.3g} > "
+                         f"{FIT_MAX_TAU_PER_TRIAL:g} x {y.size} trials)")
+    else:
+        out["accepted"] = True
+    return out
 
 
 def model_quality(model, plant, X, U, *, eps: float = 1e-6) -> dict:

@@ -19,7 +19,9 @@ place with ``os.replace``, so a reader never sees a half-written file. An old
 Version 1 of ``results.json``: ``records`` is a list of tables (the
 non-None fields of :class:`scenarios.TrialRecord`), ``reference`` a table of
 such records (or tables or lists of them), ``config`` the run's
-configuration, ``summary`` the text of :meth:`StudyResult.summary`.
+configuration, ``summary`` the text of :meth:`StudyResult.summary`, ``fits`` (added
+without a version change; readers ignore it) the exponential fits of
+:meth:`StudyResult.learning_fits`.
 """
 from __future__ import annotations
 
@@ -56,6 +58,10 @@ RESULT_KINDS = ("adaptation", "reaching")
 RESULTS_NAME = "results.json"
 TRAJECTORIES_NAME = "trajectories.npz"
 STUDY_NAME = "study.toml"
+#: trials per block of the summary's block means
+SUMMARY_BLOCK = 5
+#: the measure of StudyResult.learning_fits (the same in every phase)
+FIT_MEASURE = "oracle_gap_m"
 #: every figure StudyResult.save may draw (both kinds), removed before a new run is written
 FIGURE_NAMES = ("hand_paths", "learning_curves", "activations", "receptive_fields", "reaching")
 
@@ -215,9 +221,12 @@ class StudyResult:
 
     # ------------------------------------------------------------------ views
     def summary(self) -> str:
-        """A few lines. Adaptation: first and last trial of each phase (gap to the
-        oracle, deviation, endpoint error; cost / oracle cost). Reaching: one line
-        per target (endpoint errors, cost ratio)."""
+        """A few lines. Adaptation: per phase the gap to the oracle and the endpoint error
+        of its first, worst and last trial, the deviation of the first and last, the last
+        trial's cost / oracle cost, the gap's means over blocks of :data:`SUMMARY_BLOCK`
+        trials and the phase's exponential fit (:meth:`learning_fits`: its tau and R^2,
+        or why it was refused). Reaching: one line per target (endpoint errors, cost
+        ratio)."""
         name, plant = self.config.get("name", "study"), self.config.get("plant")
         mm = 1e3
         if self.kind == "reaching":
@@ -233,18 +242,59 @@ class StudyResult:
             return "\n".join(lines)
         lines = [f"{name}: {len(self.records)} trials on {plant} "
                  f"({self.config.get('field_applied')})"]
+        fits = self.learning_fits()
+
+        def worst(rs, key):
+            vals = [getattr(r, key) for r in rs]
+            finite = [(v, r) for v, r in zip(vals, rs) if math.isfinite(v)]
+            return max(finite, key=lambda vr: vr[0])[1] if finite else rs[0]
+
         for phase in ("baseline", "field", "washout"):
             rs = [r for r in self.records if r.phase == phase]
             if not rs:
                 continue
             a, b = rs[0], rs[-1]
+            wg, we = worst(rs, "oracle_gap_m"), worst(rs, "endpoint_error_m")
             lines.append(
-                f"  {phase:8s} trial {a.trial:>2}: gap {mm * a.oracle_gap_m:6.1f} mm, "
-                f"dev {mm * a.deviation_m:+6.1f} mm, end {mm * a.endpoint_error_m:5.1f} mm"
-                f" | trial {b.trial:>2}: gap {mm * b.oracle_gap_m:6.1f} mm, "
-                f"dev {mm * b.deviation_m:+6.1f} mm, end {mm * b.endpoint_error_m:5.1f} mm,"
-                f" cost/oracle {b.cost / b.oracle_cost:.3f}")
+                f"  {phase:8s} trials {a.trial}-{b.trial}: gap first {mm * a.oracle_gap_m:.1f}"
+                f" / worst {mm * wg.oracle_gap_m:.1f} (trial {wg.trial}) / last "
+                f"{mm * b.oracle_gap_m:.1f} mm; end first {mm * a.endpoint_error_m:.1f} / worst "
+                f"{mm * we.endpoint_error_m:.1f} (trial {we.trial}) / last "
+                f"{mm * b.endpoint_error_m:.1f} mm; dev first {mm * a.deviation_m:+.1f} / last "
+                f"{mm * b.deviation_m:+.1f} mm; last cost/oracle {b.cost / b.oracle_cost:.3f}")
+            gaps = np.array([r.oracle_gap_m for r in rs], dtype=float)
+            blocks = [gaps[i:i + SUMMARY_BLOCK] for i in range(0, len(gaps), SUMMARY_BLOCK)]
+            text = ", ".join(f"{mm * np.mean(g):.1f}" for g in blocks)
+            line = f"  {'':8s} gap means per {SUMMARY_BLOCK} trials: {text} mm"
+            fit = fits.get(phase)
+            if fit is not None and phase != "baseline":
+                line += (f"; exp. fit tau {fit['tau_trials']:.1f} trials (R^2 {fit['r2']:.2f})"
+                         if fit["accepted"] else f"; no exp. fit ({fit['reason']})")
+            lines.append(line)
         return "\n".join(lines)
+
+    def learning_fits(self) -> dict:
+        """Exponential fits of each adaptation phase's oracle gap (the same measure in
+        every phase, so the time constants compare).
+
+        Returns
+        -------
+        dict
+            Phase -> :func:`scenarios._measures.learning_curve_fit` of the phase's
+            ``oracle_gap_m`` [m] over its trials (``a``, ``b`` [m], ``tau_trials``,
+            ``r2``, ``n``, ``accepted``, ``reason``); ``measure`` names the measure.
+            Empty for a reaching result. Stored in ``results.json`` as ``fits``.
+        """
+        if self.kind != "adaptation":
+            return {}
+        from ._measures import learning_curve_fit
+
+        fits: dict = {"measure": FIT_MEASURE}
+        for phase in ("baseline", "field", "washout"):
+            vals = [getattr(r, FIT_MEASURE) for r in self.records if r.phase == phase]
+            if vals:
+                fits[phase] = learning_curve_fit(vals)
+        return fits
 
     def records_table(self) -> dict[str, np.ndarray]:
         """The records as columns: name -> 1-D array, one row per record.
@@ -282,6 +332,7 @@ class StudyResult:
             "records": _jsonable(list(self.records), "records", nonfinite),
             "reference": _jsonable(dict(self.references), "reference", nonfinite),
             "summary": self.summary(),
+            "fits": _jsonable(self.learning_fits(), "fits", nonfinite),
         }
         if nonfinite:
             shown = ", ".join(nonfinite[:5]) + (" ..." if len(nonfinite) > 5 else "")

@@ -90,6 +90,30 @@ def test_fit_exponential_recovers_time_constant():
     assert fit["ok"]
     assert fit["tau_trials"] == pytest.approx(3.0, rel=1e-4)
     assert fit["a"] == pytest.approx(0.002, abs=1e-6)
+    assert fit["r2"] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_fit_r2_is_the_coefficient_of_determination():
+    j = np.arange(12.0)
+    y = 0.01 + 0.04 * np.exp(-j / 2.0) + np.random.default_rng(0).normal(0, 2e-3, j.size)
+    fit = M.fit_exponential(y)
+    pred = fit["a"] + fit["b"] * np.exp(-j / fit["tau_trials"])
+    direct = 1 - np.sum((y - pred) ** 2) / np.sum((y - y.mean()) ** 2)
+    assert fit["r2"] == pytest.approx(direct, rel=1e-12)
+    assert M.learning_curve_fit(y)["accepted"]
+
+
+@pytest.mark.parametrize("y, reason", [
+    ([0.05, 0.004, 0.006, 0.003, 0.005, 0.004], "a step"),        # back after one trial
+    ([0.02, 0.001, 0.03, 0.002, 0.025, 0.001, 0.02], "R^2"),      # no learning curve
+    ([0.02, 0.02, 0.02, 0.02], "flat"),
+    ([0.03, 0.02, 0.01], "needs >= 4"),
+    ([0.03, np.nan, 0.01, 0.0], "non-finite"),
+    (0.05 - 0.001 * np.arange(10.0), "no decay within the phase"),  # a straight line
+])
+def test_learning_curve_fit_refuses_what_is_not_an_exponential(y, reason):
+    fit = M.learning_curve_fit(y)
+    assert not fit["accepted"] and reason in fit["reason"]
 
 
 class _Fixed:

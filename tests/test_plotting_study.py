@@ -131,11 +131,31 @@ def test_activation_states_drawn_for_activation_plants(fake):
 
 
 def test_learning_curve_exponential_fits_recover_tau():
-    # the fake field trials converge as exp(-k / 1.5), the washout aftereffect as exp(-k / 1.2)
+    # the fake field trials converge as exp(-k / 1.5), the washout aftereffect as exp(-k / 1.2);
+    # both fits are of the oracle gap (the same measure), drawn on its panel
     fake = fake_adaptation(n_baseline=3, n_field=8, n_washout=5)
     fig = plotting.plot_learning_curves(fake)
     texts = [t.get_text() for ax in fig.axes[:2] if ax.get_legend() for t in ax.get_legend().get_texts()]
-    assert texts == ["exp. fit (field): tau = 1.5 trials", "exp. fit (washout): tau = 1.2 trials"]
+    assert texts == ["field: exp. fit tau = 1.5 trials, R\u00b2 = 1.00",
+                     "washout: exp. fit tau = 1.2 trials, R\u00b2 = 1.00"]
+
+
+def test_a_washout_step_is_not_drawn_as_an_exponential():
+    # an overshooting washout: back at the null path after one trial, then wobbling
+    fake = fake_adaptation(n_baseline=3, n_field=8, n_washout=5)
+    gaps = [0.05, 0.004, 0.006, 0.003, 0.005]
+    wash = [i for i, r in enumerate(fake.records) if r.phase == "washout"]
+    recs = list(fake.records)
+    for i, g in zip(wash, gaps):
+        recs[i] = dataclasses.replace(recs[i], oracle_gap_m=g)
+    step = dataclasses.replace(fake, records=tuple(recs))
+    fit = step.learning_fits()["washout"]
+    assert not fit["accepted"] and fit["reason"]
+    fig = plotting.plot_learning_curves(step)
+    texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert texts[0].startswith("field: exp. fit tau = 1.5")
+    assert texts[1] == f"washout: no exp. fit ({fit['reason']})"
+    assert sum(1 for line in fig.axes[0].lines if line.get_linestyle() == "--") == 1
 
 
 def test_writer_knows_every_figure_name():

@@ -230,3 +230,33 @@ def test_loads_version_1_files_of_the_previous_release(tmp_path):
     assert r.trial == 1 and r.num_rfs == (5, 5) and np.isnan(r.model_error) and r.planner is None
     assert loaded.references["null"].trial is None and loaded.references["oracle"]["field"].cost == 0.18
     assert loaded.study == scenarios.Study()
+
+
+def test_summary_shows_first_worst_last_and_block_means():
+    # a washout blow-up in its third trial, hidden by a first/last-only summary
+    base = fake_adaptation(n_baseline=2, n_field=7, n_washout=4)
+    recs = list(base.records)
+    wash = [i for i, r in enumerate(recs) if r.phase == "washout"]
+    recs[wash[2]] = dataclasses.replace(recs[wash[2]], oracle_gap_m=0.140, endpoint_error_m=0.09)
+    res = dataclasses.replace(base, records=tuple(recs))
+    lines = res.summary().splitlines()
+    washout = [ln for ln in lines if ln.strip().startswith("washout")][0]
+    w = [recs[i] for i in wash]
+    assert (f"gap first {1e3 * w[0].oracle_gap_m:.1f} / worst 140.0 (trial {w[2].trial}) / last "
+            f"{1e3 * w[-1].oracle_gap_m:.1f} mm") in washout
+    assert f"end first {1e3 * w[0].endpoint_error_m:.1f} / worst 90.0 (trial {w[2].trial})" in washout
+    field = [r for r in recs if r.phase == "field"]
+    blocks = [np.mean([r.oracle_gap_m for r in field[:5]]), np.mean([r.oracle_gap_m for r in field[5:]])]
+    block_line = lines[lines.index([ln for ln in lines if ln.strip().startswith("field")][0]) + 1]
+    assert f"gap means per 5 trials: {1e3 * blocks[0]:.1f}, {1e3 * blocks[1]:.1f} mm" in block_line
+
+
+def test_fits_are_stored_in_results_json(tmp_path):
+    fake = fake_adaptation(n_baseline=3, n_field=8, n_washout=5)
+    fake.save(tmp_path, figures=False)
+    doc = json.loads((tmp_path / "results.json").read_text())
+    fits = fake.learning_fits()
+    assert doc["fits"] == fits and fits["measure"] == "oracle_gap_m"
+    assert fits["field"]["accepted"] and fits["field"]["tau_trials"] == pytest.approx(1.5, rel=1e-6)
+    assert fits["washout"]["tau_trials"] == pytest.approx(1.2, rel=1e-6)
+    assert StudyResult.load(tmp_path).learning_fits() == fits

@@ -269,39 +269,41 @@ def _reference_segments(ax, result, key, spans, trials):
                 drawn.append(name)
 
 
-def _exponential_fit(ax, trials, y, spans, phase):
-    """Overlay a + b exp(-j/tau) fitted to one phase's values (a project measure)."""
-    from .._measures import fit_exponential
+def _exponential_fits(ax, result, trials, spans):
+    """Overlay each phase's accepted fit a + b exp(-j/tau) of the oracle gap
+    (``result.learning_fits()``); a refused fit is named with its reason."""
+    from matplotlib.lines import Line2D
 
-    import warnings
-
+    fits = result.learning_fits()
+    handles = []
     for ph, a, b in spans:
-        if ph != phase or b - a < 3:  # three parameters: fit only 4+ trials
+        fit = fits.get(ph)
+        if ph == "baseline" or fit is None:
             continue
-        vals = y[a:b + 1]
-        if not np.all(np.isfinite(vals)):
-            continue
-        with warnings.catch_warnings():  # an exact fit has no covariance; only the curve is drawn
-            warnings.simplefilter("ignore")
-            fit = fit_exponential(vals)
-        if not fit["ok"] or fit["tau_trials"] >= 1e3:
+        if not fit["accepted"]:
+            handles.append(Line2D([], [], color="none",
+                                  label=f"{ph}: no exp. fit ({fit['reason']})"))
             continue
         j = np.linspace(0, b - a, 100)
         (line,) = ax.plot(np.asarray(trials[a]) + j,
-                          fit["a"] + fit["b"] * np.exp(-j / fit["tau_trials"]),
+                          1000 * (fit["a"] + fit["b"] * np.exp(-j / fit["tau_trials"])),
                           color="black", lw=1.0, ls=(0, (4, 2)), zorder=3,
-                          label=f"exp. fit ({phase}): tau = {fit['tau_trials']:.1f} trials")
-        ax.legend(handles=[line], fontsize=7, loc="upper right", framealpha=0.85)
+                          label=f"{ph}: exp. fit tau = {fit['tau_trials']:.1f} trials, "
+                                f"R\u00b2 = {fit['r2']:.2f}")
+        handles.append(line)
+    if handles:
+        ax.legend(handles=handles, fontsize=7, loc="upper right", framealpha=0.85)
 
 
 def plot_learning_curves(result, *, fig=None):
     """Oracle gap, deviation, MPD and endpoint error versus trial, phases shaded.
 
     The reference planners' values per phase (oracle, field-ignoring plan,
-    from ``result.references``) are drawn as horizontal segments. An
-    exponential ``a + b exp(-j / tau)`` is fitted to the field trials' oracle
-    gap (tau_learn) and to the washout trials' deviation (tau_washout) and
-    drawn with tau in its legend when the fit succeeds.
+    from ``result.references``) are drawn as horizontal segments. The
+    exponentials ``a + b exp(-j / tau)`` of :meth:`scenarios.StudyResult.learning_fits`
+    (the oracle gap of the field and of the washout trials, the same measure so
+    the two tau compare) are drawn with tau and R^2 where accepted; a refused
+    fit is named in the legend with its reason.
 
     Parameters
     ----------
@@ -327,9 +329,8 @@ def plot_learning_curves(result, *, fig=None):
             ax.plot(trials[a:b + 1], y[a:b + 1], "o-", ms=4, lw=1.4,
                     color=PHASE_LINE.get(phase, "black"))
         _reference_segments(ax, result, key, spans, trials)
-        fit_phase = {"oracle_gap_m": "field", "deviation_m": "washout"}.get(key)
-        if fit_phase:
-            _exponential_fit(ax, trials, y, spans, fit_phase)
+        if key == "oracle_gap_m":
+            _exponential_fits(ax, result, trials, spans)
         if key in ("deviation_m", "mpd_m"):
             ax.axhline(0, color="black", lw=0.6)
         ax.set_ylabel(ylabel)
@@ -337,7 +338,7 @@ def plot_learning_curves(result, *, fig=None):
     handles, labels = [], []
     for ax in axes:  # one figure legend for the reference planners
         for h, lab in zip(*ax.get_legend_handles_labels()):
-            if lab not in labels and not lab.startswith("exp. fit"):
+            if lab not in labels and "exp. fit" not in lab:
                 handles.append(h)
                 labels.append(lab)
     if handles:
