@@ -181,5 +181,32 @@ def test_receptive_field_titles_name_the_base_model(fake):
                                             "fast_rf_centers_0": np.zeros((3, 10)),
                                             "fast_rf_centers_1": np.zeros((4, 10))})
     titles = [ax.get_title() for ax in plotting.plot_receptive_fields(gp).axes[:2]]
-    assert titles == ["qdd1: GP base (1000 centres) + 3 fast RFs",
-                      "qdd2: GP base (1000 centres) + 4 fast RFs"]
+    assert titles == ["qdd1: 3 fast RFs on a GP base of 1000 centres (not drawn)",
+                      "qdd2: 4 fast RFs on a GP base of 1000 centres (not drawn)"]
+
+
+def test_identical_receptive_fields_share_one_panel(fake):
+    import copy
+
+    same = copy.copy(fake)
+    c = fake.trajectories["rf_centers_0"]
+    object.__setattr__(same, "trajectories", {**fake.trajectories, "rf_centers_1": c.copy()})
+    fig = plotting.plot_receptive_fields(same)
+    titled = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title() for ax in titled] == [
+        f"qdd1, qdd2 (the same centres): {c.shape[0]} RFs"]
+
+
+def test_a_far_field_ignoring_level_does_not_set_the_scale(fake):
+    # the field-ignoring plan 2 m off in the field: marked at the edge, the trials keep the axis
+    refs = dict(fake.references)
+    far = {ph: dataclasses.replace(r, oracle_gap_m=2.0) for ph, r in refs["field_ignoring"].items()}
+    res = dataclasses.replace(fake, references={**refs, "field_ignoring": far})
+    fig = plotting.plot_learning_curves(res)
+    ax = fig.axes[0]
+    gaps = [1e3 * r.oracle_gap_m for r in fake.records]
+    assert ax.get_ylim()[1] < 1.2 * max(gaps) < 2000
+    marks = [t.get_text() for t in ax.texts if "off scale" in t.get_text()]
+    assert marks and all(m.startswith("field-ignoring 2000 mm") for m in marks)
+    labels = fig.legends[0].get_texts()
+    assert any("null-field plan executed in the field" in t.get_text() for t in labels)

@@ -248,14 +248,19 @@ def _shade_phases(ax, spans, trials, label=False):
                     ha="center", va="bottom", fontsize=9, color=PHASE_LINE.get(phase, "black"))
 
 
+REF_CURVE_LABELS = {
+    "oracle": "oracle (analytic, knows the trial's field)",
+    "field_ignoring": "field-ignoring plan (the null-field plan executed in the field)",
+}
+
+
 def _reference_segments(ax, result, key, spans, trials):
-    """Dashed per-phase levels of the reference planners' records."""
+    """Dashed per-phase levels of the reference planners' records; returns
+    [(name, value [mm], x0, x1)] of the segments drawn."""
     ref = result.references
     drawn = []
-    labels = {"oracle": "oracle (analytic, knows the trial's field)",
-              "field_ignoring": "field-ignoring analytic plan"}
     for name in ("oracle", "field_ignoring"):
-        style = dict(REF_STYLE[name], label=labels[name])
+        style = dict(REF_STYLE[name], label=REF_CURVE_LABELS[name])
         per_phase = ref.get(name)
         if not isinstance(per_phase, dict):
             continue
@@ -263,10 +268,36 @@ def _reference_segments(ax, result, key, spans, trials):
             rec = per_phase.get(phase)
             v = _num(getattr(rec, key)) if rec is not None else math.nan
             if math.isfinite(v):
-                lab = style["label"] if name not in drawn else None
-                ax.hlines(1000 * v, trials[a] - 0.5, trials[b] + 0.5, colors=style["color"],
+                lab = style["label"] if name not in [d[0] for d in drawn] else None
+                x0, x1 = trials[a] - 0.5, trials[b] + 0.5
+                ax.hlines(1000 * v, x0, x1, colors=style["color"],
                           linestyles=style["ls"], lw=1.4, label=lab, zorder=2)
-                drawn.append(name)
+                drawn.append((name, 1000 * v, x0, x1))
+    return drawn
+
+
+def _keep_trials_in_scale(ax, y, segments) -> None:
+    """Scale the axis to the trials and the oracle when a field-ignoring level lies more
+    than the trials' range beyond them; it is marked at the edge with its value instead
+    of squashing the trials."""
+    vals = [v for v in y if math.isfinite(v)]
+    vals += [v for name, v, _, _ in segments if name == "oracle"]
+    if not vals:
+        return
+    lo, hi = min(vals), max(vals)
+    span = max(hi - lo, 1e-6)
+    # off scale: drawing it would leave the trials less than half of the axis
+    off = [(v, x0, x1) for name, v, x0, x1 in segments
+           if name == "field_ignoring" and not lo - span <= v <= hi + span]
+    lo, hi = lo - 0.08 * span, hi + 0.08 * span
+    if not off:
+        return
+    ax.set_ylim(lo, hi)
+    for v, x0, x1 in off:
+        edge, va, arrow = (hi, "top", "\u2191") if v > hi else (lo, "bottom", "\u2193")
+        ax.annotate(f"field-ignoring {v:.0f} mm {arrow} (off scale)",
+                    ((x0 + x1) / 2, edge), ha="center", va=va, fontsize=7,
+                    color=REF_STYLE["field_ignoring"]["color"])
 
 
 def _exponential_fits(ax, result, trials, spans):
@@ -299,7 +330,9 @@ def plot_learning_curves(result, *, fig=None):
     """Oracle gap, deviation, MPD and endpoint error versus trial, phases shaded.
 
     The reference planners' values per phase (oracle, field-ignoring plan,
-    from ``result.references``) are drawn as horizontal segments. The
+    from ``result.references``) are drawn as horizontal segments; a
+    field-ignoring level far outside the trials' range is marked at the axis edge
+    with its value instead of setting the scale. The
     exponentials ``a + b exp(-j / tau)`` of :meth:`scenarios.StudyResult.learning_fits`
     (the oracle gap of the field and of the washout trials, the same measure so
     the two tau compare) are drawn with tau and R^2 where accepted; a refused
@@ -328,7 +361,8 @@ def plot_learning_curves(result, *, fig=None):
         for phase, a, b in spans:
             ax.plot(trials[a:b + 1], y[a:b + 1], "o-", ms=4, lw=1.4,
                     color=PHASE_LINE.get(phase, "black"))
-        _reference_segments(ax, result, key, spans, trials)
+        segments = _reference_segments(ax, result, key, spans, trials)
+        _keep_trials_in_scale(ax, y, segments)
         if key == "oracle_gap_m":
             _exponential_fits(ax, result, trials, spans)
         if key in ("deviation_m", "mpd_m"):
@@ -473,7 +507,9 @@ def plot_receptive_fields(result, *, fig=None):
     """Receptive-field centres of each learned output, projected on (q1, q2).
 
     The executed joint paths of all trials (coloured by phase) are drawn on
-    top, to show which RFs the reaches visit.
+    top, to show which RFs the reaches visit. Outputs whose centres are all the
+    same share one panel; a base model without receptive fields (the GP base, the
+    plant's own model) is named in the title, not drawn.
 
     Parameters
     ----------
@@ -494,20 +530,36 @@ def plot_receptive_fields(result, *, fig=None):
     groups = _joint_path_groups(result)
     i1, i2 = _joint_input_indices(result)
     out_names = result.config.get("rf_output_names")
+
+    def output_name(k):
+        return (out_names[int(k)] if isinstance(out_names, (list, tuple)) and k.isdigit()
+                and int(k) < len(out_names) else f"output {k}")
+
+    def centres(key):
+        k = key.rsplit("_", 1)[1]
+        return (np.asarray(result.trajectories[key], dtype=float),
+                np.asarray(result.trajectories.get(f"fast_rf_centers_{k}", np.empty((0, 2))),
+                           dtype=float))
+
+    first = centres(keys[0])
+    same = len(keys) > 1 and all(
+        all(a.shape == b.shape and np.array_equal(a, b) for a, b in zip(first, centres(key)))
+        for key in keys[1:])
+    names = {key: output_name(key.rsplit("_", 1)[1]) for key in keys}
+    if same:  # one panel instead of identical copies
+        names = {keys[0]: ", ".join(names.values()) + " (the same centres)"}
+        keys = keys[:1]
     fig = _figure(fig, (5.2 * len(keys), 5.0))
     axes = fig.subplots(1, len(keys), sharex=True, sharey=True, squeeze=False)[0]
     model = result.config.get("model") or {}
-    # a base model without receptive fields is named instead of counted
-    base = {"gp-lwpr": f"GP base ({model.get('gp_points', '?')} centres)",
+    # a base model without receptive fields is named (not drawn) instead of counted
+    base = {"gp-lwpr": f"a GP base of {model.get('gp_points', '?')} centres",
             "prior-lwpr": "the plant's own model"}.get(model.get("learner"))
     for ax, key in zip(axes, keys):
-        k = key.rsplit("_", 1)[1]
-        c = np.asarray(result.trajectories[key], dtype=float)
+        c, cf = centres(key)
         if c.size:
             ax.scatter(np.degrees(c[:, i1]), np.degrees(c[:, i2]), s=10, color="#8e8e8e",
                        alpha=0.55, label=f"RF centres ({c.shape[0]})", zorder=2)
-        cf = np.asarray(result.trajectories.get(f"fast_rf_centers_{k}", np.empty((0, 2))),
-                        dtype=float)
         if cf.size:
             ax.scatter(np.degrees(cf[:, i1]), np.degrees(cf[:, i2]), s=12, marker="x",
                        color="#c0392b", alpha=0.6, label=f"fast-model RF centres ({cf.shape[0]})",
@@ -523,10 +575,12 @@ def plot_receptive_fields(result, *, fig=None):
         for j, tq in enumerate(targets):
             ax.plot(*tq, "+", color="#2e7d32", ms=12, mew=2, zorder=5,
                     label="target" if j == 0 else None)
-        name = (out_names[int(k)] if isinstance(out_names, (list, tuple)) and k.isdigit()
-                and int(k) < len(out_names) else f"output {k}")
-        head = base if base is not None else f"{c.shape[0]} RFs"
-        ax.set_title(f"{name}: {head}" + (f" + {cf.shape[0]} fast RFs" if cf.size else ""))
+        name = names[key]
+        if base is not None:
+            title = f"{name}: {cf.shape[0]} fast RFs on {base} (not drawn)"
+        else:
+            title = f"{name}: {c.shape[0]} RFs" + (f" + {cf.shape[0]} fast RFs" if cf.size else "")
+        ax.set_title(title, fontsize=10)
         ax.set_xlabel("shoulder q1 [deg]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best", framealpha=0.85)
