@@ -62,6 +62,8 @@ STUDY_NAME = "study.toml"
 SUMMARY_BLOCK = 5
 #: the measure of StudyResult.learning_fits (the same in every phase)
 FIT_MEASURE = "oracle_gap_m"
+#: file formats of the figures (StudyResult.save removes each of an earlier run)
+FIGURE_FORMATS = ("png", "pdf", "svg")
 #: every figure StudyResult.save may draw (both kinds), removed before a new run is written
 FIGURE_NAMES = ("hand_paths", "learning_curves", "activations", "receptive_fields", "reaching")
 
@@ -340,8 +342,8 @@ class StudyResult:
                         len(nonfinite), shown)
         return doc
 
-    def save(self, out_dir, *, figures: bool = True,
-             command: list[str] | None = None) -> dict[str, Path]:
+    def save(self, out_dir, *, figures: bool = True, command: list[str] | None = None,
+             figure_formats=("png",), dpi: int = 130) -> dict[str, Path]:
         """Write the result to ``out_dir``: trajectories, study file, figures, results.json.
 
         Parameters
@@ -354,6 +356,10 @@ class StudyResult:
         command : list of str, optional
             The command line that produced the run, stored as ``"command"``
             (the CLI passes its argv).
+        figure_formats : sequence of {"png", "pdf", "svg"}, default=("png",)
+            File formats of the figures.
+        dpi : int, default=130
+            Resolution of PNG figures [dots per inch], >= 10.
 
         Returns
         -------
@@ -371,6 +377,14 @@ class StudyResult:
         out = Path(out_dir)
         if out.exists() and not out.is_dir():
             raise ValueError(f"out_dir {os.fspath(out)!r} exists and is not a folder")
+        formats = [figure_formats] if isinstance(figure_formats, str) else list(figure_formats)
+        bad = [f for f in formats if f not in FIGURE_FORMATS]
+        if bad or not formats:
+            raise ValueError(f"figure_formats must be among {list(FIGURE_FORMATS)}, got "
+                             f"{figure_formats!r}")
+        if isinstance(dpi, bool) or not isinstance(dpi, int) or dpi < 10:
+            raise ValueError(f"dpi must be a whole number >= 10, got {dpi!r}")
+        figure_formats = tuple(formats)
         doc = self.to_document()  # fail on bad data before touching any file
         if command is not None:
             if not all(isinstance(a, str) for a in command):
@@ -381,7 +395,8 @@ class StudyResult:
         out.mkdir(parents=True, exist_ok=True)
         _silent_unlink(out / RESULTS_NAME)
         for name in FIGURE_NAMES:  # figures of an earlier run would not match the new results
-            _silent_unlink(out / f"{name}.png")
+            for ext in FIGURE_FORMATS:
+                _silent_unlink(out / f"{name}.{ext}")
 
         written: dict[str, Path] = {}
         written["trajectories"] = atomic_write_bytes(out / TRAJECTORIES_NAME, npz)
@@ -390,7 +405,7 @@ class StudyResult:
         if figures:
             from .plotting import save_study_figures  # lazily: plotting imports matplotlib
 
-            written.update(save_study_figures(self, out))
+            written.update(save_study_figures(self, out, formats=figure_formats, dpi=dpi))
         doc["trajectories"] = {
             "file": TRAJECTORIES_NAME,
             "sha256": hashlib.sha256(npz).hexdigest(),

@@ -163,7 +163,11 @@ def build_parser() -> argparse.ArgumentParser:
     o = common.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", type=Path,
                    help="output folder (default: out/adapt or out/reach)")
-    o.add_argument("--no-figures", action="store_true", help="write results only, no PNG figures")
+    o.add_argument("--no-figures", action="store_true", help="write results only, no figures")
+    o.add_argument("--format", action="append", choices=("png", "pdf", "svg"), dest="formats",
+                   help="figure file format; repeat for several (default png)")
+    o.add_argument("--dpi", type=_number_dpi, default=130, metavar="DPI",
+                   help="resolution of PNG figures (default 130)")
     o.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     o.add_argument("--print-study", action="store_true",
                    help="print the resolved study as TOML and exit without running")
@@ -199,7 +203,11 @@ def build_parser() -> argparse.ArgumentParser:
                           description="Re-draw the figures of a results folder from its "
                                       "results.json and trajectories.npz.")
     plot.add_argument("dir", type=Path, metavar="DIR", help="a folder written by adapt or reach")
-    plot.add_argument("--out", type=Path, metavar="DIR", help="where to write the PNGs (default DIR)")
+    plot.add_argument("--out", type=Path, metavar="DIR", help="where to write the figures (default DIR)")
+    plot.add_argument("--format", action="append", choices=("png", "pdf", "svg"), dest="formats",
+                      help="figure file format; repeat for several (default png)")
+    plot.add_argument("--dpi", type=_number_dpi, default=130, metavar="DPI",
+                      help="resolution of PNG figures (default 130)")
     plot.set_defaults(subparser=plot)
     _add_sweep_parsers(sub)
     return parser
@@ -576,7 +584,8 @@ def _run_study(study, args) -> int:
               f"(rerun with --traceback for details)", file=sys.stderr)
         return 1
     try:
-        written = result.save(out, figures=not args.no_figures, command=["ilqg-ld", *args.argv])
+        written = result.save(out, figures=not args.no_figures, command=["ilqg-ld", *args.argv],
+                              figure_formats=tuple(args.formats or ("png",)), dpi=args.dpi)
     except KeyboardInterrupt:
         print(f"ilqg-ld: interrupted while writing; {os.fspath(out)!r} holds no results.json",
               file=sys.stderr)
@@ -605,7 +614,7 @@ def _replot(args) -> int:
         raise CLIError(str(exc)) from None
     out = args.out if args.out is not None else args.dir
     _check_out_dir(out)
-    written = save_study_figures(res, out)
+    written = save_study_figures(res, out, formats=tuple(args.formats or ("png",)), dpi=args.dpi)
     print(f"wrote {os.fspath(out)}/: {', '.join(sorted(p.name for p in written.values()))}")
     return 0
 

@@ -152,6 +152,29 @@ def test_adapt_end_to_end_with_fake_runner(tmp_path, capsys, monkeypatch):
     assert status == 0 and (tmp_path / "re" / "hand_paths.png").exists()
 
 
+def test_figure_formats_and_dpi(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(vars(scenarios), "run_reaching", _fake_runner(fake_reaching(), []))
+    out = tmp_path / "o"
+    status, _, err = run(["reach", "--quiet", "--format", "svg", "--format", "png", "--dpi", "40",
+                          "--out", str(out)], capsys)
+    assert status == 0, err
+    assert (out / "reaching.svg").read_text().lstrip().startswith("<?xml")
+    from matplotlib.image import imread
+
+    png = imread(out / "reaching.png")  # 40 dpi: the figure's inches x 40 pixels
+    status, _, err = run(["plot", str(out), "--out", str(tmp_path / "re"), "--format", "pdf"],
+                         capsys)
+    assert status == 0, err
+    assert (tmp_path / "re" / "reaching.pdf").read_bytes()[:4] == b"%PDF"
+    status, _, err = run(["plot", str(out), "--out", str(tmp_path / "re"), "--dpi", "80"], capsys)
+    assert imread(tmp_path / "re" / "reaching.png").shape[0] == 2 * png.shape[0]
+    # a re-run removes the figures of every format of the earlier one
+    status, _, err = run(["reach", "--quiet", "--no-figures", "--out", str(out)], capsys)
+    assert status == 0 and not list(out.glob("reaching.*"))
+    status, _, err = run(["reach", "--dpi", "5"], capsys)
+    assert status == 2 and "--dpi" in err
+
+
 def test_reach_quiet_no_figures(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(vars(scenarios), "run_reaching", _fake_runner(fake_reaching(), []))
     status, stdout, err = run(["reach", "--quiet", "--no-figures", "--out", str(tmp_path)], capsys)

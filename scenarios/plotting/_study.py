@@ -679,14 +679,13 @@ ADAPTATION_FIGURES = (
 REACHING_FIGURES = (("reaching", plot_reaching), ("receptive_fields", plot_receptive_fields))
 
 
-def save_study_figures(result, out_dir, *, dpi: int = 130) -> dict[str, Path]:
-    """Draw the standard figures of ``result`` and save them as PNG in ``out_dir``.
+def save_study_figures(result, out_dir, *, dpi: int = 130, formats=("png",)) -> dict[str, Path]:
+    """Draw the standard figures of ``result`` and save them in ``out_dir``.
 
-    Adaptation: ``hand_paths.png``, ``learning_curves.png``,
-    ``activations.png``, ``receptive_fields.png``. Reaching:
-    ``reaching.png``, ``receptive_fields.png``. ``receptive_fields.png`` is
-    drawn only if the result holds RF centres. Each file is written
-    atomically.
+    Adaptation: ``hand_paths``, ``learning_curves``, ``activations``,
+    ``receptive_fields``. Reaching: ``reaching``, ``receptive_fields``.
+    ``receptive_fields`` is drawn only if the result holds RF centres. Each
+    file is written atomically.
 
     Parameters
     ----------
@@ -695,14 +694,23 @@ def save_study_figures(result, out_dir, *, dpi: int = 130) -> dict[str, Path]:
     out_dir : str or path-like
         Existing or new folder.
     dpi : int, default=130
+        Resolution of PNG files [dots per inch], >= 10.
+    formats : sequence of {"png", "pdf", "svg"}, default=("png",)
+        File formats; every figure is written in each.
 
     Returns
     -------
     dict of str to Path
-        Figure name -> file written.
+        Figure name -> file written in the first format; ``<name>.<format>`` -> file
+        for the other formats.
     """
     from ilqg_ld.io import atomic_write_bytes
 
+    formats = [formats] if isinstance(formats, str) else list(formats)
+    if not formats or any(f not in ("png", "pdf", "svg") for f in formats):
+        raise ValueError(f"formats must be among ['png', 'pdf', 'svg'], got {formats!r}")
+    if isinstance(dpi, bool) or not isinstance(dpi, int) or dpi < 10:
+        raise ValueError(f"dpi must be a whole number >= 10, got {dpi!r}")
     specs = REACHING_FIGURES if result.kind == "reaching" else ADAPTATION_FIGURES
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -711,7 +719,9 @@ def save_study_figures(result, out_dir, *, dpi: int = 130) -> dict[str, Path]:
         if name == "receptive_fields" and not _rf_keys(result):
             continue
         fig = func(result)
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi)
-        written[name] = atomic_write_bytes(out / f"{name}.png", buf.getvalue())
+        for i, fmt in enumerate(formats):
+            buf = io.BytesIO()
+            fig.savefig(buf, format=fmt, dpi=dpi)
+            key = name if i == 0 else f"{name}.{fmt}"
+            written[key] = atomic_write_bytes(out / f"{name}.{fmt}", buf.getvalue())
     return written
