@@ -78,9 +78,10 @@ class Sweep:
         keys left out take the defaults of each point's kind and plant).
     settings : dict
         Dotted study key -> value applied to every point (the ``[set]`` table).
-    axes : tuple of (str, tuple)
-        (dotted study key, values) per axis, in file order; each axis has at least
-        one value.
+    axes : tuple of (str, sequence) or mapping
+        (dotted study key, values) per axis, in file order (or a mapping key ->
+        values); each axis has at least one value (strings, numbers, booleans, lists
+        or tables).
     mode : {"product", "zip"}, default="product"
         ``"product"``: every combination (the last axis varies fastest);
         ``"zip"``: the i-th values of all axes together (all axes equally long).
@@ -105,7 +106,15 @@ class Sweep:
             raise TypeError(f"{where}study must be a study table, got {type(self.base).__name__}")
         if not isinstance(self.settings, Mapping):
             raise TypeError(f"{where}set must be a table, got {type(self.settings).__name__}")
-        axes = tuple((str(k), tuple(v)) for k, v in self.axes)
+        raw = self.axes.items() if isinstance(self.axes, Mapping) else self.axes
+        try:
+            axes = tuple((str(k), tuple(v)) for k, v in raw)
+        except (TypeError, ValueError):
+            raise TypeError(f"{where}axes must be (key, values) pairs or a mapping of key -> "
+                            f"list of values") from None
+        for key, values in axes:
+            for i, v in enumerate(values):
+                _check_plain(v, f"{where}axes.{key}[{i}]")
         object.__setattr__(self, "axes", axes)
         names = [k for k, _ in axes]
         for key in names:

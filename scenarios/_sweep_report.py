@@ -91,7 +91,7 @@ def sweep_table(out):
     -------
     pandas.DataFrame
         Columns :data:`SWEEP_TABLE_COLUMNS`, then one per axis (its dotted study key;
-        lists and tables as JSON text), then the columns of
+        lists and tables as JSON text, an axis of mixed types as text), then the columns of
         :meth:`scenarios.StudyResult.records_table` (every
         :class:`scenarios.TrialRecord` field set in some record, tuples split into
         ``<name>_0``, ``<name>_1``, ...). Points without ``results.json`` (failed or not
@@ -102,6 +102,9 @@ def sweep_table(out):
     out = Path(out)
     manifest = read_sweep_manifest(out)
     axes = manifest["axes"]
+    # an axis whose values mix types (e.g. 1 and "a") becomes text, so it has one column type
+    kinds = {a: {type(_cell(e["axes"][a])) for e in manifest["points"]} for a in axes}
+    as_text = {a for a, k in kinds.items() if len(k) > 1 and not k <= {int, float}}
     frames = []
     for entry, res in _finished(out, manifest):
         table = res.records_table()
@@ -111,7 +114,8 @@ def sweep_table(out):
         clash = [a for a in axes if a in table or a in cols]
         if clash:
             raise ValueError(f"axis {clash[0]!r} has the name of a table column; rename it")
-        cols.update({a: [_cell(entry["axes"][a])] * n for a in axes})
+        cols.update({a: [str(_cell(entry["axes"][a])) if a in as_text
+                         else _cell(entry["axes"][a])] * n for a in axes})
         cols.update(table)
         frames.append(pd.DataFrame(cols))
     if not frames:

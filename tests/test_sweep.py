@@ -349,3 +349,15 @@ def test_shipped_sweeps_are_not_listed_as_studies():
     assert [p.stem for p in shipped_sweeps()] == ["claims_sweep"]
     assert "claims_sweep" not in [p.stem for p in cli._shipped_studies()]
     assert "claims_sweep" not in [p.stem for p in shipped_studies()]
+
+
+def test_sweep_from_python_data():
+    base = {"n_baseline": 1, "n_field": 2, "n_washout": 1}
+    sw = Sweep(base=base, settings={"learner.n_babble": 100},
+               axes={"seed": [3, 4], "weights.w_e": (0.5,)})
+    assert [(p.study.seed, p.study.weights.w_e, p.study.learner.n_babble) for p in sw.points] == \
+        [(3, 0.5, 100), (4, 0.5, 100)]
+    with pytest.raises(TypeError, match="axes.seed\\[0\\]"):
+        Sweep(base=base, settings={}, axes={"seed": [object()]})
+    with pytest.raises(ValueError, match="mode must be one of"):
+        Sweep(base=base, settings={}, axes={}, mode="grid")
