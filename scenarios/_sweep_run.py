@@ -165,8 +165,21 @@ def _pinned_environment():
 def _client(workers: int | None, scheduler: str | None, say):
     """A ``distributed.Client``: of a new LocalCluster (processes, one thread each), or
     connected to ``scheduler``."""
+    import logging
+
     from distributed import Client, LocalCluster
 
+    # distributed logs every worker start and stop at INFO; only warnings reach the user
+    dlog = logging.getLogger("distributed")
+    old_level = dlog.level
+    dlog.setLevel(max(old_level, logging.WARNING))
+    try:
+        yield from _open_client(Client, LocalCluster, workers, scheduler, say)
+    finally:
+        dlog.setLevel(old_level)
+
+
+def _open_client(Client, LocalCluster, workers, scheduler, say):
     if scheduler is not None:
         client = Client(scheduler, timeout="30s")
         try:
@@ -238,6 +251,14 @@ def run_sweep(sweep, out, *, workers: int | None = None, scheduler: str | None =
     report = {"done": [], "skipped": [p.id for p in skipped], "failed": [], "results": {}}
     say(f"sweep: {len(sweep.points)} point(s), {len(skipped)} already done, {len(todo)} to run")
     bar = _bar(progress, len(sweep.points), len(skipped))
+    user_say = say
+
+    def say(text):  # noqa: F811 - status lines above the progress bar, not inside it
+        if bar is not None:
+            bar.clear()
+        user_say(text)
+        if bar is not None:
+            bar.refresh()
 
     def finish(point, res):
         report["results"][point.id] = res
