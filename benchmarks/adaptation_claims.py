@@ -34,8 +34,9 @@ Usage: ``python benchmarks/adaptation_claims.py [--seeds 0 1 2] [--forces 2 1.5 
 seed ``seeds[0]`` at the other forces; ``--study`` starts from a study file or
 shipped study instead of the default, e.g. ``lwpr_adaptation``, the papers'
 LWPR-only learner with its trust region; ``--learner`` only swaps
-``learner.kind`` and keeps the study's loop settings). The same points as one sweep
-file: ``scenarios/studies/claims_sweep.toml``.
+``learner.kind`` and keeps the study's loop settings). A larger grid of the claims (ten
+seeds, six fields, two learners) is the shipped sweep file
+``scenarios/studies/claims_sweep.toml``.
 """
 from __future__ import annotations
 

@@ -71,12 +71,12 @@ def _cell(value):
     return json.dumps(value)
 
 
-def _finished(out: Path, manifest: dict):
-    """(point entry, StudyResult without trajectories) of every finished point."""
+def _finished(out: Path, manifest: dict, trajectories: bool = False):
+    """(point entry, StudyResult) of every finished point."""
     for entry in manifest["points"]:
         folder = out / "points" / entry["id"]
         if (folder / RESULTS_NAME).exists():
-            yield entry, StudyResult.load(folder, trajectories=False)
+            yield entry, StudyResult.load(folder, trajectories=trajectories)
 
 
 def sweep_table(out):
@@ -163,7 +163,7 @@ def sweep_claims(out) -> dict:
     cond_axes = [a for a in axes if a != SEED_AXIS]
     points, failed, not_run = [], [], []
     done = set()
-    for entry, res in _finished(out, manifest):
+    for entry, res in _finished(out, manifest, trajectories=True):  # claims may use paths
         done.add(entry["id"])
         item = {"id": entry["id"], "axes": entry["axes"]}
         if res.kind != "adaptation":

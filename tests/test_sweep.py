@@ -319,28 +319,32 @@ def test_points_alone_equal_the_clusters_bitwise(cluster_sweep, tmp_path):
 
 
 # --------------------------------------------------------------------------- the claims sweep
-def _claims_benchmark():
+def test_claims_sweep_file_is_the_claims_grid():
+    """The shipped claims_sweep.toml: every seed in every claims field for both learners,
+    each point the default study with those three keys changed."""
+    shipped = load_sweep(ROOT / "scenarios" / "studies" / "claims_sweep.toml")
+    fields = ["constant:1.5", "constant:-1.5", "constant:3", "constant:-3", "curl:0.25",
+              "curl:-0.25"]
+    assert shipped.axis_names == ("learner.kind", "field", "seed")
+    assert len(shipped.points) == 2 * 6 * 10
+    for p in shipped.points[::7]:
+        want = Study.default().replace(seed=p.axes["seed"], field=p.axes["field"],
+                                       learner={"kind": p.axes["learner.kind"]})
+        assert p.study.replace(name="x") == want.replace(name="x")
+    assert [p.axes["field"] for p in shipped.points[:20:10]] == fields[:2]
+
+
+def test_claims_benchmark_points_are_a_sweep():
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("adaptation_claims",
                                                   ROOT / "benchmarks" / "adaptation_claims.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_claims_sweep_file_is_the_claims_benchmark():
-    """The shipped claims_sweep.toml holds the benchmark's default points, with the default
-    learner and then with lwpr_adaptation's, as full studies."""
-    bench = _claims_benchmark()
-    shipped = load_sweep(ROOT / "scenarios" / "studies" / "claims_sweep.toml")
-    default = bench.claims_sweep([0, 1, 2], [2.0, 1.5, 3.0])
-    lwpr = bench.claims_sweep([0, 1, 2], [2.0, 1.5, 3.0], study="lwpr_adaptation")
-    expected = [p.study for p in default.points] + [p.study for p in lwpr.points]
-    assert len(shipped.points) == len(expected) == 10
-    for p, study in zip(shipped.points, expected):
-        assert p.study.replace(name="x") == study.replace(name="x")
-    assert default.points[0].study.replace(name="x") == Study.default().replace(name="x")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    sw = bench.claims_sweep([0, 1, 2], [2.0, 1.5, 3.0])
+    assert [(p.study.seed, p.study.field.magnitude) for p in sw.points] == [
+        (0, 2.0), (1, 2.0), (2, 2.0), (0, 1.5), (0, 3.0)]
+    assert sw.points[0].study.replace(name="x") == Study.default().replace(name="x")
 
 
 def test_shipped_sweeps_are_not_listed_as_studies():
