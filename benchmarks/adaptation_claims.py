@@ -1,90 +1,122 @@
-"""The iLQG-LD reproduction claims R1, R3, R4 over seeds and field sizes.
+"""The iLQG-LD reproduction claims R1, R3, R4 over seeds and fields, as JSON.
 
 The claims are those of the iLQG-LD papers' abstracts (Mitrovic, Klanke & Vijayakumar
-2008, 2010): iLQG-LD matches iLQG's accuracy (R1) and compensates a dynamic perturbation
-online (R3), and removing the field leaves an aftereffect (R4). The numeric pass
-criteria below are project choices, not values from the papers.
+2008, 2010): iLQG-LD matches iLQG's accuracy (R1), compensates a dynamic perturbation
+online (R3), and removing the field leaves an aftereffect (R4). The criteria and their
+figures are those of ``scenarios.claim_figures`` (``scenarios.CLAIM_CRITERIA``).
 
-Runs the default adaptation study (Kawato arm, constant perpendicular field,
-the ``gp-lwpr`` learner) for several (seed, field magnitude) pairs and prints one JSON object with,
-per run, the figures the claims are judged on and whether each criterion
-holds, plus the range of every figure over the runs:
+Runs the default adaptation study (or ``--study``) for every (field, seed) as one sweep
+(``scenarios.run_sweep``, product of ``field`` and ``seed``) on a Dask LocalCluster of
+``--workers`` processes (default: the CPU count; 0 runs them in this process), each point
+on one numba and one BLAS thread, so the figures do not depend on ``--workers``. Prints
+one JSON object: per run its figures and which criteria hold (``runs``); per field the
+median, minimum and maximum of every figure and the pass count of every criterion
+(``per_field``); over all runs the range of every figure (``range``) and the pass counts
+(``holds_in_runs``, ``n_runs``). A measurement, not a timing: each run is a full study.
+The point folders are kept in ``--out`` (re-running with the same ``--out`` resumes),
+else in a temporary folder.
 
-- R1: last baseline trial's executed cost / analytic-plan cost (<= 1.05) and
-  endpoint error (<= 1 cm);
-- R3: first field trial's oracle gap (>= 1 cm) and endpoint error (>= 3 x the
-  last baseline trial's); last field trial's oracle gap / first field trial's
-  (<= 0.25), endpoint error (<= 5 mm), cost / oracle cost (<= 1.1);
-- R4: first washout trial's deviation from the null-field path (opposite sign
-  to the first field trial's, |.| >= 1 cm) and the last washout trial's
-  deviation / the first's (<= 0.3 in magnitude).
+Usage::
 
-This is a measurement, not a timing; each run is a full adaptation study, one point of
-a sweep (``scenarios.run_sweep``, zip mode over ``seed`` and ``field``) run on a Dask
-LocalCluster with one thread per worker (``--workers``, default the CPU count; 0 runs
-them in this process). The point folders are kept in ``--out`` (default: a temporary
-folder, removed afterwards); the claims come from ``scenarios.sweep_claims``, which
-judges every point with ``scenarios.claim_figures``. The slow tests in
-``tests/test_adaptation.py`` assert the same criteria.
+    python benchmarks/adaptation_claims.py [--seeds 0-9] [--fields constant:1.5 ... curl:-0.25]
+        [--study lwpr_adaptation] [--learner KIND] [--plant PLANT] [--no-motor-noise]
+        [--set KEY=VALUE ...] [--workers N] [--out DIR]
 
-Usage: ``python benchmarks/adaptation_claims.py [--seeds 0 1 2] [--forces 2 1.5 3]
-[--learner KIND | --study lwpr_adaptation | prior_adaptation | plant_derivatives]
-[--workers N] [--out DIR]``
-(every seed at the first force, then
-seed ``seeds[0]`` at the other forces; ``--study`` starts from a study file or
-shipped study instead of the default, e.g. ``lwpr_adaptation``, the papers'
-LWPR-only learner with its trust region; ``--learner`` only swaps
-``learner.kind`` and keeps the study's loop settings). A larger grid of the claims (ten
-seeds, six fields, two learners) is the shipped sweep file
-``scenarios/studies/claims_sweep.toml``.
+``--seeds`` takes integers and ranges ``a-b``; the default fields are the six of the
+claims table (constant +-1.5 N, +-3 N, curl +-0.25). The same grid for both learners is
+the shipped sweep ``scenarios/studies/claims_sweep.toml`` (``ilqg-ld sweep claims_sweep``).
 """
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
+import statistics
 import sys
+import tempfile
 import warnings
+from pathlib import Path
+
+CLAIM_FIELDS = ["constant:1.5", "constant:-1.5", "constant:3", "constant:-3", "curl:0.25",
+                "curl:-0.25"]
+#: the LWPR-only learner's final-gap threshold (its fast model learns every input)
+GAP_RATIO = {"two-rate-lwpr": 0.4}
 
 
-def claims_sweep(seeds, forces, learner=None, study=None):
-    """The benchmark's points as a zip sweep: every seed at ``forces[0]``, then
-    ``seeds[0]`` at the other forces."""
-    from scenarios import Sweep
-    from scenarios._study import read_study_dict
-    from scenarios._sweep import resolve_study_path
+def _seeds(items):
+    out = []
+    for item in items:
+        lo, sep, hi = str(item).partition("-")
+        out += list(range(int(lo), int(hi) + 1)) if sep else [int(item)]
+    return out
 
-    pairs = [(s, forces[0]) for s in seeds] + [(seeds[0], f) for f in forces[1:]]
-    base = read_study_dict(resolve_study_path(study or "default_adaptation"))
-    settings = {} if learner is None else {"learner.kind": learner}
-    axes = (("seed", tuple(s for s, _ in pairs)),
-            ("field", tuple(f"constant:{f:g}" for _, f in pairs)))
-    return Sweep(base=base, settings=settings, axes=axes, mode="zip",
-                 source=study or "default_adaptation")
+
+def claims_sweep(args):
+    """The benchmark's runs as a sweep: the product of ``args.fields`` and the seeds."""
+    import scenarios
+    from scenarios.cli import _assignment, _set_dotted, _study_path
+
+    if args.study is None:
+        base = scenarios.Study.default("adaptation", args.plant or "kawato")
+    else:
+        base = scenarios.load_study(_study_path(Path(args.study)))
+        if args.plant:
+            base = base.replace(plant=args.plant)
+    d = base.to_dict()
+    for text in args.set:
+        key, value = _assignment(text)
+        _set_dotted(d, key, value)
+    if args.learner is not None:
+        d["learner"] = {**d["learner"], "kind": args.learner}
+    if args.no_motor_noise:
+        if "noise" not in d:
+            raise SystemExit("--no-motor-noise: this version of the studies has no motor noise")
+        d["noise"] = {**d["noise"], "enabled": False}
+    return scenarios.Sweep(base=d, settings={}, mode="product", source=args.study or "default",
+                           axes=(("field", tuple(args.fields)),
+                                 ("seed", tuple(_seeds(args.seeds)))))
+
+
+def _claims(result):
+    from scenarios import claim_figures
+
+    gap = GAP_RATIO.get(result.study.learner.kind if result.study else "")
+    if gap is not None and "gap_ratio" in inspect.signature(claim_figures).parameters:
+        return claim_figures(result, gap_ratio=gap)
+    return claim_figures(result)
+
+
+def _summary(runs):
+    keys = [k for k, v in runs[0].items() if isinstance(v, float) and k != "wall_time_s"]
+    stats = {k: {"median": statistics.median(r[k] for r in runs),
+                 "min": min(r[k] for r in runs), "max": max(r[k] for r in runs)} for k in keys}
+    holds = {k: sum(r["holds"][k] for r in runs) for k in runs[0]["holds"]}
+    return stats, holds
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--forces", type=float, nargs="+", default=[2.0, 1.5, 3.0])
-    parser.add_argument("--learner", default=None,
-                        help="learner.kind to use instead of the default (e.g. lwpr)")
+    parser.add_argument("--seeds", nargs="+", default=["0-9"])
+    parser.add_argument("--fields", nargs="+", default=CLAIM_FIELDS)
     parser.add_argument("--study", default=None,
-                        help="study file or shipped study name to start from instead of the "
-                             "default (e.g. prior_adaptation)")
-    parser.add_argument("--workers", type=int, default=None,
+                        help="study file or shipped study name (e.g. lwpr_adaptation)")
+    parser.add_argument("--learner", default=None, help="learner.kind instead of the study's")
+    parser.add_argument("--plant", default=None, help="plant instead of the study's")
+    parser.add_argument("--no-motor-noise", action="store_true")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a study key, dotted, value in TOML syntax (as ilqg-ld --set)")
+    parser.add_argument("--workers", "--jobs", type=int, default=None, dest="workers",
                         help="LocalCluster worker processes (default: the CPU count; 0: run "
-                             "in this process)")
+                             "in this process); results do not depend on it")
     parser.add_argument("--out", default=None,
                         help="sweep folder to keep (and resume); default a temporary folder")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
 
-    import tempfile
-    from pathlib import Path
-
     import scenarios
 
-    sweep = claims_sweep(args.seeds, args.forces, args.learner, args.study)
+    sweep = claims_sweep(args)  # a bad option fails here, before any run
+    runs = []
     with tempfile.TemporaryDirectory(prefix="adaptation-claims-") as tmp:
         out = Path(args.out) if args.out is not None else Path(tmp)
         report = scenarios.run_sweep(sweep, out, workers=args.workers, progress=False,
@@ -92,17 +124,22 @@ def main(argv=None):
         if report["failed"]:
             raise SystemExit(f"points failed: {report['failed']} (see {out}/points/<id>/"
                              f"error.json)")
-        by_id = {p["id"]: p for p in scenarios.sweep_claims(out)["points"]}
-    runs = []
-    for point in sweep.points:
-        claims = {k: v for k, v in by_id[point.id].items() if k not in ("id", "axes")}
-        runs.append({"seed": point.study.seed, "force_n": point.study.field.magnitude,
-                     "learner": point.study.learner.kind, **claims})
-    keys = [k for k in runs[0] if k not in ("seed", "force_n", "learner", "holds")]
-    summary = {k: [min(r[k] for r in runs), max(r[k] for r in runs)] for k in keys}
-    holds = {k: sum(r["holds"][k] for r in runs) for k in runs[0]["holds"]}
-    print(json.dumps({"runs": runs, "range": summary, "holds_in_runs": holds,
-                      "n_runs": len(runs)}, indent=2))
+        for p in sweep.points:
+            res = scenarios.StudyResult.load(out / "points" / p.id)
+            runs.append({"field": p.axes["field"], "seed": p.axes["seed"],
+                         "learner": p.study.learner.kind, "plant": p.study.plant,
+                         "wall_time_s": res.config["wall_time_s"], **_claims(res)})
+    per_field = {}
+    for field in args.fields:
+        sel = [r for r in runs if r["field"] == field]
+        stats, holds = _summary(sel)
+        per_field[field] = {"figures": stats, "holds": holds, "n_runs": len(sel)}
+    stats, holds = _summary(runs)
+    json.dump({"argv": sys.argv[1:] if argv is None else list(argv), "runs": runs,
+               "per_field": per_field,
+               "range": {k: [v["min"], v["max"]] for k, v in stats.items()},
+               "holds_in_runs": holds, "n_runs": len(runs)}, sys.stdout, indent=1)
+    print()
 
 
 if __name__ == "__main__":

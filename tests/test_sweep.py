@@ -341,10 +341,17 @@ def test_claims_benchmark_points_are_a_sweep():
                                                   ROOT / "benchmarks" / "adaptation_claims.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    sw = bench.claims_sweep([0, 1, 2], [2.0, 1.5, 3.0])
-    assert [(p.study.seed, p.study.field.magnitude) for p in sw.points] == [
-        (0, 2.0), (1, 2.0), (2, 2.0), (0, 1.5), (0, 3.0)]
-    assert sw.points[0].study.replace(name="x") == Study.default().replace(name="x")
+    import argparse
+
+    args = argparse.Namespace(study=None, plant=None, set=["learner.n_babble=100"],
+                              learner="lwpr", no_motor_noise=False, seeds=["0-1", "5"],
+                              fields=["constant:2", "curl:0.25"])
+    sw = bench.claims_sweep(args)
+    assert [(str(p.study.field), p.study.seed) for p in sw.points] == [
+        (str(scenarios.FieldSpec.parse(f)), s) for f in ("constant:2", "curl:0.25")
+        for s in (0, 1, 5)]
+    want = Study.default().replace(learner={"kind": "lwpr", "n_babble": 100})
+    assert sw.points[0].study.replace(name="x") == want.replace(name="x")
 
 
 def test_shipped_sweeps_are_not_listed_as_studies():
