@@ -271,8 +271,7 @@ def test_claims_per_condition_match_the_points(cluster_sweep):
     assert set(conds) == {"constant:2", "constant:-2"}
     for field, cond in conds.items():
         pts = [p for p in sweep.points[:8] if p.axes["field"] == field]
-        figs = [claim_figures(scenarios.StudyResult.load(out / "points" / p.id,
-                                                         trajectories=False)) for p in pts]
+        figs = [claim_figures(scenarios.StudyResult.load(out / "points" / p.id)) for p in pts]
         assert cond["n_points"] == 4 and sorted(cond["points"]) == sorted(p.id for p in pts)
         for name, stats in cond["figures"].items():
             v = np.array([f[name] for f in figs])
