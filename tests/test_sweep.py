@@ -171,13 +171,18 @@ def cluster_sweep(tmp_path_factory):
     sweep_file = _write(tmp / "tiny.toml", TINY + CLUSTER_AXES)
     sweep = load_sweep(sweep_file)
     out = tmp / "out"
+    # one point here first: a fresh checkout compiles numba's kernels once, into the cache
+    # that the workers then load, instead of in four workers at once
+    warm = load_sweep(_write(tmp / "warm.toml", TINY + "seed = [0]\n"))
+    assert scenarios.run_sweep(warm, tmp / "warm", workers=0, progress=False,
+                               say=lambda text: None)["done"]
     proc = subprocess.Popen(_sweep_cmd(sweep_file, out, 4), env=_env(), cwd=tmp,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300
     try:
         while len(_done(out)) < 3:
             assert proc.poll() is None, f"the sweep ended early: {proc.stderr.read().decode()}"
-            assert time.monotonic() < deadline, "3 points did not finish in 120 s"
+            assert time.monotonic() < deadline, "3 points did not finish in 300 s"
             time.sleep(0.1)
         children = psutil.Process(proc.pid).children(recursive=True)
     finally:
