@@ -3,52 +3,56 @@
 The claims are those of the iLQG-LD papers' abstracts (Mitrovic, Klanke & Vijayakumar
 2008, 2010): iLQG-LD matches iLQG's accuracy (R1), compensates a dynamic perturbation
 online (R3), and removing the field leaves an aftereffect (R4). The criteria and their
-figures are those of ``scenarios.claim_figures`` (``scenarios.CLAIM_CRITERIA``): judged
-on blocks of 5 trials, against the references executed with the same motor noise.
+figures are those of ``scenarios.claim_figures`` (``scenarios.CLAIM_CRITERIA``).
 
-Runs the default adaptation study (or ``--study``) for every (field, seed) and prints one
-JSON object: per run its figures and which criteria hold (``runs``); per field the median,
-minimum and maximum of every figure and the pass count of every criterion
+Runs the default adaptation study (or ``--study``) for every (field, seed) as one sweep
+(``scenarios.run_sweep``, product of ``field`` and ``seed``) on a Dask LocalCluster of
+``--workers`` processes (default: the CPU count; 0 runs them in this process), each point
+on one numba and one BLAS thread, so the figures do not depend on ``--workers``. Prints
+one JSON object: per run its figures and which criteria hold (``runs``); per field the
+median, minimum and maximum of every figure and the pass count of every criterion
 (``per_field``); over all runs the range of every figure (``range``) and the pass counts
 (``holds_in_runs``, ``n_runs``). A measurement, not a timing: each run is a full study.
+The point folders are kept in ``--out`` (re-running with the same ``--out`` resumes),
+else in a temporary folder.
 
 Usage::
 
     python benchmarks/adaptation_claims.py [--seeds 0-9] [--fields constant:1.5 ... curl:-0.25]
         [--study lwpr_adaptation] [--learner KIND] [--plant PLANT] [--no-motor-noise]
-        [--set KEY=VALUE ...] [--jobs N]
+        [--set KEY=VALUE ...] [--workers N] [--out DIR]
 
 ``--seeds`` takes integers and ranges ``a-b``; the default fields are the six of the
-claims table (constant +-1.5 N, +-3 N, curl +-0.25). Every study runs with one BLAS and
-numba thread (set before numpy is imported; other thread counts round the GP fit
-differently and move the figures); ``--jobs`` runs studies in that many worker
-processes, and the results do not depend on it.
+claims table (constant +-1.5 N, +-3 N, curl +-0.25). The same grid for both learners is
+the shipped sweep ``scenarios/studies/claims_sweep.toml`` (``ilqg-ld sweep claims_sweep``).
 """
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
-import os
 import statistics
 import sys
+import tempfile
 import warnings
-from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 CLAIM_FIELDS = ["constant:1.5", "constant:-1.5", "constant:3", "constant:-3", "curl:0.25",
                 "curl:-0.25"]
+#: the LWPR-only learner's final-gap threshold (its fast model learns every input)
+GAP_RATIO = {"two-rate-lwpr": 0.4}
 
 
 def _seeds(items):
     out = []
     for item in items:
-        lo, sep, hi = item.partition("-")
+        lo, sep, hi = str(item).partition("-")
         out += list(range(int(lo), int(hi) + 1)) if sep else [int(item)]
     return out
 
 
-def _study(args, field, seed):
-    from pathlib import Path
-
+def claims_sweep(args):
+    """The benchmark's runs as a sweep: the product of ``args.fields`` and the seeds."""
     import scenarios
     from scenarios.cli import _assignment, _set_dotted, _study_path
 
@@ -65,26 +69,21 @@ def _study(args, field, seed):
     if args.learner is not None:
         d["learner"] = {**d["learner"], "kind": args.learner}
     if args.no_motor_noise:
+        if "noise" not in d:
+            raise SystemExit("--no-motor-noise: this version of the studies has no motor noise")
         d["noise"] = {**d["noise"], "enabled": False}
-    d.update(field=field, seed=seed)
-    return scenarios.Study.from_dict(d)
+    return scenarios.Sweep(base=d, settings={}, mode="product", source=args.study or "default",
+                           axes=(("field", tuple(args.fields)),
+                                 ("seed", tuple(_seeds(args.seeds)))))
 
 
-def _one(job):
-    args, field, seed = job
-    warnings.simplefilter("ignore")
-    import scenarios
+def _claims(result):
     from scenarios import claim_figures
 
-    study = _study(args, field, seed)
-    res = scenarios.run_adaptation(study)
-    gap = 0.4 if study.learner.kind == "two-rate-lwpr" else 0.25
-    run = {"field": field, "seed": seed, "learner": study.learner.kind,
-           "plant": study.plant, "wall_time_s": res.config["wall_time_s"],
-           **claim_figures(res, gap_ratio=gap)}
-    # one line per finished run on stderr: progress, and the figures if the sweep is cut short
-    print(json.dumps(run), file=sys.stderr, flush=True)
-    return run
+    gap = GAP_RATIO.get(result.study.learner.kind if result.study else "")
+    if gap is not None and "gap_ratio" in inspect.signature(claim_figures).parameters:
+        return claim_figures(result, gap_ratio=gap)
+    return claim_figures(result)
 
 
 def _summary(runs):
@@ -106,20 +105,30 @@ def main(argv=None):
     parser.add_argument("--no-motor-noise", action="store_true")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a study key, dotted, value in TOML syntax (as ilqg-ld --set)")
-    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--workers", "--jobs", type=int, default=None, dest="workers",
+                        help="LocalCluster worker processes (default: the CPU count; 0: run "
+                             "in this process); results do not depend on it")
+    parser.add_argument("--out", default=None,
+                        help="sweep folder to keep (and resume); default a temporary folder")
     args = parser.parse_args(argv)
-    # one BLAS and numba thread per study, with or without --jobs: the GP fit rounds
-    # differently on other thread counts, which moves the figures
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
-                "NUMBA_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    jobs = [(args, f, s) for f in args.fields for s in _seeds(args.seeds)]
-    _study(args, *jobs[0][1:])  # a bad option fails here, before any run
-    if args.jobs > 1:
-        with ProcessPoolExecutor(args.jobs) as pool:
-            runs = list(pool.map(_one, jobs))
-    else:
-        runs = [_one(j) for j in jobs]
+    warnings.simplefilter("ignore")
+
+    import scenarios
+
+    sweep = claims_sweep(args)  # a bad option fails here, before any run
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="adaptation-claims-") as tmp:
+        out = Path(args.out) if args.out is not None else Path(tmp)
+        report = scenarios.run_sweep(sweep, out, workers=args.workers, progress=False,
+                                     say=lambda text: print(text, file=sys.stderr))
+        if report["failed"]:
+            raise SystemExit(f"points failed: {report['failed']} (see {out}/points/<id>/"
+                             f"error.json)")
+        for p in sweep.points:
+            res = scenarios.StudyResult.load(out / "points" / p.id)
+            runs.append({"field": p.axes["field"], "seed": p.axes["seed"],
+                         "learner": p.study.learner.kind, "plant": p.study.plant,
+                         "wall_time_s": res.config["wall_time_s"], **_claims(res)})
     per_field = {}
     for field in args.fields:
         sel = [r for r in runs if r["field"] == field]

@@ -131,11 +131,31 @@ def test_activation_states_drawn_for_activation_plants(fake):
 
 
 def test_learning_curve_exponential_fits_recover_tau():
-    # the fake field trials converge as exp(-k / 1.5), the washout aftereffect as exp(-k / 1.2)
+    # the fake field trials converge as exp(-k / 1.5), the washout aftereffect as exp(-k / 1.2);
+    # both fits are of the oracle gap (the same measure), drawn on its panel
     fake = fake_adaptation(n_baseline=3, n_field=8, n_washout=5)
     fig = plotting.plot_learning_curves(fake)
     texts = [t.get_text() for ax in fig.axes[:2] if ax.get_legend() for t in ax.get_legend().get_texts()]
-    assert texts == ["exp. fit (field): tau = 1.5 trials", "exp. fit (washout): tau = 1.2 trials"]
+    assert texts == ["field: exp. fit tau = 1.5 trials, R\u00b2 = 1.00",
+                     "washout: exp. fit tau = 1.2 trials, R\u00b2 = 1.00"]
+
+
+def test_a_washout_step_is_not_drawn_as_an_exponential():
+    # an overshooting washout: back at the null path after one trial, then wobbling
+    fake = fake_adaptation(n_baseline=3, n_field=8, n_washout=5)
+    gaps = [0.05, 0.004, 0.006, 0.003, 0.005]
+    wash = [i for i, r in enumerate(fake.records) if r.phase == "washout"]
+    recs = list(fake.records)
+    for i, g in zip(wash, gaps):
+        recs[i] = dataclasses.replace(recs[i], oracle_gap_m=g)
+    step = dataclasses.replace(fake, records=tuple(recs))
+    fit = step.learning_fits()["washout"]
+    assert not fit["accepted"] and fit["reason"]
+    fig = plotting.plot_learning_curves(step)
+    texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert texts[0].startswith("field: exp. fit tau = 1.5")
+    assert texts[1] == f"washout: no exp. fit ({fit['reason']})"
+    assert sum(1 for line in fig.axes[0].lines if line.get_linestyle() == "--") == 1
 
 
 def test_writer_knows_every_figure_name():
@@ -161,5 +181,32 @@ def test_receptive_field_titles_name_the_base_model(fake):
                                             "fast_rf_centers_0": np.zeros((3, 10)),
                                             "fast_rf_centers_1": np.zeros((4, 10))})
     titles = [ax.get_title() for ax in plotting.plot_receptive_fields(gp).axes[:2]]
-    assert titles == ["qdd1: GP base (1000 centres) + 3 fast RFs",
-                      "qdd2: GP base (1000 centres) + 4 fast RFs"]
+    assert titles == ["qdd1: 3 fast RFs on a GP base of 1000 centres (not drawn)",
+                      "qdd2: 4 fast RFs on a GP base of 1000 centres (not drawn)"]
+
+
+def test_identical_receptive_fields_share_one_panel(fake):
+    import copy
+
+    same = copy.copy(fake)
+    c = fake.trajectories["rf_centers_0"]
+    object.__setattr__(same, "trajectories", {**fake.trajectories, "rf_centers_1": c.copy()})
+    fig = plotting.plot_receptive_fields(same)
+    titled = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title() for ax in titled] == [
+        f"qdd1, qdd2 (the same centres): {c.shape[0]} RFs"]
+
+
+def test_a_far_field_ignoring_level_does_not_set_the_scale(fake):
+    # the field-ignoring plan 2 m off in the field: marked at the edge, the trials keep the axis
+    refs = dict(fake.references)
+    far = {ph: dataclasses.replace(r, oracle_gap_m=2.0) for ph, r in refs["field_ignoring"].items()}
+    res = dataclasses.replace(fake, references={**refs, "field_ignoring": far})
+    fig = plotting.plot_learning_curves(res)
+    ax = fig.axes[0]
+    gaps = [1e3 * r.oracle_gap_m for r in fake.records]
+    assert ax.get_ylim()[1] < 1.2 * max(gaps) < 2000
+    marks = [t.get_text() for t in ax.texts if "off scale" in t.get_text()]
+    assert marks and all(m.startswith("field-ignoring 2000 mm") for m in marks)
+    labels = fig.legends[0].get_texts()
+    assert any("null-field plan executed in the field" in t.get_text() for t in labels)

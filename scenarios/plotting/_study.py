@@ -248,14 +248,19 @@ def _shade_phases(ax, spans, trials, label=False):
                     ha="center", va="bottom", fontsize=9, color=PHASE_LINE.get(phase, "black"))
 
 
+REF_CURVE_LABELS = {
+    "oracle": "oracle (analytic, knows the trial's field)",
+    "field_ignoring": "field-ignoring plan (the null-field plan executed in the field)",
+}
+
+
 def _reference_segments(ax, result, key, spans, trials):
-    """Dashed per-phase levels of the reference planners' records."""
+    """Dashed per-phase levels of the reference planners' records; returns
+    [(name, value [mm], x0, x1)] of the segments drawn."""
     ref = result.references
     drawn = []
-    labels = {"oracle": "oracle (analytic, knows the trial's field)",
-              "field_ignoring": "field-ignoring analytic plan"}
     for name in ("oracle", "field_ignoring"):
-        style = dict(REF_STYLE[name], label=labels[name])
+        style = dict(REF_STYLE[name], label=REF_CURVE_LABELS[name])
         per_phase = ref.get(name)
         if not isinstance(per_phase, dict):
             continue
@@ -263,45 +268,75 @@ def _reference_segments(ax, result, key, spans, trials):
             rec = per_phase.get(phase)
             v = _num(getattr(rec, key)) if rec is not None else math.nan
             if math.isfinite(v):
-                lab = style["label"] if name not in drawn else None
-                ax.hlines(1000 * v, trials[a] - 0.5, trials[b] + 0.5, colors=style["color"],
+                lab = style["label"] if name not in [d[0] for d in drawn] else None
+                x0, x1 = trials[a] - 0.5, trials[b] + 0.5
+                ax.hlines(1000 * v, x0, x1, colors=style["color"],
                           linestyles=style["ls"], lw=1.4, label=lab, zorder=2)
-                drawn.append(name)
+                drawn.append((name, 1000 * v, x0, x1))
+    return drawn
 
 
-def _exponential_fit(ax, trials, y, spans, phase):
-    """Overlay a + b exp(-j/tau) fitted to one phase's values (a project measure)."""
-    from .._measures import fit_exponential
+def _keep_trials_in_scale(ax, y, segments) -> None:
+    """Scale the axis to the trials and the oracle when a field-ignoring level lies more
+    than the trials' range beyond them; it is marked at the edge with its value instead
+    of squashing the trials."""
+    vals = [v for v in y if math.isfinite(v)]
+    vals += [v for name, v, _, _ in segments if name == "oracle"]
+    if not vals:
+        return
+    lo, hi = min(vals), max(vals)
+    span = max(hi - lo, 1e-6)
+    # off scale: drawing it would leave the trials less than half of the axis
+    off = [(v, x0, x1) for name, v, x0, x1 in segments
+           if name == "field_ignoring" and not lo - span <= v <= hi + span]
+    lo, hi = lo - 0.08 * span, hi + 0.08 * span
+    if not off:
+        return
+    ax.set_ylim(lo, hi)
+    for v, x0, x1 in off:
+        edge, va, arrow = (hi, "top", "\u2191") if v > hi else (lo, "bottom", "\u2193")
+        ax.annotate(f"field-ignoring {v:.0f} mm {arrow} (off scale)",
+                    ((x0 + x1) / 2, edge), ha="center", va=va, fontsize=7,
+                    color=REF_STYLE["field_ignoring"]["color"])
 
-    import warnings
 
+def _exponential_fits(ax, result, trials, spans):
+    """Overlay each phase's accepted fit a + b exp(-j/tau) of the oracle gap
+    (``result.learning_fits()``); a refused fit is named with its reason."""
+    from matplotlib.lines import Line2D
+
+    fits = result.learning_fits()
+    handles = []
     for ph, a, b in spans:
-        if ph != phase or b - a < 3:  # three parameters: fit only 4+ trials
+        fit = fits.get(ph)
+        if ph == "baseline" or fit is None:
             continue
-        vals = y[a:b + 1]
-        if not np.all(np.isfinite(vals)):
-            continue
-        with warnings.catch_warnings():  # an exact fit has no covariance; only the curve is drawn
-            warnings.simplefilter("ignore")
-            fit = fit_exponential(vals)
-        if not fit["ok"] or fit["tau_trials"] >= 1e3:
+        if not fit["accepted"]:
+            handles.append(Line2D([], [], color="none",
+                                  label=f"{ph}: no exp. fit ({fit['reason']})"))
             continue
         j = np.linspace(0, b - a, 100)
         (line,) = ax.plot(np.asarray(trials[a]) + j,
-                          fit["a"] + fit["b"] * np.exp(-j / fit["tau_trials"]),
+                          1000 * (fit["a"] + fit["b"] * np.exp(-j / fit["tau_trials"])),
                           color="black", lw=1.0, ls=(0, (4, 2)), zorder=3,
-                          label=f"exp. fit ({phase}): tau = {fit['tau_trials']:.1f} trials")
-        ax.legend(handles=[line], fontsize=7, loc="upper right", framealpha=0.85)
+                          label=f"{ph}: exp. fit tau = {fit['tau_trials']:.1f} trials, "
+                                f"R\u00b2 = {fit['r2']:.2f}")
+        handles.append(line)
+    if handles:
+        ax.legend(handles=handles, fontsize=7, loc="upper right", framealpha=0.85)
 
 
 def plot_learning_curves(result, *, fig=None):
     """Oracle gap, deviation, MPD and endpoint error versus trial, phases shaded.
 
     The reference planners' values per phase (oracle, field-ignoring plan,
-    from ``result.references``) are drawn as horizontal segments. An
-    exponential ``a + b exp(-j / tau)`` is fitted to the field trials' oracle
-    gap (tau_learn) and to the washout trials' deviation (tau_washout) and
-    drawn with tau in its legend when the fit succeeds.
+    from ``result.references``) are drawn as horizontal segments; a
+    field-ignoring level far outside the trials' range is marked at the axis edge
+    with its value instead of setting the scale. The
+    exponentials ``a + b exp(-j / tau)`` of :meth:`scenarios.StudyResult.learning_fits`
+    (the oracle gap of the field and of the washout trials, the same measure so
+    the two tau compare) are drawn with tau and R^2 where accepted; a refused
+    fit is named in the legend with its reason.
 
     Parameters
     ----------
@@ -326,10 +361,10 @@ def plot_learning_curves(result, *, fig=None):
         for phase, a, b in spans:
             ax.plot(trials[a:b + 1], y[a:b + 1], "o-", ms=4, lw=1.4,
                     color=PHASE_LINE.get(phase, "black"))
-        _reference_segments(ax, result, key, spans, trials)
-        fit_phase = {"oracle_gap_m": "field", "deviation_m": "washout"}.get(key)
-        if fit_phase:
-            _exponential_fit(ax, trials, y, spans, fit_phase)
+        segments = _reference_segments(ax, result, key, spans, trials)
+        _keep_trials_in_scale(ax, y, segments)
+        if key == "oracle_gap_m":
+            _exponential_fits(ax, result, trials, spans)
         if key in ("deviation_m", "mpd_m"):
             ax.axhline(0, color="black", lw=0.6)
         ax.set_ylabel(ylabel)
@@ -337,7 +372,7 @@ def plot_learning_curves(result, *, fig=None):
     handles, labels = [], []
     for ax in axes:  # one figure legend for the reference planners
         for h, lab in zip(*ax.get_legend_handles_labels()):
-            if lab not in labels and not lab.startswith("exp. fit"):
+            if lab not in labels and "exp. fit" not in lab:
                 handles.append(h)
                 labels.append(lab)
     if handles:
@@ -472,7 +507,9 @@ def plot_receptive_fields(result, *, fig=None):
     """Receptive-field centres of each learned output, projected on (q1, q2).
 
     The executed joint paths of all trials (coloured by phase) are drawn on
-    top, to show which RFs the reaches visit.
+    top, to show which RFs the reaches visit. Outputs whose centres are all the
+    same share one panel; a base model without receptive fields (the GP base, the
+    plant's own model) is named in the title, not drawn.
 
     Parameters
     ----------
@@ -493,20 +530,36 @@ def plot_receptive_fields(result, *, fig=None):
     groups = _joint_path_groups(result)
     i1, i2 = _joint_input_indices(result)
     out_names = result.config.get("rf_output_names")
+
+    def output_name(k):
+        return (out_names[int(k)] if isinstance(out_names, (list, tuple)) and k.isdigit()
+                and int(k) < len(out_names) else f"output {k}")
+
+    def centres(key):
+        k = key.rsplit("_", 1)[1]
+        return (np.asarray(result.trajectories[key], dtype=float),
+                np.asarray(result.trajectories.get(f"fast_rf_centers_{k}", np.empty((0, 2))),
+                           dtype=float))
+
+    first = centres(keys[0])
+    same = len(keys) > 1 and all(
+        all(a.shape == b.shape and np.array_equal(a, b) for a, b in zip(first, centres(key)))
+        for key in keys[1:])
+    names = {key: output_name(key.rsplit("_", 1)[1]) for key in keys}
+    if same:  # one panel instead of identical copies
+        names = {keys[0]: ", ".join(names.values()) + " (the same centres)"}
+        keys = keys[:1]
     fig = _figure(fig, (5.2 * len(keys), 5.0))
     axes = fig.subplots(1, len(keys), sharex=True, sharey=True, squeeze=False)[0]
     model = result.config.get("model") or {}
-    # a base model without receptive fields is named instead of counted
-    base = {"gp-lwpr": f"GP base ({model.get('gp_points', '?')} centres)",
+    # a base model without receptive fields is named (not drawn) instead of counted
+    base = {"gp-lwpr": f"a GP base of {model.get('gp_points', '?')} centres",
             "prior-lwpr": "the plant's own model"}.get(model.get("learner"))
     for ax, key in zip(axes, keys):
-        k = key.rsplit("_", 1)[1]
-        c = np.asarray(result.trajectories[key], dtype=float)
+        c, cf = centres(key)
         if c.size:
             ax.scatter(np.degrees(c[:, i1]), np.degrees(c[:, i2]), s=10, color="#8e8e8e",
                        alpha=0.55, label=f"RF centres ({c.shape[0]})", zorder=2)
-        cf = np.asarray(result.trajectories.get(f"fast_rf_centers_{k}", np.empty((0, 2))),
-                        dtype=float)
         if cf.size:
             ax.scatter(np.degrees(cf[:, i1]), np.degrees(cf[:, i2]), s=12, marker="x",
                        color="#c0392b", alpha=0.6, label=f"fast-model RF centres ({cf.shape[0]})",
@@ -522,10 +575,12 @@ def plot_receptive_fields(result, *, fig=None):
         for j, tq in enumerate(targets):
             ax.plot(*tq, "+", color="#2e7d32", ms=12, mew=2, zorder=5,
                     label="target" if j == 0 else None)
-        name = (out_names[int(k)] if isinstance(out_names, (list, tuple)) and k.isdigit()
-                and int(k) < len(out_names) else f"output {k}")
-        head = base if base is not None else f"{c.shape[0]} RFs"
-        ax.set_title(f"{name}: {head}" + (f" + {cf.shape[0]} fast RFs" if cf.size else ""))
+        name = names[key]
+        if base is not None:
+            title = f"{name}: {cf.shape[0]} fast RFs on {base} (not drawn)"
+        else:
+            title = f"{name}: {c.shape[0]} RFs" + (f" + {cf.shape[0]} fast RFs" if cf.size else "")
+        ax.set_title(title, fontsize=10)
         ax.set_xlabel("shoulder q1 [deg]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best", framealpha=0.85)
@@ -624,14 +679,13 @@ ADAPTATION_FIGURES = (
 REACHING_FIGURES = (("reaching", plot_reaching), ("receptive_fields", plot_receptive_fields))
 
 
-def save_study_figures(result, out_dir, *, dpi: int = 130) -> dict[str, Path]:
-    """Draw the standard figures of ``result`` and save them as PNG in ``out_dir``.
+def save_study_figures(result, out_dir, *, dpi: int = 130, formats=("png",)) -> dict[str, Path]:
+    """Draw the standard figures of ``result`` and save them in ``out_dir``.
 
-    Adaptation: ``hand_paths.png``, ``learning_curves.png``,
-    ``activations.png``, ``receptive_fields.png``. Reaching:
-    ``reaching.png``, ``receptive_fields.png``. ``receptive_fields.png`` is
-    drawn only if the result holds RF centres. Each file is written
-    atomically.
+    Adaptation: ``hand_paths``, ``learning_curves``, ``activations``,
+    ``receptive_fields``. Reaching: ``reaching``, ``receptive_fields``.
+    ``receptive_fields`` is drawn only if the result holds RF centres. Each
+    file is written atomically.
 
     Parameters
     ----------
@@ -640,14 +694,23 @@ def save_study_figures(result, out_dir, *, dpi: int = 130) -> dict[str, Path]:
     out_dir : str or path-like
         Existing or new folder.
     dpi : int, default=130
+        Resolution of PNG files [dots per inch], >= 10.
+    formats : sequence of {"png", "pdf", "svg"}, default=("png",)
+        File formats; every figure is written in each.
 
     Returns
     -------
     dict of str to Path
-        Figure name -> file written.
+        Figure name -> file written in the first format; ``<name>.<format>`` -> file
+        for the other formats.
     """
     from ilqg_ld.io import atomic_write_bytes
 
+    formats = [formats] if isinstance(formats, str) else list(formats)
+    if not formats or any(f not in ("png", "pdf", "svg") for f in formats):
+        raise ValueError(f"formats must be among ['png', 'pdf', 'svg'], got {formats!r}")
+    if isinstance(dpi, bool) or not isinstance(dpi, int) or dpi < 10:
+        raise ValueError(f"dpi must be a whole number >= 10, got {dpi!r}")
     specs = REACHING_FIGURES if result.kind == "reaching" else ADAPTATION_FIGURES
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -656,7 +719,9 @@ def save_study_figures(result, out_dir, *, dpi: int = 130) -> dict[str, Path]:
         if name == "receptive_fields" and not _rf_keys(result):
             continue
         fig = func(result)
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi)
-        written[name] = atomic_write_bytes(out / f"{name}.png", buf.getvalue())
+        for i, fmt in enumerate(formats):
+            buf = io.BytesIO()
+            fig.savefig(buf, format=fmt, dpi=dpi)
+            key = name if i == 0 else f"{name}.{fmt}"
+            written[key] = atomic_write_bytes(out / f"{name}.{fmt}", buf.getvalue())
     return written
