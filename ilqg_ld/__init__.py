@@ -42,6 +42,12 @@ _EXPORTS = {
     "LearnedDynamics": "._learned",
     "default_lwpr_options": "._learned",
     "default_fast_lwpr_options": "._learned",
+    # any MuJoCo model as an iLQG problem
+    "MujocoDynamics": "._mujoco_dynamics",
+    "mujoco_problem": "._mujoco_dynamics",
+    "load_mjcf": "._mujoco_dynamics",
+    "SiteReachCost": "._site_costs",
+    "JointTargetCost": "._site_costs",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS, ("__version__",))

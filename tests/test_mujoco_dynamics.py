@@ -1,0 +1,238 @@
+"""ilqg_ld.MujocoDynamics and the site/joint costs on the package's small toy MJCF."""
+from __future__ import annotations
+
+from importlib import resources
+
+import numpy as np
+import pytest
+
+import ilqg_ld
+
+mujoco = pytest.importorskip("mujoco")
+
+TOY = str(resources.files("arm_models").joinpath("assets", "toy_arm.xml"))
+DT = 0.01
+
+
+@pytest.fixture(scope="module")
+def dyn():
+    return ilqg_ld.MujocoDynamics(TOY, DT)
+
+
+def random_states(rng, n):
+    """Toy-arm states well inside the joint limits (-60..120, 0..150 deg), a in [0.1, 0.9]."""
+    q = rng.uniform(np.radians([-20, 30]), np.radians([80, 120]), (n, 2))
+    qd = rng.normal(0.0, 1.0, (n, 2))
+    a = rng.uniform(0.1, 0.9, (n, 4))
+    return np.concatenate([q, qd, a], axis=1)
+
+
+def test_layout_bounds_and_substeps(dyn):
+    assert (dyn.nq, dyn.nv, dyn.na, dyn.n_u, dyn.n_x) == (2, 2, 4, 4, 8)
+    assert dyn.n_substeps == 5 and dyn.h == pytest.approx(0.002)
+    np.testing.assert_array_equal(dyn.u_min, np.full(4, 0.01))
+    np.testing.assert_array_equal(dyn.u_max, np.ones(4))
+    assert dyn.joint_names == ("shoulder", "elbow")
+    assert dyn.actuator_names == ("SF", "SE", "EF", "EE")
+    # no geom pair can collide, so contacts are switched off in the private copy only
+    assert dyn.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    user = mujoco.MjModel.from_xml_path(TOY)
+    ilqg_ld.MujocoDynamics(user, DT)
+    assert user.opt.timestep == 0.002 and not user.opt.disableflags & int(
+        mujoco.mjtDisableBit.mjDSBL_CONTACT)
+
+
+def test_step_is_n_raw_mj_steps(dyn):
+    rng = np.random.default_rng(0)
+    x, u = random_states(rng, 1)[0], rng.uniform(0.01, 1.0, 4)
+    m = mujoco.MjModel.from_xml_path(TOY)
+    m.opt.timestep = DT / 5
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = x[:2], x[2:4], x[4:], u
+    for _ in range(5):
+        mujoco.mj_step(m, d)
+    np.testing.assert_array_equal(dyn.step(x, u), np.concatenate([d.qpos, d.qvel, d.act]))
+
+
+def test_batched_step_bitwise_equals_sequential(dyn):
+    rng = np.random.default_rng(1)
+    X = random_states(rng, 17)
+    U = rng.uniform(0.0, 1.2, (17, 4))  # some outside ctrlrange: MuJoCo clamps them
+    batch = dyn.step(X, U)
+    seq = np.stack([dyn.step_one(x, u) for x, u in zip(X, U)])
+    assert np.array_equal(batch, seq)
+    # leading axes broadcast; a second batch after single steps is unchanged
+    np.testing.assert_array_equal(dyn.step(X.reshape(17, 1, 8), U[0]).reshape(17, 8),
+                                  np.stack([dyn.step_one(x, U[0]) for x in X]))
+    assert np.array_equal(dyn.step(X, U), batch)
+
+
+def test_batched_threads_bitwise_equal():
+    rng = np.random.default_rng(2)
+    X, U = random_states(rng, 9), rng.uniform(0.01, 1.0, (9, 4))
+    one = ilqg_ld.MujocoDynamics(TOY, DT)
+    two = ilqg_ld.MujocoDynamics(TOY, DT, n_threads=2)
+    assert np.array_equal(one.step(X, U), two.step(X, U))
+    Xr = one.rollout(X[0], U)
+    A1, B1 = one.linearize(Xr, U)
+    A2, B2 = two.linearize(Xr, U)
+    assert np.array_equal(A1, A2) and np.array_equal(B1, B2)
+
+
+def test_closed_loop_rollouts_equal_stepping(dyn):
+    rng = np.random.default_rng(3)
+    T = 12
+    x0 = random_states(rng, 1)[0]
+    Ubar = rng.uniform(0.05, 0.8, (T, 4))
+    Xbar = dyn.rollout(x0, Ubar)
+    k = rng.normal(0, 0.3, (T, 4))
+    K = rng.normal(0, 0.2, (T, 4, 8))
+    alphas = np.array([1.0, 0.3, 0.01])
+    X, U = dyn.closed_loop_rollouts(x0, Xbar, Ubar, k, K, alphas)
+    # the solver's own NumPy line search on the plain step function
+    from ilqg_ld._forward import _numpy_rollouts
+
+    cost = ilqg_ld.JointTargetCost(dyn, ["shoulder"], [0.0])
+    plain = ilqg_ld.Problem(dyn.step, cost.running, cost.final, 8, 4, T, u_min=dyn.u_min,
+                            u_max=dyn.u_max)
+    Xn, Un = _numpy_rollouts(plain, x0, Xbar, Ubar, k, K, alphas)
+    assert np.array_equal(U, Un) and np.array_equal(X, Xn)
+    assert np.all(U >= dyn.u_min) and np.all(U <= dyn.u_max)
+
+
+def test_derivatives_against_central_differences(dyn):
+    rng = np.random.default_rng(4)
+    X = random_states(rng, 6)
+    U = rng.uniform(0.05, 0.95, (6, 4))
+    A, B = dyn.linearize(X, U)
+    eps = 1e-6
+    for k in range(6):
+        Z = np.concatenate([X[k], U[k]])
+        J = np.empty((8, 12))
+        for i in range(12):
+            e = np.zeros(12)
+            e[i] = eps
+            zp, zm = Z + e, Z - e
+            J[:, i] = (dyn.step(zp[:8], zp[8:]) - dyn.step(zm[:8], zm[8:])) / (2 * eps)
+        np.testing.assert_allclose(A[k], J[:, :8], rtol=1e-4, atol=1e-5 * np.abs(J).max())
+        np.testing.assert_allclose(B[k], J[:, 8:], rtol=1e-4, atol=1e-5 * np.abs(J).max())
+
+
+def test_forward_differences_close_to_central():
+    rng = np.random.default_rng(5)
+    X, U = random_states(rng, 3), rng.uniform(0.05, 0.95, (3, 4))
+    Ac, Bc = ilqg_ld.MujocoDynamics(TOY, DT).linearize(X, U)
+    Af, Bf = ilqg_ld.MujocoDynamics(TOY, DT, centered=False).linearize(X, U)
+    np.testing.assert_allclose(Af, Ac, atol=1e-3 * np.abs(Ac).max())
+    np.testing.assert_allclose(Bf, Bc, atol=1e-3 * np.abs(Bc).max())
+
+
+def test_free_and_ball_joints_refused():
+    free = """<mujoco><worldbody><body name="box"><freejoint name="float"/>
+      <geom type="box" size=".1 .1 .1"/></body></worldbody>
+      <actuator><motor joint="float" gear="1 0 0 0 0 0"/></actuator></mujoco>"""
+    with pytest.raises(ValueError, match=r"free and ball joints.*'float' \(free\)"):
+        ilqg_ld.MujocoDynamics(free, DT)
+    ball = """<mujoco><worldbody><body name="b"><joint name="socket" type="ball"/>
+      <geom type="sphere" size=".1"/></body></worldbody>
+      <actuator><general joint="socket" gear="1 0 0"/></actuator></mujoco>"""
+    with pytest.raises(ValueError, match=r"'socket' \(ball\)"):
+        ilqg_ld.MujocoDynamics(ball, DT)
+
+
+def test_bad_inputs_name_the_argument(dyn, tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such MJCF file"):
+        ilqg_ld.MujocoDynamics(str(tmp_path / "missing.xml"), DT)
+    with pytest.raises(ValueError, match="xml: MuJoCo could not compile"):
+        ilqg_ld.MujocoDynamics("<mujoco><worldbody><body></mujoco>", DT)
+    with pytest.raises(TypeError, match="xml must be"):
+        ilqg_ld.MujocoDynamics(3.0, DT)
+    with pytest.raises(ValueError, match="dt"):
+        ilqg_ld.MujocoDynamics(TOY, -0.01)
+    with pytest.raises(ValueError, match="trailing dimension of X must be n_x = 8"):
+        dyn.step(np.zeros(7), np.zeros(4))
+    with pytest.raises(ValueError, match="trailing dimension of U"):
+        dyn.step(np.zeros(8), np.zeros(3))
+    with pytest.raises(ValueError, match="non-finite|finite"):
+        dyn.step(np.full(8, np.nan), np.zeros(4))
+    with pytest.raises(ValueError, match=r"X must have shape \(T\+1, 8\)"):
+        dyn.linearize(np.zeros((5, 8)), np.zeros((2, 4)))
+
+
+def test_missing_site_and_joint_names_are_named(dyn):
+    with pytest.raises(ValueError, match=r"no site named 'wrist'.*'hand'"):
+        ilqg_ld.SiteReachCost(dyn, "wrist", [0.3, 0.0, 0.2])
+    with pytest.raises(ValueError, match=r"no joint named 'knee'.*'shoulder', 'elbow'"):
+        ilqg_ld.JointTargetCost(dyn, ["shoulder", "knee"], [0.1, 0.2])
+    with pytest.raises(TypeError, match="MujocoDynamics"):
+        ilqg_ld.JointTargetCost(object(), ["shoulder"], [0.1])
+
+
+def test_site_cost_derivatives_against_differences(dyn):
+    rng = np.random.default_rng(6)
+    x = random_states(rng, 1)[0]
+    cost = ilqg_ld.SiteReachCost(dyn, "hand", [0.2, 0.0, 0.3], w_p=1e4, w_v=10.0, w_e=1.0)
+    p, v = cost.site_state(x)
+    lfx, lfxx = cost._final_derivatives(x)
+    eps = 1e-6
+    g = np.array([(cost.final(x + eps * e) - cost.final(x - eps * e)) / (2 * eps)
+                  for e in np.eye(8)])
+    np.testing.assert_allclose(lfx, g, rtol=1e-5, atol=1e-6 * np.abs(g).max())
+    # at a zero residual (site on target, at rest) the Gauss-Newton Hessian is exact
+    x0 = x.copy()
+    x0[2:4] = 0.0
+    at = ilqg_ld.SiteReachCost(dyn, "hand", cost.site_state(x0)[0], w_p=1e4, w_v=10.0)
+    _, H = at._final_derivatives(x0)
+    h = 1e-4
+    Hn = np.empty((8, 8))
+    for i, e in enumerate(np.eye(8)):
+        Hn[:, i] = (at._final_derivatives(x0 + h * e)[0] - at._final_derivatives(x0 - h * e)[0]) / (2 * h)
+    np.testing.assert_allclose(H, Hn, atol=1e-4 * np.abs(Hn).max())
+    # the site velocity is J qdot: compare with differences of the site position
+    x1 = x.copy()
+    x1[:2] += 1e-7 * x[2:4]
+    np.testing.assert_allclose(v, (cost.site_state(x1)[0] - p) / 1e-7, rtol=1e-5, atol=1e-8)
+
+
+def test_joint_cost_quadratize_is_exact(dyn):
+    rng = np.random.default_rng(7)
+    X, U = random_states(rng, 4), rng.uniform(0.0, 1.0, (3, 4))
+    cost = ilqg_ld.JointTargetCost(dyn, ["elbow"], [1.0], w_p=100.0, w_v=2.0, w_e=0.5)
+    lx, lu, lxx, lux, luu, lfx, lfxx = cost.quadratize(X, U)
+    np.testing.assert_allclose(lu, 2 * 0.5 * DT * U)
+    e = np.zeros(8)
+    e[1], e[3] = 2 * 100.0 * (X[-1, 1] - 1.0), 2 * 2.0 * X[-1, 3]
+    np.testing.assert_allclose(lfx, e)
+    assert lfxx[1, 1] == 200.0 and lfxx[3, 3] == 4.0 and np.count_nonzero(lfxx) == 2
+    assert cost.total(X, U) == pytest.approx(
+        0.5 * DT * np.sum(U ** 2) + 100.0 * (X[-1, 1] - 1.0) ** 2 + 2.0 * X[-1, 3] ** 2)
+
+
+def test_solve_honours_ctrlrange_and_reaches_site():
+    dyn = ilqg_ld.MujocoDynamics(TOY, DT)
+    T = 30
+    x0 = np.zeros(8)
+    x0[:2] = np.radians([30, 60])
+    cost = ilqg_ld.JointTargetCost(dyn, ["shoulder", "elbow"], np.radians([50, 40]))
+    prob = ilqg_ld.mujoco_problem(dyn, cost, T, name="toy")
+    np.testing.assert_array_equal(prob.u_min, dyn.u_min)
+    r = ilqg_ld.solve(prob, x0, np.full((T, 4), 0.2),
+                      options=ilqg_ld.SolverOptions(warn=False, max_iter=60, line_search="serial"))
+    assert np.all(r.U >= 0.01) and np.all(r.U <= 1.0)
+    assert np.any(r.U == 0.01)  # the lower ctrlrange bound is active somewhere
+    np.testing.assert_array_equal(r.X, dyn.rollout(x0, r.U))
+    assert np.degrees(np.abs(r.X[-1, :2] - np.radians([50, 40]))).max() < 1.0
+    # the same reach as a site target
+    site = ilqg_ld.SiteReachCost(dyn, "hand", ilqg_ld.SiteReachCost(dyn, "hand", [0, 0, 0])
+                                 .site_state(np.r_[np.radians([50, 40]), np.zeros(6)])[0])
+    r2 = ilqg_ld.solve(ilqg_ld.mujoco_problem(dyn, site, T), x0, r.U,
+                       options=ilqg_ld.SolverOptions(warn=False, max_iter=40, line_search="serial"))
+    p = site.site_state(r2.X[-1])[0]
+    assert np.linalg.norm(p - site.target) < 0.005
+
+
+def test_pickling_is_refused_clearly(dyn):
+    import pickle
+
+    with pytest.raises(TypeError, match="cannot be pickled"):
+        pickle.dumps(dyn)
