@@ -2,7 +2,8 @@
 
 Plants implement the small :class:`arm_models.Plant` protocol (see ``_plant.py``):
 ``KawatoArm`` (Katayama–Kawato, default), ``TodorovLiArm`` (Li & Todorov FLV muscles
-with activation dynamics) and ``MujocoArm`` (MuJoCo muscles). Fields map hand
+with activation dynamics) and ``MujocoArm`` (MuJoCo muscles; ``MujocoArm(xml=...)`` is
+``MjcfArm``, any planar two-joint muscle arm from a user's MJCF). Fields map hand
 position/velocity to a hand force [N], applied as tau = J(q)^T F.
 """
 from __future__ import annotations
@@ -19,6 +20,8 @@ _EXPORTS = {
     "TodorovLiParams": "._todorov_li",
     "MujocoArm": "._mujoco",
     "MujocoParams": "._mujoco",
+    "MjcfArm": "._mujoco",
+    "MjcfArmParams": "._mjcf_arm",
     "Field": "._fields",
     "NoField": "._fields",
     "ConstantField": "._fields",

@@ -39,9 +39,10 @@ from ._mujoco_model import (
     mujoco_inertials,
     passive_muscle_energy,
 )
+from ._mjcf_arm import MjcfArmMixin
 from ._plant import CONTROL_BOUNDS, PlantBase, broadcast_leading
 
-__all__ = ["MujocoArm", "MujocoParams", "mujoco_inertials", "calibrated_peak_forces"]
+__all__ = ["MujocoArm", "MjcfArm", "MujocoParams", "mujoco_inertials", "calibrated_peak_forces"]
 
 
 class MujocoArm(PlantBase):
@@ -52,6 +53,11 @@ class MujocoArm(PlantBase):
     params : MujocoParams, KawatoParams or str, optional
         Model parameters; a KawatoParams or a Kawato preset name (``"kawato_howard"``,
         ``"kawato_pyarm"``) is wrapped as ``MujocoParams(kawato=...)``.
+    xml : str or os.PathLike, optional
+        A user's MJCF instead of the package's own model: ``MujocoArm(xml=...,
+        hand_site=..., joints=..., gravity=...)`` returns an ``MjcfArm`` (a subclass;
+        see its documentation for the keywords), the plant of any planar two-joint
+        muscle arm.
     control_bounds : {"clip", "raise"}, default="clip"
         Commands outside [0, 1]: clipped (as MuJoCo's ``ctrlrange`` does) or rejected
         with ValueError. NaN/inf is always rejected.
@@ -106,7 +112,15 @@ class MujocoArm(PlantBase):
     n_x = 10
     _unstable_hint = "the step is unstable (reduce dt or params.timestep)"
 
-    def __init__(self, params=None, *, control_bounds: str = "clip"):
+    def __new__(cls, params=None, **options):
+        # MujocoArm(xml=...) is a user's MJCF: the MjcfArm subclass (arm_models._mjcf_arm)
+        if cls is MujocoArm and options.get("xml") is not None:
+            return super().__new__(MjcfArm)
+        return super().__new__(cls)
+
+    def __init__(self, params=None, *, control_bounds: str = "clip", xml=None):
+        if xml is not None:  # only reached if __new__ was bypassed
+            raise TypeError("MujocoArm(xml=...) builds an arm_models.MjcfArm")
         if params is None:
             params = MujocoParams()
         elif isinstance(params, str):
@@ -763,3 +777,7 @@ def _one_sided(z, up, dn, eps, lo, hi):
     low = z - dn < lo
     up[low], dn[low] = eps, 0.0
     return up, dn
+
+
+class MjcfArm(MjcfArmMixin, MujocoArm):
+    __doc__ = MjcfArmMixin.__doc__

@@ -14,7 +14,8 @@ def plant_problem(plant, cost, horizon, dt, field=None, *, name=None) -> Problem
     give a casadi problem with exact derivatives; numerical simulators
     (``MujocoArm``, whose ``casadi_dynamics`` raises ``NotImplementedError``)
     give one whose dynamics are ``plant.step`` and whose derivatives are
-    ``plant.linearize``.
+    ``plant.linearize`` (for a user's MJCF arm without a field,
+    :func:`ilqg_ld.mujoco_problem` of its ``mujoco_dynamics(dt)``: the same step).
 
     Parameters
     ----------
@@ -54,7 +55,13 @@ def plant_problem(plant, cost, horizon, dt, field=None, *, name=None) -> Problem
 
 
 def _simulator_problem(plant, cost, horizon, dt, field, name) -> Problem:
-    """Dynamics ``plant.step`` and derivatives ``plant.linearize`` (finite differences)."""
+    """Dynamics ``plant.step`` and derivatives ``plant.linearize`` (finite differences);
+    without a field, a plant with ``mujoco_dynamics(dt)`` (a user's MJCF arm) plans
+    through :func:`ilqg_ld.mujoco_problem` (batched line search, same step)."""
+    if field is None and hasattr(plant, "mujoco_dynamics"):
+        from ilqg_ld import mujoco_problem
+
+        return mujoco_problem(plant.mujoco_dynamics(dt), cost, horizon, name=name)
 
     def dynamics(X, U, t):
         return plant.step(X, U, dt, field, np.asarray(t) * dt)

@@ -109,12 +109,19 @@ def _assignment(text: str) -> tuple[str, object]:
 
 
 def _toml_scalar(text: str):
-    """Parse a TOML value (number, bool, string, array, inline table); bare words are strings."""
+    """Parse a TOML value (number, bool, string, array, inline table); bare words are strings.
+
+    An array whose strings lost their quotes to the shell (``[r_shoulder,r_elbow]`` from
+    ``--set key=["r_shoulder","r_elbow"]``) is read element by element the same way.
+    """
     from scenarios._study import tomllib
 
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
+        inner = text[1:-1].strip() if text.startswith("[") and text.endswith("]") else None
+        if inner and "[" not in inner and "{" not in inner:
+            return [_toml_scalar(part.strip()) for part in inner.split(",") if part.strip()]
         return text
 
 

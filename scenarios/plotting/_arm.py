@@ -1,7 +1,8 @@
 """Drawing the 2-link arm: postures (stick figures), hand paths, force fields.
 
 Works with any plant that has ``hand_position(q)``, ``params.l1`` and ``params.l2``
-(every ``arm_models`` plant). Figures are built without pyplot (headless); the
+(every ``arm_models`` plant); a plant with ``joint_positions(q)`` (a user's MJCF arm)
+supplies its elbow itself. Figures are built without pyplot (headless); the
 ``draw_*`` functions draw into an existing matplotlib ``Axes``. Axes are in cm,
 like the study figures (``_study.py``).
 """
@@ -21,6 +22,8 @@ def _joint_points(plant, q):
     q = as_float_array(q, "q")
     if q.ndim == 0 or q.shape[-1] != 2:
         raise ValueError(f"trailing dimension of q must be 2, got shape {q.shape}")
+    if hasattr(plant, "joint_positions"):  # a user's MJCF arm knows its own elbow
+        return np.asarray(plant.joint_positions(q))
     l1 = float(plant.params.l1)
     elbow = l1 * np.stack([np.cos(q[..., 0]), np.sin(q[..., 0])], axis=-1)
     hand = np.asarray(plant.hand_position(q))
