@@ -373,8 +373,18 @@ class MjcfArmMixin:
         return out.reshape(q.shape[:-1] + (3, 2))
 
     def mass_matrix(self, q) -> np.ndarray:
-        """Joint-space inertia M(q) from ``mj_fullM``, (..., 2, 2) [kg m^2]
-        (including joint armature)."""
+        """Joint-space inertia M(q) from ``mj_fullM`` (including joint armature).
+
+        Parameters
+        ----------
+        q : array_like, shape (..., 2)
+            Joint angles [rad].
+
+        Returns
+        -------
+        ndarray, shape (..., 2, 2)
+            Symmetric positive definite inertia [kg m^2].
+        """
         mj, m, d = self._mj, self.model, self._data
         q = self._check_joint(q, "q")
         flat = q.reshape(-1, 2)

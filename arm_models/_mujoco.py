@@ -58,6 +58,9 @@ class MujocoArm(PlantBase):
         hand_site=..., joints=..., gravity=...)`` returns an ``MjcfArm`` (a subclass;
         see its documentation for the keywords), the plant of any planar two-joint
         muscle arm.
+    **options
+        With ``xml``: the keywords of :class:`MjcfArm` (``hand_site``, ``joints``,
+        ``gravity``, ``q0``, ``motor_noise``, ``control_bounds``, ``n_threads``).
     control_bounds : {"clip", "raise"}, default="clip"
         Commands outside [0, 1]: clipped (as MuJoCo's ``ctrlrange`` does) or rejected
         with ValueError. NaN/inf is always rejected.

@@ -238,15 +238,32 @@ class MujocoDynamics:
 
     # ------------------------------------------------------------------ core
     def load(self, d, x, u) -> None:
-        """Write state ``x`` (n_x,) and control ``u`` (n_u,) into ``MjData`` ``d``
-        (time 0, zero warm-start and applied forces): the start of every step."""
+        """Write a state and control into ``MjData`` (the start of every step).
+
+        Parameters
+        ----------
+        d : mujoco.MjData
+            Data of this object's model.
+        x : ndarray, shape (n_x,)
+            State (qpos, qvel, act); time is set to 0, warm-start and applied forces to zero.
+        u : ndarray, shape (n_u,)
+            Control (``ctrl``).
+        """
         buf = self._load_buf
         buf[1:1 + self.n_x] = x
         buf[self._ctrl_slice] = u
         self._mj.mj_setState(self.model, d, buf, self._load_spec)
 
     def read(self, d, out) -> None:
-        """Copy (qpos, qvel, act) of ``MjData`` ``d`` into ``out`` (n_x,), C-contiguous float64."""
+        """Copy the state of ``MjData`` into an array.
+
+        Parameters
+        ----------
+        d : mujoco.MjData
+            Data of this object's model.
+        out : ndarray, shape (n_x,)
+            C-contiguous float64 array receiving (qpos, qvel, act).
+        """
         self._mj.mj_getState(self.model, d, out, self._read_spec)
 
     def step_one(self, x, u, perturb=None, t0: float = 0.0) -> np.ndarray:
