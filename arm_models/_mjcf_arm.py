@@ -116,6 +116,9 @@ class MjcfArmMixin:
         Commands outside ``ctrlrange``: clipped or rejected.
     n_threads : int, default=1
         Threads of the batched steps and derivatives (:class:`ilqg_ld.MujocoDynamics`).
+    jacobian : {"chained", "frozen"}, default="chained"
+        Planning derivatives without a field (:class:`ilqg_ld.MujocoDynamics`):
+        ``mjd_transitionFD`` at every substep, or once per control step (faster, approximate).
 
     Attributes
     ----------
@@ -153,7 +156,8 @@ class MjcfArmMixin:
     """
 
     def __init__(self, params=None, *, xml=None, hand_site=None, joints=None, gravity=True,
-                 q0=None, motor_noise=0.0, control_bounds: str = "clip", n_threads: int = 1):
+                 q0=None, motor_noise=0.0, control_bounds: str = "clip", n_threads: int = 1,
+                 jacobian: str = "chained"):
         if params is not None:
             raise TypeError("MujocoArm(xml=...) takes no params; pass hand_site, joints, "
                             "gravity, q0, motor_noise as keywords")
@@ -167,6 +171,7 @@ class MjcfArmMixin:
             raise TypeError(f"gravity must be True or False, got {gravity!r}")
         self.control_bounds = check_choice(control_bounds, "control_bounds", CONTROL_BOUNDS)
         self._n_threads = check_int(n_threads, "n_threads", low=1)
+        self._jacobian = check_choice(jacobian, "jacobian", ("chained", "frozen"))
         self._options = {"xml": os.fspath(xml), "hand_site": hand_site,
                          "joints": None if joints is None else tuple(joints),
                          "gravity": gravity, "q0": q0, "motor_noise": motor_noise}
@@ -284,11 +289,12 @@ class MjcfArmMixin:
 
     def __getstate__(self):
         return {"options": self._options, "control_bounds": self.control_bounds,
-                "n_threads": self._n_threads}
+                "n_threads": self._n_threads, "jacobian": self._jacobian}
 
     def __setstate__(self, state):
         self.control_bounds = state["control_bounds"]
         self._n_threads = state["n_threads"]
+        self._jacobian = state["jacobian"]
         self._options = state["options"]
         self._build_from(**self._options)
 
@@ -306,7 +312,7 @@ class MjcfArmMixin:
         dyn = self._dyns.get(key)
         if dyn is None:
             dyn = MujocoDynamics(self.model, dt, substeps=n, fd_eps=eps, centered=centered,
-                                 n_threads=self._n_threads)
+                                 jacobian=self._jacobian, n_threads=self._n_threads)
             self._dyns[key] = dyn
         return dyn
 

@@ -60,7 +60,8 @@ class MujocoArm(PlantBase):
         muscle arm.
     **options
         With ``xml``: the keywords of :class:`MjcfArm` (``hand_site``, ``joints``,
-        ``gravity``, ``q0``, ``motor_noise``, ``control_bounds``, ``n_threads``).
+        ``gravity``, ``q0``, ``motor_noise``, ``control_bounds``, ``n_threads``,
+        ``jacobian``).
     control_bounds : {"clip", "raise"}, default="clip"
         Commands outside [0, 1]: clipped (as MuJoCo's ``ctrlrange`` does) or rejected
         with ValueError. NaN/inf is always rejected.

@@ -118,6 +118,9 @@ def main(argv=None):
     x0 = arm.default_state(np.radians([20.0, 90.0]))
     cost = arm_models.ReachCost.from_weights(study.weights, qt, dt, arm.n_x, arm.n_u)
     byo = arm_models.plant_problem(arm, cost, T, dt)
+    frozen_arm = arm_models.MujocoArm(xml=xml, hand_site=site, joints=joints,
+                                      n_threads=args.threads, jacobian="frozen")
+    frozen = arm_models.plant_problem(frozen_arm, cost, T, dt)
     hand = hand_wired_problem(xml, cost, T, dt)
     opts = ilqg_ld.SolverOptions(warn=False, line_search=args.line_search)
     U0 = np.full((T, arm.n_u), study.u_init)
@@ -128,7 +131,7 @@ def main(argv=None):
            "threads": args.threads, "horizon": T, "dt": dt, "substeps": arm.mujoco_dynamics(dt)
            .n_substeps, "repeat": r}
     results = {}
-    for name, prob in (("byo", byo), ("hand_wired", hand)):
+    for name, prob in (("byo", byo), ("byo_frozen_jacobian", frozen), ("hand_wired", hand)):
         t0 = time.perf_counter()
         res = ilqg_ld.solve(prob, x0, U0, options=opts)
         cold = time.perf_counter() - t0
@@ -146,7 +149,7 @@ def main(argv=None):
                      "endpoint_error_mm": 1e3 * float(np.linalg.norm(
                          arm.hand_position(res.X[-1, :2]) - arm.hand_position(qt))),
                      "cost": float(res.cost)}
-        if name == "byo":
+        if name != "hand_wired":
             K = np.zeros((T, arm.n_u, arm.n_x))
             z = np.zeros((T, arm.n_u))
             alphas = np.asarray(opts.alphas)
@@ -159,6 +162,8 @@ def main(argv=None):
                                      / out["byo"]["ms_per_iteration"])
     out["ratio_linearize"] = out["hand_wired"]["linearize_ms"] / out["byo"]["linearize_ms"]
     out["ratio_warm_solve"] = out["hand_wired"]["warm_solve_ms"] / out["byo"]["warm_solve_ms"]
+    out["ratio_ms_per_iteration_frozen"] = (out["hand_wired"]["ms_per_iteration"]
+                                            / out["byo_frozen_jacobian"]["ms_per_iteration"])
     out["targets"] = {"ms_per_iteration": 5.0, "warm_solve_ms": 500.0}
     print(json.dumps(out, indent=1))
 

@@ -100,6 +100,13 @@ class MujocoDynamics:
         Finite-difference step of ``mjd_transitionFD`` (state and control units).
     centered : bool, default=True
         Central (True) or forward differences in :meth:`linearize`.
+    jacobian : {"chained", "frozen"}, default="chained"
+        ``"chained"``: ``mjd_transitionFD`` at every substep of the nominal step, chained
+        (the Jacobian of the step, up to finite-difference error). ``"frozen"``: one
+        ``mjd_transitionFD`` at the step's start, used for all n substeps
+        (A = A_1^n, B = sum_{j<n} A_1^j B_1): n times cheaper, an approximation whose
+        error grows with the change of the substep Jacobian over one control step. The
+        step itself (and so every cost the solver compares) is exact either way.
     n_threads : int, default=1
         Threads for batched steps (``mujoco.rollout``) and for :meth:`linearize`
         (time steps split over threads, one ``MjData`` each). 1 runs everything in the
@@ -149,7 +156,8 @@ class MujocoDynamics:
     """
 
     def __init__(self, model, dt=None, *, substeps=None, fd_eps: float = 1e-6,
-                 centered: bool = True, n_threads: int = 1, disable_contacts="auto"):
+                 centered: bool = True, jacobian: str = "chained", n_threads: int = 1,
+                 disable_contacts="auto"):
         import copy
 
         import mujoco
@@ -191,6 +199,9 @@ class MujocoDynamics:
         self.model = m
         self.fd_eps = check_real(fd_eps, "fd_eps", low=0.0, low_open=True)
         self.centered = bool(centered)
+        if jacobian not in ("chained", "frozen"):
+            raise ValueError(f"jacobian must be 'chained' or 'frozen', got {jacobian!r}")
+        self.jacobian = jacobian
         self.n_threads = check_int(n_threads, "n_threads", low=1)
         self._data = mujoco.MjData(m)
         self._datas = [self._data] + [mujoco.MjData(m) for _ in range(self.n_threads - 1)]
@@ -215,7 +226,8 @@ class MujocoDynamics:
 
     def __repr__(self) -> str:
         return (f"MujocoDynamics(n_x={self.n_x}, n_u={self.n_u}, dt={self.dt:g}, "
-                f"substeps={self.n_substeps}, n_threads={self.n_threads})")
+                f"substeps={self.n_substeps}, jacobian={self.jacobian!r}, "
+                f"n_threads={self.n_threads})")
 
     def __getstate__(self):
         raise TypeError("MujocoDynamics cannot be pickled; rebuild it from the MJCF")
@@ -421,14 +433,16 @@ class MujocoDynamics:
         nx, nu = self.n_x, self.n_u
         Aj = np.empty((nx, nx))
         Bj = np.empty((nx, nu))
+        chained = self.jacobian == "chained"
         for k in range(lo, hi):
             self.load(d, X[k], U[k])
             Ak, Bk = np.eye(nx), np.zeros((nx, nu))
             for j in range(self.n_substeps):
-                mj.mjd_transitionFD(m, d, self.fd_eps, self.centered, Aj, Bj, None, None)
+                if j == 0 or chained:
+                    mj.mjd_transitionFD(m, d, self.fd_eps, self.centered, Aj, Bj, None, None)
                 Bk = Aj @ Bk + Bj
                 Ak = Aj @ Ak
-                if j < self.n_substeps - 1:
+                if chained and j < self.n_substeps - 1:
                     mj.mj_step(m, d)
             A[k], B[k] = Ak, Bk
 

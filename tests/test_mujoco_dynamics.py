@@ -127,6 +127,25 @@ def test_forward_differences_close_to_central():
     np.testing.assert_allclose(Bf, Bc, atol=1e-3 * np.abs(Bc).max())
 
 
+def test_frozen_jacobian_is_the_first_substep_power():
+    rng = np.random.default_rng(8)
+    X, U = random_states(rng, 2), rng.uniform(0.05, 0.95, (2, 4))
+    frozen = ilqg_ld.MujocoDynamics(TOY, DT, jacobian="frozen")
+    one = ilqg_ld.MujocoDynamics(TOY, DT / 5)  # one substep of 2 ms
+    A, B = frozen.linearize(X, U)
+    A1, B1 = one.linearize(X, U)
+    for k in range(2):
+        P = [np.linalg.matrix_power(A1[k], j) for j in range(6)]
+        np.testing.assert_allclose(A[k], P[5], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(B[k], sum(P[j] for j in range(5)) @ B1[k], rtol=1e-10,
+                                   atol=1e-12)
+    # an approximation of the chained Jacobian, not equal to it
+    Ac, _ = ilqg_ld.MujocoDynamics(TOY, DT).linearize(X, U)
+    assert 0 < np.abs(A - Ac).max() < 0.2 * np.abs(Ac).max()
+    with pytest.raises(ValueError, match="jacobian must be 'chained' or 'frozen'"):
+        ilqg_ld.MujocoDynamics(TOY, DT, jacobian="exact")
+
+
 def test_free_and_ball_joints_refused():
     free = """<mujoco><worldbody><body name="box"><freejoint name="float"/>
       <geom type="box" size=".1 .1 .1"/></body></worldbody>
