@@ -77,12 +77,14 @@ class MjcfArmParams(ParamsBase):
 
 def _plane_frame(n):
     """Orthonormal in-plane axes (2, 3) for a plane with unit normal n: e_x the first
-    world axis (x, y, z) not within ~25 deg of n, projected; e_y = n x e_x."""
+    world axis (x, y, z) not within ~25 deg of n, projected; e_y = n x e_x, or its
+    negative if that points down (world -z), so that a vertical plane is drawn upright."""
     for axis in np.eye(3):
         if abs(float(axis @ n)) < 0.9:
             ex = axis - (axis @ n) * n
             ex /= np.linalg.norm(ex)
-            return np.stack([ex, np.cross(n, ex)])
+            ey = np.cross(n, ex)
+            return np.stack([ex, -ey if ey[2] < -1e-9 else ey])
     raise AssertionError("unreachable")  # pragma: no cover
 
 
@@ -145,7 +147,9 @@ class MjcfArmMixin:
     **State** x = (q1, q2, qdot1, qdot2, a_1..a_nu) [rad, rad/s, 1], muscles in the
     model's actuator order. **Plane of motion**: normal = the shoulder axis at q = 0,
     origin = the shoulder joint anchor, e_x = the first world axis not nearly parallel
-    to the normal, projected (world x for a horizontal arm), e_y = normal x e_x. For an
+    to the normal, projected (world x for a horizontal arm), e_y = normal x e_x, negated
+    if it points down (so that a vertical plane is drawn upright; the joint angles then
+    turn clockwise in the plane). For an
     arm whose two axes are not exactly parallel (MyoSuite's arm26) the hand moves
     slightly out of this plane; p is the projection.
     **Fields** F(p, pdot, t) (in plane coordinates [N]) act as the world force
