@@ -89,16 +89,16 @@ if XML is not None:
 # %%
 # Adaptation to a curl field
 # --------------------------
-# The iLQG-LD loop on the same plant, scaled down to run in the gallery (2,000
-# babbling samples, 2 / 6 / 3 trials); the command line runs the full study with
+# The iLQG-LD loop on the same plant, scaled down to run in the gallery (1,000
+# babbling samples, 1 / 3 / 2 trials); the command line runs the full study with
 # ``ilqg-ld adapt --plant mujoco --set plant_options.xml=... --field curl:0.25``.
 if XML is not None:
     adapt = scenarios.Study.default("adaptation", "mujoco").replace(
         name="arm26-curl", start_deg=(20.0, 90.0), targets_deg=((55.0, 60.0),),
-        field="curl:0.25", n_baseline=2, n_field=6, n_washout=3,
+        field="curl:0.25", n_baseline=1, n_field=3, n_washout=2,
         plant_options={"xml": XML, "hand_site": "wrist",
                        "joints": ["r_shoulder_elev", "r_elbow_flex"]},
-        learner={"n_babble": 2000},
+        learner={"n_babble": 1000},
     )
     res = scenarios.run_adaptation(adapt)
     for r in res.records:

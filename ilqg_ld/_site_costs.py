@@ -2,7 +2,7 @@
 
 Both costs are the reaching cost of the iLQG papers (Todorov & Li 2005, eq. 9;
 Mitrovic, Klanke & Vijayakumar 2010): a terminal error, a terminal velocity and
-the summed squared controls,
+the summed squared controls::
 
     J = w_p |e(q_N)|^2 + w_v |edot_N|^2 + w_e sum_k |u_k|^2 dt,
 
