@@ -12,7 +12,8 @@ def make_plant(name: str, **options) -> Plant:
     name : str
         One of ``"kawato"``, ``"todorov-li"``, ``"mujoco"``.
     **options
-        Passed to the plant's constructor.
+        Passed to the plant's constructor; ``make_plant("mujoco", xml=..., hand_site=...,
+        joints=...)`` builds a user's MJCF arm (:class:`arm_models.MjcfArm`).
 
     Raises
     ------
