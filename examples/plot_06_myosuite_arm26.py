@@ -99,6 +99,7 @@ if XML is not None:
         plant_options={"xml": XML, "hand_site": "wrist",
                        "joints": ["r_shoulder_elev", "r_elbow_flex"]},
         learner={"n_babble": 1000},
+        solver={"max_iter": 40},  # caps the reference plans (analytic, oracle) for the gallery
     )
     res = scenarios.run_adaptation(adapt)
     for r in res.records:
