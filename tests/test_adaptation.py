@@ -457,8 +457,10 @@ def test_loop_and_babble_settings_reach_the_run():
     loop = res.config["loop"]
     assert loop == study.loop.to_dict()
     assert loop["passes"] == 3 and loop["warm_alphas"] == "solver"
-    # any accepted step lowers the cost by less than warm_tol_fun = 1e3: replans stop at once
-    assert all(r.status == "tol_fun" and r.iterations <= 2 for r in res.records)
+    # any accepted step lowers the cost by less than warm_tol_fun = 1e3: warm replans stop at
+    # once (trial 1 plans cold with the study's solver options: loop.first_warm_start)
+    assert res.records[0].iterations > 2
+    assert all(r.status == "tol_fun" and r.iterations <= 2 for r in res.records[1:])
     assert [r.n_updates for r in res.records] == [1500 + 2 * study.n_steps
                                                       + 3 * study.n_steps * (j + 1)
                                                       for j in range(2)]
