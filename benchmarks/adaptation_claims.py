@@ -29,7 +29,6 @@ the shipped sweep ``scenarios/studies/claims_sweep.toml`` (``ilqg-ld sweep claim
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import statistics
 import sys
@@ -39,8 +38,6 @@ from pathlib import Path
 
 CLAIM_FIELDS = ["constant:1.5", "constant:-1.5", "constant:3", "constant:-3", "curl:0.25",
                 "curl:-0.25"]
-#: the LWPR-only learner's final-gap threshold (its fast model learns every input)
-GAP_RATIO = {"two-rate-lwpr": 0.4}
 
 
 def _seeds(items):
@@ -80,10 +77,7 @@ def claims_sweep(args):
 def _claims(result):
     from scenarios import claim_figures
 
-    gap = GAP_RATIO.get(result.study.learner.kind if result.study else "")
-    if gap is not None and "gap_ratio" in inspect.signature(claim_figures).parameters:
-        return claim_figures(result, gap_ratio=gap)
-    return claim_figures(result)
+    return claim_figures(result)  # its gap threshold follows the learner kind
 
 
 def _summary(runs):

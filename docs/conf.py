@@ -236,16 +236,17 @@ CLAIM_ROWS = [
     # (figure key, criterion, unit scale, unit, holds key); the criteria of
     # scenarios.CLAIM_CRITERIA, judged on blocks of 5 trials
     ("r1_endpoint_m", "R1 baseline block: mean endpoint <= 1 cm", 1e3, "mm", "r1_endpoint"),
-    ("r1_cost_ratio", "R1 baseline block: cost <= 1.05 x analytic", 1, "x", "r1_cost"),
+    ("r1_cost_ratio", "R1 baseline block: median cost ratio to analytic <= 1.05", 1, "x",
+     "r1_cost"),
     ("r3_first_gap_m", "R3 field trial 1: oracle gap >= 1 cm", 1e3, "mm", "r3_first_trial"),
     ("r3_last_endpoint_m", "R3 last field block: mean endpoint <= 5 mm", 1e3, "mm",
      "r3_last_endpoint"),
-    ("r3_last_cost_over_oracle", "R3 last field block: cost <= 1.1 x oracle", 1, "x",
-     "r3_last_cost"),
+    ("r3_last_cost_over_oracle", "R3 last field block: median cost ratio to oracle <= 1.1", 1,
+     "x", "r3_last_cost"),
     ("r3_last_gap_over_first", "R3 last field block: gap <= 25 % (LWPR-only 40 %) of trial 1",
      1e2, "%", "r3_last_gap"),
-    ("r4_first_washout_deviation_m", "R4 washout 1 opposite to field 1, >= 1 cm", 1e3, "mm",
-     "r4_sign"),
+    ("r4_first_washout_prediction_error_m",
+     "R4 washout 1 prediction error opposite to field 1's, >= 1 cm", 1e3, "mm", "r4_sign"),
     ("r4_last_over_first_washout", "R4 last washout block <= 30 % of washout 1", 1e2, "%",
      "r4_decay"),
 ]

@@ -57,6 +57,20 @@ def _model_cost(model, cost, x0, U) -> float:
     return float(cost.total(X[0], Uc[0]))
 
 
+def _probe_trials(study) -> frozenset[int]:
+    """0-based trials whose plans are probed: the last claim block of the baseline and
+    of the field phase, when the study has motor noise and ``noise.probe_draws`` > 0."""
+    from ._claims import BLOCK
+
+    if study.noise.motor_noise() is None or study.noise.probe_draws == 0:
+        return frozenset()
+    out = []
+    for name in ("baseline", "field"):
+        idx = [j for j, p in enumerate(study.phases) if p == name]
+        out += idx[-BLOCK:]
+    return frozenset(out)
+
+
 class Experiment:
     """What every study runner shares: plant, solver options, tasks, the learned model.
 
@@ -137,7 +151,8 @@ class Experiment:
         return {**self.study.noise.to_dict(), "active": noise is not None,
                 "model": None if noise is None else noise.to_dict(),
                 "streams": {"trial": S.NOISE_TRIAL, "explore": S.NOISE_EXPLORE,
-                            "reach": S.NOISE_REACH, "practice": S.NOISE_PRACTICE},
+                            "reach": S.NOISE_REACH, "practice": S.NOISE_PRACTICE,
+                            "probe": S.NOISE_PROBE},
                 "seed": self.study.seed}
 
     def _build_model(self) -> None:
@@ -222,6 +237,9 @@ class AdaptationExperiment(Experiment):
         #: per trial run so far: its (null, oracle, field-ignoring) references
         self.trial_references: list[tuple[Execution, Execution, Execution]] = []
         loop = self.loop
+        #: trial index -> probe executions of its plan and reference (claims' blocks)
+        self.probes: dict[int, dict[str, np.ndarray]] = {}
+        self.probe_trials = _probe_trials(study)
         #: time-indexed Jacobian corrections from the last trials (None: off)
         self.regression = None
         if loop.trial_regression and loop.derivatives == "learned":
@@ -231,6 +249,19 @@ class AdaptationExperiment(Experiment):
                                               memory=loop.regression_trials,
                                               window=loop.regression_window,
                                               ridge=loop.regression_ridge)
+
+    def _probe_arrays(self) -> dict[str, np.ndarray]:
+        """The probe executions as arrays (none without probes): ``probe_trials`` (k,)
+        1-based trial numbers; ``probe_cost``, ``probe_reference_cost`` (k, M);
+        ``probe_end``, ``probe_reference_end`` (k, M, 2) endpoint offsets [m]."""
+        if not self.probes:
+            return {}
+        js = sorted(self.probes)
+        out = {"probe_trials": np.array([j + 1 for j in js], dtype=np.int64)}
+        for key, name in (("plan_cost", "probe_cost"), ("reference_cost", "probe_reference_cost"),
+                          ("plan_end", "probe_end"), ("reference_end", "probe_reference_end")):
+            out[name] = np.stack([self.probes[j][key] for j in js])
+        return out
 
     def _null_quality(self) -> dict:
         return M.model_quality(self.model, self.plant, self.null.X, self.null.U)
@@ -273,7 +304,26 @@ class AdaptationExperiment(Experiment):
                                           trial=j + 1, phase=self.study.phases[j],
                                           model_oracle_cost=model_oracle_cost, target_index=0)
         self.trial_references.append((null, oracle, ignoring))
+        if j in self.probe_trials:
+            self.probes[j] = self._probe(j, out.result, oracle.result)
         return out, rec, hand
+
+    def _probe(self, j: int, plan, reference) -> dict[str, np.ndarray]:
+        """Plan and reference of trial ``j`` executed with ``noise.probe_draws`` further
+        draws of the probe stream (evaluation only: nothing is learned): executed costs
+        and endpoint offsets from the target [m]."""
+        from ._trial import execute_probes
+
+        study, task, field = self.study, self.task, self.trial_fields[j]
+        noise = study.noise.motor_noise()
+        draws = [S.noise_draws(study, self.plant.n_u, S.NOISE_PROBE, j, m)
+                 for m in range(study.noise.probe_draws)]
+        out = {}
+        for name, result in (("plan", plan), ("reference", reference)):
+            X, U = execute_probes(self.plant, result, task.x0, task.dt, field, noise, draws)
+            out[f"{name}_cost"] = np.array([task.cost.total(x, u) for x, u in zip(X, U)])
+            out[f"{name}_end"] = task.hand(X[:, -1]) - task.p_target
+        return out
 
     def references(self, j: int, draws) -> tuple[Execution, Execution, Execution]:
         """The analytic references of trial ``j`` executed with the trial's motor-noise
@@ -316,6 +366,7 @@ class AdaptationExperiment(Experiment):
                                         (n, T + 1, 2)),
             "trial_field_ignoring_hand": _stack([r[2].hand for r in self.trial_references],
                                                 (n, T + 1, 2)),
+            **self._probe_arrays(),
         }
         config = self._config(
             explore=self.explore_info,

@@ -366,6 +366,8 @@ def learned_trial(model, plant, task: Task, study, U_warm, options, *, cold: boo
 #: noise-stream keys of the executions of a study (common random numbers: every plan
 #: executed with the same key gets the same draws)
 NOISE_TRIAL, NOISE_EXPLORE, NOISE_REACH, NOISE_PRACTICE = 1, 2, 3, 4
+#: stream of the evaluation-only probe executions (``noise.probe_draws``)
+NOISE_PROBE = 5
 
 
 def noise_draws(study, n_u: int, *key: int):

@@ -1003,6 +1003,13 @@ class NoiseSettings:
         or the commanded ones (the efference copy alone: the noise then is part
         of what the learner cannot explain; the design notes show the loop
         failing that way).
+    probe_draws : int, default=20
+        Evaluation only (>= 0; 0 = none): the plans of the last block of the
+        baseline and of the field phase of an adaptation study are each executed
+        again with this many further draws of their own stream, beside their
+        reference with the same draws, without learning from them. The cost and
+        endpoint claims are judged on these executions (a block's own five draws
+        estimate a heavy-tailed cost too coarsely: ``scenarios.claim_figures``).
     """
 
     enabled: bool = True
@@ -1010,12 +1017,15 @@ class NoiseSettings:
     constant: float = 0.02
     correlation_s: float = 0.05
     learner_sees: str = "executed"
+    probe_draws: int = 20
 
     def __post_init__(self):
         _check_bool(self.enabled, "noise.enabled")
         for key in ("signal_dependent", "constant", "correlation_s"):
             _set(self, key, check_real(getattr(self, key), f"noise.{key}", low=0.0))
         check_choice(self.learner_sees, "noise.learner_sees", LEARNER_SEES)
+        _set(self, "probe_draws", check_int(self.probe_draws, "noise.probe_draws", low=0,
+                                            high=10_000))
 
     def motor_noise(self):
         """The ``arm_models.MotorNoise`` of these settings, or None if disabled or zero."""
@@ -1028,7 +1038,7 @@ class NoiseSettings:
         """JSON/TOML-able form."""
         return {"enabled": self.enabled, "signal_dependent": self.signal_dependent,
                 "constant": self.constant, "correlation_s": self.correlation_s,
-                "learner_sees": self.learner_sees}
+                "learner_sees": self.learner_sees, "probe_draws": self.probe_draws}
 
     @classmethod
     def from_dict(cls, d, prefix: str = "noise.") -> "NoiseSettings":

@@ -215,6 +215,68 @@ def execute(plant, result, x0, dt, field=None, *, noise_rng=None, command_offset
     return X, U
 
 
+def execute_probes(plant, result, x0, dt, field, motor_noise, draws):
+    """Execute a plan closed loop once per noise draw, all draws at once.
+
+    The same law as :func:`execute` (no exploration offsets), batched over the
+    draws: row m is what ``execute(plant, result, x0, dt, field,
+    motor_noise=motor_noise, noise_draws=draws[m])`` returns, up to the rounding of
+    the batched feedback product.
+
+    Parameters
+    ----------
+    plant : arm_models.Plant
+        The true plant (its ``step`` broadcast over leading axes).
+    result : ilqg_ld.Result
+        The plan (X, U, K).
+    x0 : array_like, shape (n_x,)
+        Start state.
+    dt : float
+        Control interval [s].
+    field : arm_models field or None
+        The force field acting during execution.
+    motor_noise : arm_models.MotorNoise
+        The execution noise (active).
+    draws : sequence of arm_models.NoiseDraws, length M >= 1
+        One execution's draws per row.
+
+    Returns
+    -------
+    X : ndarray, shape (M, T+1, n_x)
+    U : ndarray, shape (M, T, n_u)
+        Executed states and commands (after clipping and noise).
+
+    Raises
+    ------
+    ValueError
+        If ``draws`` is empty or its arrays do not match the plan's shape.
+    """
+    Xbar, Ubar, K = np.asarray(result.X), np.asarray(result.U), np.asarray(result.K)
+    T, n_u = Ubar.shape
+    if len(draws) == 0:
+        raise ValueError("draws must hold at least one NoiseDraws")
+    eta = np.stack([np.asarray(d.eta, dtype=np.float64) for d in draws])
+    nu = np.stack([np.asarray(d.nu, dtype=np.float64) for d in draws])
+    if eta.shape[1:] != (T, n_u) or nu.shape != eta.shape:
+        raise ValueError(f"draws must have eta and nu of shape ({T}, {n_u}) (the plan's), "
+                         f"got {eta.shape[1:]} and {nu.shape[1:]}")
+    u_min = np.asarray(plant.u_min, dtype=np.float64)
+    u_max = np.asarray(plant.u_max, dtype=np.float64)
+    M = eta.shape[0]
+    x = np.repeat(as_float_array(x0, "x0", shape=(Xbar.shape[1],))[None], M, axis=0)
+    X = np.empty((M, T + 1, Xbar.shape[1]))
+    U = np.empty((M, T, n_u))
+    X[:, 0] = x
+    sd, c = motor_noise.signal_dependent, motor_noise.constant
+    for k in range(T):
+        u = np.clip(Ubar[k] + (x - Xbar[k]) @ K[k].T, u_min, u_max)
+        u = np.clip(u * (1.0 + sd * eta[:, k]) + c * nu[:, k], u_min, u_max)
+        U[:, k] = u
+        x = plant.step(x, u, dt, field, k * dt)
+        X[:, k + 1] = x
+    return X, U
+
+
 # ------------------------------------------------------------------------ trial
 @dataclass(frozen=True)
 class TrialOutcome:

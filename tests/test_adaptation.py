@@ -225,7 +225,7 @@ CLAIM_FIGURE = {"r1_cost": "r1_cost_ratio", "r1_endpoint": "r1_endpoint_m",
                 "r3_first_trial": "r3_first_gap_m", "r3_last_gap": "r3_last_gap_over_first",
                 "r3_last_endpoint": "r3_last_endpoint_m",
                 "r3_last_cost": "r3_last_cost_over_oracle",
-                "r4_sign": "r4_first_washout_deviation_m",
+                "r4_sign": "r4_first_washout_prediction_error_m",
                 "r4_decay": "r4_last_over_first_washout"}
 
 

@@ -36,11 +36,15 @@ def test_block_figures_are_direct_means(per_trial_references):
     target = res.trajectories["target_hand"]
     assert fig["r3_last_endpoint_m"] == pytest.approx(np.linalg.norm(hand[-1] - target))
     block = field[-5:]
-    assert fig["r3_last_cost_over_oracle"] == pytest.approx(
+    assert fig["r3_last_cost_ratio_of_means"] == pytest.approx(
         np.mean([r.cost for r in block]) / np.mean([r.oracle_cost for r in block]))
+    ratios = sorted(r.cost / r.oracle_cost for r in block)
+    assert fig["r3_last_cost_over_oracle"] == pytest.approx(ratios[len(ratios) // 2])
     base = [r for r in res.records if r.phase == "baseline"]
-    assert fig["r1_cost_ratio"] == pytest.approx(
+    assert fig["r1_cost_ratio_of_means"] == pytest.approx(
         np.mean([r.cost for r in base]) / np.mean([r.oracle_cost for r in base]))
+    ratios = sorted(r.cost / r.oracle_cost for r in base[-5:])
+    assert fig["r1_cost_ratio"] == pytest.approx(ratios[len(ratios) // 2])
     wash = [r for r in res.records if r.phase == "washout"]
     _, w_hand, w_ref = _direct(res, "washout", "null")
     e = target - res.trajectories["start_hand"]
@@ -60,3 +64,81 @@ def test_rejects_a_result_without_the_three_phases_or_trajectories():
         claim_figures(cut)
     with pytest.raises(ValueError, match="trajectories"):
         claim_figures(dataclasses.replace(res, trajectories={}))
+
+
+def _with_plan_offsets(res, trial, offset_perp):
+    """``res`` with trial ``trial``'s planned path shifted by ``offset_perp`` [m]
+    perpendicular to the reach (executed minus planned = -offset_perp there)."""
+    tr = dict(res.trajectories)
+    e = tr["target_hand"] - tr["start_hand"]
+    e_perp = np.array([-e[1], e[0]]) / np.linalg.norm(e)
+    plan = np.array(tr["plan_hand"], dtype=float)
+    bump = np.sin(np.linspace(0.0, np.pi, plan.shape[1]))[:, None] * e_perp
+    plan[trial - 1] = plan[trial - 1] + offset_perp * bump
+    tr["plan_hand"] = plan
+    return dataclasses.replace(res, trajectories=tr)
+
+
+def test_aftereffect_sign_is_judged_on_prediction_errors():
+    res = fake_adaptation(n_baseline=5, n_field=8, n_washout=7)
+    f1 = next(r for r in res.records if r.phase == "field").trial
+    w1 = next(r for r in res.records if r.phase == "washout").trial
+    # field trial 1 pushed 30 mm to one side of its plan, washout trial 1 20 mm the other way
+    opposite = _with_plan_offsets(_with_plan_offsets(res, f1, 0.03), w1, -0.02)
+    fig = claim_figures(opposite)
+    assert fig["r4_first_field_prediction_error_m"] == pytest.approx(-0.03, rel=1e-3)
+    assert fig["r4_first_washout_prediction_error_m"] == pytest.approx(0.02, rel=1e-3)
+    assert fig["holds"]["r4_sign"]
+    same = _with_plan_offsets(_with_plan_offsets(res, f1, 0.03), w1, 0.02)
+    assert not claim_figures(same)["holds"]["r4_sign"]
+    small = _with_plan_offsets(_with_plan_offsets(res, f1, 0.03), w1, -0.005)
+    assert not claim_figures(small)["holds"]["r4_sign"]  # opposite but below 1 cm
+    # the deviations from the null path are still reported, not judged
+    assert fig["r4_first_washout_deviation_m"] == [r for r in res.records
+                                                   if r.phase == "washout"][0].deviation_m
+
+
+def test_gap_threshold_follows_the_learner_and_is_validated():
+    from scenarios._claims import GAP_RATIO, GAP_RATIO_LWPR, default_gap_ratio
+
+    res = fake_adaptation()
+    assert default_gap_ratio(res) == GAP_RATIO
+    for kind in ("lwpr", "two-rate-lwpr"):
+        lwpr = dataclasses.replace(res, study=res.study.replace(learner={"kind": kind}))
+        assert default_gap_ratio(lwpr) == GAP_RATIO_LWPR
+    fig = claim_figures(lwpr)
+    assert fig["holds"]["r3_last_gap"] == (fig["r3_last_gap_over_first"] <= GAP_RATIO_LWPR)
+    for bad in (0, -0.1, float("nan"), "0.3", True):
+        with pytest.raises(ValueError, match="gap_ratio"):
+            claim_figures(res, gap_ratio=bad)
+
+
+def test_cost_and_endpoint_claims_use_probe_executions_when_present():
+    res = fake_adaptation(n_baseline=5, n_field=8, n_washout=7)
+    rng = np.random.default_rng(5)
+    base = [r.trial for r in res.records if r.phase == "baseline"][-5:]
+    field = [r.trial for r in res.records if r.phase == "field"][-5:]
+    trials = np.array(base + field)
+    M = 6
+    ref = 0.2 + rng.random((10, M))
+    ratio = 1.0 + 0.3 * rng.random((10, M))
+    end = rng.normal(0.002, 0.001, (10, M, 2))
+    tr = dict(res.trajectories, probe_trials=trials, probe_cost=ref * ratio,
+              probe_reference_cost=ref, probe_end=end,
+              probe_reference_end=np.zeros((10, M, 2)))
+    fig = claim_figures(dataclasses.replace(res, trajectories=tr))
+    assert fig["claims_probe_draws"] == M
+    assert fig["r1_cost_ratio"] == pytest.approx(np.median(ratio[:5]))
+    assert fig["r3_last_cost_over_oracle"] == pytest.approx(np.median(ratio[5:]))
+    assert fig["r3_last_endpoint_m"] == pytest.approx(
+        np.linalg.norm(end[5:].reshape(-1, 2).mean(axis=0)))
+    assert fig["r3_last_oracle_endpoint_m"] == 0.0
+    assert fig["holds"]["r3_last_cost"] == (np.median(ratio[5:]) <= 1.1)
+    # the block's own trials stay reported; without probes they are the judged figures
+    plain = claim_figures(res)
+    assert plain["claims_probe_draws"] == 0
+    assert fig["r3_last_cost_block"] == plain["r3_last_cost_over_oracle"]
+    assert fig["r3_last_endpoint_block_m"] == plain["r3_last_endpoint_m"]
+    # probes of other trials than the blocks' are not used
+    other = dict(tr, probe_trials=trials + 1)
+    assert claim_figures(dataclasses.replace(res, trajectories=other))["claims_probe_draws"] == 0

@@ -85,3 +85,38 @@ def test_common_random_numbers_give_identical_executions():
     # another learner's settings do not change the draws
     other = study.replace(learner={"fast_inputs": "all"})
     np.testing.assert_array_equal(d.eta, S.noise_draws(other, plant.n_u, S.NOISE_TRIAL, 3).eta)
+
+
+@pytest.mark.parametrize("field", [None, "curl:0.25"])
+def test_probe_executions_are_the_sequential_executions(field):
+    from scenarios._trial import execute_probes
+
+    study = scenarios.Study.default()
+    plant = S.make_plant(study)
+    task = S.make_task(study, plant)
+    fld = None if field is None else S.make_field(study.replace(field=field).field, task)
+    res, _ = scenarios._trial.plan(S.analytic_problem(task, fld), task.x0,
+                                   np.full((study.n_steps, plant.n_u), 0.1),
+                                   S.solver_options(study))
+    nz = study.noise.motor_noise()
+    draws = [S.noise_draws(study, plant.n_u, S.NOISE_PROBE, 7, m) for m in range(4)]
+    Xb, Ub = execute_probes(plant, res, task.x0, study.dt, fld, nz, draws)
+    assert Xb.shape == (4, study.n_steps + 1, plant.n_x) and Ub.shape == (4, study.n_steps, 6)
+    for m, d in enumerate(draws):
+        X, U = execute(plant, res, task.x0, study.dt, fld, motor_noise=nz, noise_draws=d)
+        np.testing.assert_allclose(Xb[m], X, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(Ub[m], U, rtol=0, atol=1e-12)
+    assert np.abs(Xb[0] - Xb[1]).max() > 1e-4  # different draws, different executions
+    with pytest.raises(ValueError, match="draws"):
+        execute_probes(plant, res, task.x0, study.dt, fld, nz, [])
+    short = S.noise_draws(study.replace(horizon_s=0.3), plant.n_u, S.NOISE_PROBE, 7, 0)
+    with pytest.raises(ValueError, match="shape"):
+        execute_probes(plant, res, task.x0, study.dt, fld, nz, [short])
+
+
+def test_probe_draws_setting_is_validated():
+    assert scenarios.NoiseSettings().probe_draws == 20
+    with pytest.raises(ValueError, match="noise.probe_draws"):
+        scenarios.NoiseSettings(probe_draws=-1)
+    with pytest.raises(TypeError, match="noise.probe_draws"):
+        scenarios.NoiseSettings(probe_draws=2.5)
