@@ -177,6 +177,30 @@ def test_same_seed_same_results_other_seed_differs():
     assert strip(a.records) != strip(c.records)
 
 
+def test_probe_executions_change_no_trial(short_run):
+    study, res, _ = short_run
+    tr = res.trajectories
+    M = study.noise.probe_draws
+    # the last block (here: all) of the baseline and of the field phase are probed
+    np.testing.assert_array_equal(tr["probe_trials"], np.arange(1, 8))
+    assert tr["probe_cost"].shape == tr["probe_reference_cost"].shape == (7, M)
+    assert tr["probe_end"].shape == tr["probe_reference_end"].shape == (7, M, 2)
+    assert np.all(np.isfinite(tr["probe_cost"])) and np.all(tr["probe_reference_cost"] > 0)
+    assert np.std(tr["probe_reference_cost"][0]) > 0  # the draws differ
+    assert res.config["motor_noise"]["streams"]["probe"] == 5
+    small = _study(n_baseline=1, n_field=1, n_washout=1, n_babble=1500)
+    a = scenarios.run_adaptation(small)
+    b = scenarios.run_adaptation(small.replace(noise={"probe_draws": 0}))
+
+    def strip(recs):
+        return [{k: v for k, v in r.to_dict().items() if k not in TIMING_KEYS} for r in recs]
+
+    assert strip(a.records) == strip(b.records)
+    assert "probe_trials" in a.trajectories and "probe_trials" not in b.trajectories
+    for key in b.trajectories:
+        np.testing.assert_array_equal(a.trajectories[key], b.trajectories[key])
+
+
 @pytest.mark.parametrize("plant", ["todorov-li", "mujoco"])
 def test_activation_plants_run_end_to_end(plant):
     study = _study(plant, n_baseline=1, n_field=1, n_washout=1, n_babble=1500,
@@ -240,8 +264,10 @@ def _measured_fails(study_id: str) -> dict:
     import json
 
     out = {}
-    for run in json.loads(path.read_text())["runs"]:
-        fails = {c: f"measured 2026-12-21 (claims benchmark): {CLAIM_FIGURE[c]} = "
+    data = json.loads(path.read_text())
+    date = data.get("date", "2026-12-21")
+    for run in data["runs"]:
+        fails = {c: f"measured {date} (claims benchmark): {CLAIM_FIGURE[c]} = "
                     f"{run[CLAIM_FIGURE[c]]:.4g}" for c, ok in run["holds"].items() if not ok}
         if fails:
             out[(study_id, run["field"], run["seed"])] = fails
