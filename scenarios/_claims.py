@@ -28,8 +28,9 @@ CLAIM_CRITERIA = {
                         "executions if any) <= 5 mm",
     "r3_last_cost": "last field block: median of the paired ratios of executed cost to the "
                     "oracle's with the same draws (over the probe executions if any) <= 1.1",
-    "r4_sign": "washout trial 1: its prediction error (executed minus planned path) "
-               "opposite to field trial 1's, |.| >= 1 cm",
+    "r4_sign": "washout trial 1: its prediction error (executed minus planned path, less "
+               "what its noise draws did to the null plan) opposite to field trial 1's, "
+               "|.| >= 1 cm",
     "r4_decay": "last washout block: |deviation of the mean path from the null plan's| <= "
                 "0.3 x |washout trial 1's deviation|",
 }
@@ -102,7 +103,9 @@ def claim_figures(result, *, gap_ratio: float | None = None) -> dict:
 
     The aftereffect sign (``r4_sign``) compares prediction errors: the signed largest
     perpendicular deviation of a trial's executed hand path from the path its plan
-    predicted (``plan_hand``), for washout trial 1 and field trial 1 (Shadmehr &
+    predicted (``plan_hand``), less the displacement the trial's noise draws gave the
+    null plan (``trial_null_hand - null_hand``, common random numbers; zero without
+    noise), for washout trial 1 and field trial 1 (Shadmehr &
     Mussa-Ivaldi 1994 measured aftereffects against the straight baseline path, which
     is what their subjects' adapted reaches returned to; an optimal plan in a field
     need not be straight, so its aftereffect is judged against the path it expected).
@@ -167,8 +170,10 @@ def claim_figures(result, *, gap_ratio: float | None = None) -> dict:
 
     def prediction_error(record):
         j = record.trial - 1
-        return M.deviation_from_path(np.asarray(tr["hand"])[j], np.asarray(tr["plan_hand"])[j],
-                                     ps, pt)
+        hand = np.asarray(tr["hand"])[j]
+        if "trial_null_hand" in tr:  # remove what the trial's draws did to the null plan
+            hand = hand - (np.asarray(tr["trial_null_hand"])[j] - np.asarray(tr["null_hand"]))
+        return M.deviation_from_path(hand, np.asarray(tr["plan_hand"])[j], ps, pt)
 
     f1_pe, w1_pe = prediction_error(f1), prediction_error(w1)
     b_rows, f_rows = _probe_rows(tr, base), _probe_rows(tr, fblock)

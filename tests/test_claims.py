@@ -93,6 +93,18 @@ def test_aftereffect_sign_is_judged_on_prediction_errors():
     assert not claim_figures(same)["holds"]["r4_sign"]
     small = _with_plan_offsets(_with_plan_offsets(res, f1, 0.03), w1, -0.005)
     assert not claim_figures(small)["holds"]["r4_sign"]  # opposite but below 1 cm
+    # what the trial's noise draws did to the null plan is removed (common random numbers)
+    tr = dict(opposite.trajectories)
+    n = len(res.records)
+    e = tr["target_hand"] - tr["start_hand"]
+    e_perp = np.array([-e[1], e[0]]) / np.linalg.norm(e)
+    bump = np.sin(np.linspace(0.0, np.pi, tr["null_hand"].shape[0]))[:, None] * e_perp
+    trial_null = np.repeat(tr["null_hand"][None], n, axis=0)
+    trial_null[w1 - 1] = trial_null[w1 - 1] + 0.05 * bump  # a draw that pushed 50 mm
+    tr["trial_null_hand"] = trial_null
+    noisy = claim_figures(dataclasses.replace(opposite, trajectories=tr))
+    assert noisy["r4_first_washout_prediction_error_m"] == pytest.approx(0.02 - 0.05, rel=1e-3)
+    assert not noisy["holds"]["r4_sign"]
     # the deviations from the null path are still reported, not judged
     assert fig["r4_first_washout_deviation_m"] == [r for r in res.records
                                                    if r.phase == "washout"][0].deviation_m
