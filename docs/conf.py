@@ -268,6 +268,11 @@ def _claims_tables(data: dict) -> str:
                 ".. list-table::", "   :header-rows: 1", "   :widths: 40 25 15", "",
                 "   * - criterion", f"     - range over the {n} runs", "     - holds in"]
         for key, label, scale, unit, hold in CLAIM_ROWS:
+            if key not in res["range"]:  # an output of an earlier version of the criteria
+                out += [f"   * - {label}", "     - not in this output (earlier criteria)",
+                        f"     - {res['holds_in_runs'].get(hold, '-')} of {n} (earlier "
+                        "criterion)"]
+                continue
             lo, hi = res["range"][key]
             held = res["holds_in_runs"][hold]
             fmt = (lambda v: f"{v:.4f}") if unit == "x" and hi < 10 else _fmt
