@@ -66,7 +66,7 @@ import numbers
 
 import numpy as np
 
-from . import _lwpr_state
+from . import _lwpr_guard, _lwpr_state
 from ._lwpr_state import _compact, _grow, _new_state
 from .._deprecation import renamed_method, renamed_property
 from ..validation import as_float_array, check_int, check_real
@@ -226,10 +226,12 @@ class LWPR:
         return [p for p in sig.parameters if p != "self"]
 
     def __setattr__(self, name, value):
-        # any change of a hyperparameter invalidates the packed (validated) copy
+        # any change of a hyperparameter invalidates the packed (validated) copy,
+        # and the journal, whose replay assumes the hyperparameters it was learned with
         if not name.startswith("_"):
             self.__dict__.pop("_packed", None)
             self.__dict__.pop("_table_cache", None)
+            self.__dict__.pop("_journal", None)
         object.__setattr__(self, name, value)
 
     def get_params(self, deep=True):
@@ -346,10 +348,28 @@ class LWPR:
         LWPR
             ``self``.
         """
-        self.__dict__.pop("_state", None)
-        self.__dict__.pop("_packed", None)
-        self.__dict__.pop("_table_cache", None)
+        for key in ("_state", "_packed", "_table_cache", "_journal"):
+            self.__dict__.pop(key, None)
         return self
+
+    def _journal_of(self, st):
+        """The checkpoint and journal of the learned state (``_lwpr_guard``)."""
+        jr = self.__dict__.get("_journal")
+        if jr is None:
+            jr = _lwpr_guard.new_journal(st)
+            object.__setattr__(self, "_journal", jr)
+        return jr
+
+    def _refuse(self, st, jr, p, code, what):
+        """Undo a refused learning call (NONFINITE: roll back) and raise its ValueError."""
+        K = _KERNELS_MODULE
+        if code == K.NONFINITE:
+            _lwpr_guard.rollback(st, jr, p, K, _grow)
+            cause = "makes the model state non-finite (overflow)"
+        else:
+            cause = "overflows once divided by norm_in / norm_out"
+        raise ValueError(f"{what} {cause}: refused, the model is unchanged (inputs and "
+                         f"targets must be finite and of moderate size in normalised units)")
 
     def update(self, x, y):
         """Learn one sample and return the training-time prediction.
@@ -371,13 +391,15 @@ class LWPR:
         Raises
         ------
         ValueError
-            If ``x`` or ``y`` has the wrong shape or non-finite entries; the
-            model is left unchanged.
+            If ``x`` or ``y`` has the wrong shape or non-finite entries, or if
+            learning the sample would put an inf or NaN anywhere into the model
+            (e.g. ``y = 1e300``): the model is left bitwise unchanged.
         TypeError
             If ``x`` or ``y`` is not numeric.
         """
         p = self.__dict__.get("_packed") or self._pack()
         st = self.__dict__["_state"]
+        jr = self.__dict__.get("_journal") or self._journal_of(st)
         self.__dict__.pop("_table_cache", None)
         n, nout = p["n"], p["nout"]
         # fast path: exactly the array type the compiled kernel was built for
@@ -394,8 +416,9 @@ class LWPR:
         while True:
             code = K.update_one(x, y, st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"],
                                 st["mstat"], p["par"], p["init"], p["norm_in"],
-                                p["norm_out"], yp, p["ws"], p["wbuf"])
+                                p["norm_out"], yp, p["ws"], p["wbuf"], jr["J"], jr["n"])
             if code == 0:
+                jr["n"] += 1
                 return yp
             if code == K.FULL:
                 _grow(st)
@@ -405,6 +428,12 @@ class LWPR:
                 # per-model scratch reused across calls (no allocation per update)
                 p["wbuf"] = np.empty((3, st["F"].shape[1]))
                 continue
+            if code == K.JOURNAL_FULL:
+                jr = _lwpr_guard.new_journal(st)
+                object.__setattr__(self, "_journal", jr)
+                continue
+            if code == K.NONFINITE or code == K.BAD_SCALE:
+                self._refuse(st, jr, p, code, "x, y: learning this sample")
             name = "x" if code == K.BAD_X else "y"
             raise ValueError(f"{name} contains non-finite value(s) (NaN or inf)")
 
@@ -435,7 +464,9 @@ class LWPR:
         Raises
         ------
         ValueError, TypeError
-            On bad shapes, types or non-finite values; the model is unchanged.
+            On bad shapes, types or non-finite values, or if learning some row
+            would put an inf or NaN anywhere into the model; the model is left
+            bitwise unchanged (no row of the call is learned).
         """
         self._learn_rows(X, Y)
         return self
@@ -444,15 +475,20 @@ class LWPR:
         p, st = self._require_state()
         self.__dict__.pop("_table_cache", None)
         X, Y = self._check_XY(X, Y, p)
+        jr = self._journal_of(st)
         Yp = np.empty((X.shape[0], p["nout"]))
         K = _k()
         t = 0
         while t < X.shape[0]:
-            t = K.update_stream(X, Y, t, st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"],
-                                st["mstat"], p["par"], p["init"], p["norm_in"],
-                                p["norm_out"], Yp)
-            if t < X.shape[0]:
+            t, code = K.update_stream(X, Y, t, st["F"], st["V"], st["S"], st["I"], st["Q"],
+                                      st["cnt"], st["mstat"], p["par"], p["init"],
+                                      p["norm_in"], p["norm_out"], Yp)
+            if code == K.FULL:
                 _grow(st)
+            elif code != K.OK:
+                self._refuse(st, jr, p, code, f"X, Y: learning row {t}")
+        if not _lwpr_guard.append(jr, X, Y):
+            object.__setattr__(self, "_journal", _lwpr_guard.new_journal(st))
         return Yp
 
     def _check_XY(self, X, Y, p):
@@ -513,11 +549,19 @@ class LWPR:
         seed = check_int(seed, "seed", low=0)
         p = self._validated()
         X, Y = self._check_XY(X, Y, p)
+        saved = {key: self.__dict__[key] for key in ("_state", "_packed", "_table_cache",
+                                                     "_journal") if key in self.__dict__}
         self.reset()
-        for e in range(n_epochs):
-            order = (np.random.default_rng(seed + e).permutation(X.shape[0]) if shuffle
-                     else np.arange(X.shape[0]))
-            self._learn_rows(X[order], Y[order])
+        try:
+            for e in range(n_epochs):
+                order = (np.random.default_rng(seed + e).permutation(X.shape[0]) if shuffle
+                         else np.arange(X.shape[0]))
+                self._learn_rows(X[order], Y[order])
+        except ValueError:
+            # a refused row: the previous model comes back untouched
+            self.reset()
+            self.__dict__.update(saved)
+            raise
         return self
 
     # ------------------------------------------------------------ prediction

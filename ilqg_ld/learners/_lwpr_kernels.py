@@ -67,8 +67,12 @@ NO_PRED_CONF = 1e20     # confidence when no RF contributes
 # (forgetting-weighted) samples since becoming trustworthy
 ROBUST_MIN_N = 20.0
 
-# return codes of the update kernels
-OK, BAD_X, BAD_Y, FULL, WS_SMALL = 0, 1, 2, 3, 4
+# return codes of the update kernels: OK; refused with the state untouched
+# (BAD_X, BAD_Y: non-finite sample; FULL: grow the store; WS_SMALL: grow the
+# scratch; BAD_SCALE: the sample overflows once normalised; JOURNAL_FULL: take a
+# new checkpoint); NONFINITE: the update produced a non-finite value and the
+# state must be rolled back (``_lwpr_guard``)
+OK, BAD_X, BAD_Y, FULL, WS_SMALL, BAD_SCALE, NONFINITE, JOURNAL_FULL = range(8)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -605,6 +609,46 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
     return y_rf
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _rf_finite(F, V, S, Q, k, i, n, nreg, full, meta):
+    """Whether every value an update may have written into RF i of output k is finite.
+
+    Covers all of V, S and Q, the rows of U, P, SXresYres and SSXres in use, and
+    D, M, alpha (and the meta terms b, h when ``meta``): all of them when
+    ``full``, else their diagonals (the only entries a ``diag_only`` update
+    writes).  ``v - v == 0`` is false exactly for inf and NaN; the flags are
+    and-ed without branches.
+    """
+    ok = True
+    for f in range(N_VEC):
+        for a in range(n):
+            v = V[k, i, f, a]
+            ok &= (v - v) == 0.0
+    for f in range(N_SCAL):
+        v = S[k, i, f]
+        ok &= (v - v) == 0.0
+    for a in range(n):
+        v = Q[k, i, QDG, a]
+        ok &= (v - v) == 0.0
+    for f in range(FU, FSSX + 1):
+        for j in range(nreg):
+            for a in range(n):
+                v = F[k, i, f, j, a]
+                ok &= (v - v) == 0.0
+    last = FH if meta else FALPHA
+    for f in range(FD, last + 1):
+        if full:
+            for r in range(n):
+                for a in range(n):
+                    v = F[k, i, f, r, a]
+                    ok &= (v - v) == 0.0
+        else:
+            for r in range(n):
+                v = F[k, i, f, r, r]
+                ok &= (v - v) == 0.0
+    return ok
+
+
 @njit(cache=True, error_model="numpy")
 def _scan(xn, Q, F, k, nrf, diag, kern, dx, Dd, wbuf):
     """Activations (w, w', w'') of all RFs of output k into wbuf; returns the top two.
@@ -659,9 +703,26 @@ def _scan(xn, Q, F, k, nrf, diag, kern, dx, Dd, wbuf):
 @njit(cache=True, error_model="numpy")
 def _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out, yp, ws,
                    wbuf):
-    """One full update(x, y) of all outputs (``lwpr_update`` of the LWPR C library v1.2.6)."""
+    """One full update(x, y) of all outputs (``lwpr_update`` of the LWPR C library v1.2.6).
+
+    Returns OK; BAD_SCALE (nothing written) if the normalised sample overflows;
+    NONFINITE if some value written is not finite (the caller rolls back).
+    """
     n = x.shape[0]
     nout = y.shape[0]
+    xn = ws[5 * n + 9]
+    dx = ws[5 * n + 10]
+    Dd = ws[5 * n + 11]
+    ok = True
+    for j in range(n):
+        v = x[j] / norm_in[j]
+        xn[j] = v
+        ok &= (v - v) == 0.0
+    for k in range(nout):
+        v = y[k] / norm_out[k]
+        ok &= (v - v) == 0.0
+    if not ok:
+        return BAD_SCALE
     # model statistics of the raw input (informational)
     nd = mstat[0]
     inv_n1 = 1.0 / (nd + 1.0)
@@ -670,12 +731,12 @@ def _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out
         mx = (mstat[1 + j] * nd + x[j]) * inv_n1
         mstat[1 + j] = mx
         aux = x[j] - mx
-        mstat[1 + n + j] = (mstat[1 + n + j] * nd + aux * aux) * inv_n1
-    xn = ws[5 * n + 9]
-    dx = ws[5 * n + 10]
-    Dd = ws[5 * n + 11]
-    for j in range(n):
-        xn[j] = x[j] / norm_in[j]
+        v = (mstat[1 + n + j] * nd + aux * aux) * inv_n1
+        mstat[1 + n + j] = v
+        ok &= (mx - mx) == 0.0
+        ok &= (v - v) == 0.0
+    full = par[P_DIAG_ONLY] == 0.0
+    meta = par[P_META] != 0.0
     kern = int(par[P_KERNEL])
     diag = par[P_DIAG_D] != 0.0
     max_rfs = int(par[P_MAX_RFS])
@@ -698,12 +759,15 @@ def _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out
                 S[k, i, SW] = w
                 y_rf = _update_rf(F, V, S, I, Q, k, i, xn, yn, w, wbuf[1, i], wbuf[2, i], par,
                                   ws, y_ref, var_ref)
+                ok &= _rf_finite(F, V, S, Q, k, i, n, I[k, i, INREG], full, meta)
                 if I[k, i, ITRUST] != 0:
                     yp_sum += w * y_rf
                     sw += w
             else:
                 S[k, i, SW] = 0.0
-        yp[k] = (yp_sum / sw if sw > 0.0 else 0.0) * norm_out[k]
+        v = (yp_sum / sw if sw > 0.0 else 0.0) * norm_out[k]
+        yp[k] = v
+        ok &= (v - v) == 0.0
         # add XOR prune
         if w_max <= par[P_W_GEN]:
             if max_rfs <= 0 or nrf < max_rfs:
@@ -731,6 +795,7 @@ def _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out
                 I[k, prune] = I[k, last]
             cnt[k, 0] = last
             cnt[k, 1] += 1
+    return OK if ok else NONFINITE
 
 
 @njit(cache=True, error_model="numpy")
@@ -748,11 +813,15 @@ def _has_room(cnt, cap):
 
 
 @njit(cache=True, error_model="numpy")
-def update_one(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out, yp, ws, wbuf):
+def update_one(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out, yp, ws, wbuf, J,
+               jpos):
     """Validated single update with caller-owned scratch ``ws`` and ``wbuf``.
 
-    Returns OK, or (with the state untouched) BAD_X, BAD_Y, FULL (grow the
-    store) or WS_SMALL (``wbuf`` must have at least ``cap`` columns).
+    On success the sample is appended to the journal ``J`` (row ``jpos``: x then
+    y, see ``_lwpr_guard``) and OK is returned.  Otherwise the state is untouched
+    for BAD_X, BAD_Y, FULL (grow the store), WS_SMALL (``wbuf`` must have at least
+    ``cap`` columns), JOURNAL_FULL (no row ``jpos``) and BAD_SCALE, and must be
+    rolled back for NONFINITE.
     """
     for j in range(x.shape[0]):
         if not np.isfinite(x[j]):
@@ -764,23 +833,35 @@ def update_one(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out, yp
         return FULL
     if wbuf.shape[1] < F.shape[1]:
         return WS_SMALL
-    _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out, yp, ws, wbuf)
-    return OK
+    if jpos >= J.shape[0]:
+        return JOURNAL_FULL
+    code = _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out, yp,
+                          ws, wbuf)
+    if code == OK:
+        n = x.shape[0]
+        for j in range(n):
+            J[jpos, j] = x[j]
+        for j in range(y.shape[0]):
+            J[jpos, n + j] = y[j]
+    return code
 
 
 @njit(cache=True, error_model="numpy")
 def update_stream(X, Y, start, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out, Yp):
-    """Update rows start.. of (X, Y) in order; returns the first row not processed.
+    """Update rows start.. of (X, Y) in order; returns (first row not processed, code).
 
-    Stops early (returning that row) when some output's store is full, so that
-    the caller can grow the capacity and resume.  Inputs must be finite.
+    Stops early when some output's store is full (code FULL: the caller grows
+    the capacity and resumes), or at a row whose update is BAD_SCALE or
+    NONFINITE (the caller rolls the whole call back).  Inputs must be finite.
     """
     ws = _workspace(X.shape[1])
     cap = F.shape[1]
     wbuf = np.empty((3, cap))
     for t in range(start, X.shape[0]):
         if not _has_room(cnt, cap):
-            return t
-        _update_sample(X[t], Y[t], F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out,
-                       Yp[t], ws, wbuf)
-    return X.shape[0]
+            return t, FULL
+        code = _update_sample(X[t], Y[t], F, V, S, I, Q, cnt, mstat, par, init, norm_in,
+                              norm_out, Yp[t], ws, wbuf)
+        if code != OK:
+            return t, code
+    return X.shape[0], OK
