@@ -20,7 +20,14 @@ the trained model and over the whole protocol from an empty model; ``predict`` r
 for one point per call and for a batch [points/s]; Jacobian cost per point for
 single-point calls and inside a 100-point trajectory batch [us]; and the
 first-call compile time of the numba kernels in a fresh interpreter with an
-empty cache and with a warm cache [s]. Each timing is the fastest of
+empty cache and with a warm cache [s]. ``baseline`` compares the current entry points
+with those of an earlier commit (``--baseline``, default the commit before the
+non-finite guard and the small-model work; ``none`` skips it) in the same process,
+on copies of the same trained models and the same samples, interleaved: time per
+``update`` call, per ``partial_fit`` sample and per point of a 100-point
+``predict_jacobian`` batch [us], fastest and median of ``2 * repeats`` runs,
+the ratio old / new (> 1: the current code is faster) and whether both give
+bit-identical states and Jacobians. Each timing is the fastest of
 ``--repeats`` runs (the machine is shared; the fastest run is the one least
 disturbed by other jobs). The speed reference is the official LWPR C library v1.2.6
 called once per sample from Python (ctypes); its rates depend on the machine, so
@@ -168,6 +175,149 @@ def bench_problem(make, X, Y, Xq, n_passes, repeats, n_chunk=3000):
     }
 
 
+BASELINE = "a38ce7446c88dc4c0a14fb2c3d9d3f5a3d85f0bd"
+
+
+def baseline_entries(commit):
+    """The ``update``, ``partial_fit`` and ``predict_jacobian`` entry points of ``LWPR`` as
+    they were at ``commit`` (its Python bodies, on its kernels; ``_baseline.py``)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _baseline
+    from ilqg_ld.learners._lwpr_state import _grow
+    from ilqg_ld.validation import as_float_array, check_real
+
+    K0, P0 = _baseline.load(commit)
+
+    def update(m, x, y):
+        p = m.__dict__.get("_packed") or m._pack()
+        st = m.__dict__["_state"]
+        m.__dict__.pop("_table_cache", None)
+        n, nout = p["n"], p["nout"]
+        if not (type(x) is np.ndarray and x.dtype is np.dtype(np.float64) and x.shape == (n,)
+                and x.flags.c_contiguous and x.flags.writeable):
+            x = m._sample(x, "x", (n,))
+        if not (type(y) is np.ndarray and y.dtype is np.dtype(np.float64)
+                and y.shape == (nout,) and y.flags.c_contiguous and y.flags.writeable):
+            y = m._sample(y, "y", (nout,))
+        yp = np.empty(nout)
+        while True:
+            code = K0.update_one(x, y, st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"],
+                                 st["mstat"], p["par"], p["init"], p["norm_in"],
+                                 p["norm_out"], yp, p["ws"], p["wbuf"])
+            if code == 0:
+                return yp
+            if code == K0.FULL:
+                _grow(st)
+                continue
+            if code == K0.WS_SMALL:
+                p["wbuf"] = np.empty((3, st["F"].shape[1]))
+                continue
+            raise ValueError("non-finite sample")
+
+    def partial_fit(m, X, Y):
+        p, st = m._require_state()
+        m.__dict__.pop("_table_cache", None)
+        X = np.ascontiguousarray(as_float_array(X, "X", ndim=2))
+        Y = np.ascontiguousarray(as_float_array(Y, "Y", ndim=2))
+        Yp = np.empty((X.shape[0], p["nout"]))
+        t = 0
+        while t < X.shape[0]:
+            t = K0.update_stream(X, Y, t, st["F"], st["V"], st["S"], st["I"], st["Q"],
+                                 st["cnt"], st["mstat"], p["par"], p["init"], p["norm_in"],
+                                 p["norm_out"], Yp)
+            if t < X.shape[0]:
+                _grow(st)
+        return m
+
+    def predict_jacobian(m, X, cutoff=0.0):
+        cutoff = check_real(cutoff, "cutoff", low=0.0, high=1.0, high_open=True)
+        p, st = m._require_state()
+        arr = as_float_array(X, "X")
+        single = arr.ndim == 1
+        if single:
+            arr = arr[None, :]
+        arr = np.ascontiguousarray(arr)
+        npt, nout, n = arr.shape[0], p["nout"], p["n"]
+        Yo = np.empty((npt, nout))
+        J = np.empty((npt, nout, n))
+        P0.predict_jacobian(arr, st["F"], st["Q"], st["cnt"], p["par"], m._tables("jacobian"),
+                            p["norm_in"], p["norm_out"], cutoff, Yo, J)
+        return (Yo[0], J[0]) if single else (Yo, J)
+
+    return update, partial_fit, predict_jacobian
+
+
+def _same_state(a, b):
+    sa, sb = a.__getstate__()["_state"], b.__getstate__()["_state"]
+    return all(np.array_equal(sa[k], sb[k]) for k in ("F", "V", "S", "I", "Q", "cnt", "mstat"))
+
+
+def compare_baseline(model, X, Y, Xq, entries, repeats, n_chunk=3000):
+    """Current vs baseline entry points on copies of ``model`` (see the module docstring)."""
+    old_update, old_partial_fit, old_jacobian = entries
+    extra = np.random.default_rng(1234).permutation(len(X))[:n_chunk]
+    Xc, Yc = np.ascontiguousarray(X[extra]), np.ascontiguousarray(Y[extra])
+    rows = list(zip(Xc, Yc))
+    n_chunk = len(rows)
+    traj = np.ascontiguousarray(Xq[:100])
+    times = {key: [] for key in ("update_new", "update_old", "partial_fit_new",
+                                 "partial_fit_old", "jacobian_new", "jacobian_old")}
+    identical = True
+
+    def per_call(m, upd):
+        upd(*rows[0])  # grows the compact copied store outside the timing
+        t0 = time.perf_counter()
+        for x, y in rows:
+            upd(x, y)
+        return time.perf_counter() - t0
+
+    def stream(m, fit):
+        m.update(*rows[0])
+        t0 = time.perf_counter()
+        fit(Xc, Yc)
+        return time.perf_counter() - t0
+
+    for rep in range(2 * repeats):
+        for which in (("new", "old") if rep % 2 == 0 else ("old", "new")):
+            a, b = copy.deepcopy(model), copy.deepcopy(model)
+            if which == "new":
+                times["update_new"].append(per_call(a, a.update))
+                times["partial_fit_new"].append(stream(b, b.partial_fit))
+            else:
+                times["update_old"].append(per_call(a, lambda x, y: old_update(a, x, y)))
+                b.update(*rows[0])
+                t0 = time.perf_counter()
+                old_partial_fit(b, Xc, Yc)
+                times["partial_fit_old"].append(time.perf_counter() - t0)
+            if rep == 0:
+                if which == "new":
+                    new_a, new_b = a, b
+                else:
+                    identical &= _same_state(a, new_a) and _same_state(b, new_b)
+        for which in (("new", "old") if rep % 2 == 0 else ("old", "new")):
+            jac = model.predict_jacobian if which == "new" else (
+                lambda q: old_jacobian(model, q))
+            t0 = time.perf_counter()
+            for _ in range(20):
+                jac(traj)
+            times[f"jacobian_{which}"].append((time.perf_counter() - t0) / 20)
+    Yn, Jn = model.predict_jacobian(traj)
+    Yo, Jo = old_jacobian(model, traj)
+    identical &= np.array_equal(Yn, Yo) and np.array_equal(Jn, Jo)
+    out = {"identical": bool(identical)}
+    per = {"update": 1e6 / n_chunk, "partial_fit": 1e6 / n_chunk, "jacobian": 1e6 / 100}
+    for what, scale in per.items():
+        new, old = np.array(times[f"{what}_new"]), np.array(times[f"{what}_old"])
+        label = {"update": "update_us", "partial_fit": "partial_fit_us_per_sample",
+                 "jacobian": "jacobian_traj100_us_per_point"}[what]
+        out[label] = {"new": float(new.min() * scale), "old": float(old.min() * scale),
+                      "new_median": float(np.median(new) * scale),
+                      "old_median": float(np.median(old) * scale),
+                      "old_over_new": float(old.min() / new.min()),
+                      "old_over_new_median": float(np.median(old) / np.median(new))}
+    return out
+
+
 _COMPILE_SNIPPET = """
 import time, numpy as np
 t0 = time.perf_counter()
@@ -199,6 +349,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="fewer samples (smoke test)")
+    ap.add_argument("--baseline", default=BASELINE,
+                    help="git commit whose entry points to compare with ('none': skip)")
+    ap.add_argument("--only-baseline", action="store_true",
+                    help="only the baseline comparison (no rates, no compile times)")
     args = ap.parse_args(argv)
 
     # warm the kernels so that compile time is not counted as run time
@@ -208,11 +362,6 @@ def main(argv=None):
     warm.predict_jacobian(np.zeros(2))
 
     X, Y, Xt, Yt = cross_data()
-    cross_model, cross_res = bench_problem(lambda: ilqg_ld.LWPR(2, 1, **REF), X, Y, Xt,
-                                           2 if args.quick else 20, args.repeats)
-    cross_res["test_nmse"] = float(np.mean((cross_model.predict(Xt, 0.001) - Yt) ** 2)
-                                   / Yt.var())
-
     n_arm = 2000 if args.quick else 20000
     Xa, Ya = arm_data(n_arm, seed=0)
     Xat, Yat = arm_data(2000, seed=1)
@@ -221,6 +370,24 @@ def main(argv=None):
     def make_arm():
         return ilqg_ld.LWPR(10, 2, init_D=ARM_INIT_D, norm_in=ARM_NORM_IN,
                             norm_out=norm_out, w_gen=0.2)
+
+    baseline = None
+    if args.baseline != "none":
+        entries = baseline_entries(args.baseline)
+        cross_m = ilqg_ld.LWPR(2, 1, **REF).fit(X, Y, n_epochs=2 if args.quick else 20)
+        arm_m = make_arm().fit(Xa, Ya, n_epochs=1 if args.quick else 3)
+        baseline = {"commit": args.baseline,
+                    "cross": compare_baseline(cross_m, X, Y, Xt, entries, args.repeats),
+                    "arm10": compare_baseline(arm_m, Xa, Ya, Xat, entries, args.repeats)}
+        if args.only_baseline:
+            json.dump({"benchmark": "lwpr", "baseline": baseline}, sys.stdout, indent=2)
+            sys.stdout.write("\n")
+            return
+
+    cross_model, cross_res = bench_problem(lambda: ilqg_ld.LWPR(2, 1, **REF), X, Y, Xt,
+                                           2 if args.quick else 20, args.repeats)
+    cross_res["test_nmse"] = float(np.mean((cross_model.predict(Xt, 0.001) - Yt) ** 2)
+                                   / Yt.var())
 
     arm_model, arm_res = bench_problem(make_arm, Xa, Ya, Xat, 1 if args.quick else 3,
                                        args.repeats)
@@ -242,6 +409,7 @@ def main(argv=None):
         "cross": cross_res,
         "arm10": arm_res,
         "compile": compile_times(),
+        "baseline": baseline,
         "targets": {"cross_update_per_s": 1e5, "arm10_update_per_s": 3e4,
                     "arm10_traj100_ms": 0.8},
     }

@@ -452,3 +452,127 @@ def test_introspection(trained):
         trained.receptive_fields(1)
     assert trained.n_features_in_ == 2
     np.testing.assert_allclose(trained.input_mean_, 0.0, atol=0.05)
+
+
+# ------------------------------------------------------ non-finite guard
+def _finite_state(model):
+    st = model.__dict__["_state"]
+    return all(np.all(np.isfinite(st[k])) for k in ("F", "V", "S", "Q", "mstat"))
+
+
+OVERFLOWS = [("y=1e300", None, 1e300), ("x=1e300", [1e300, 0.0], 0.0),
+             ("y=1e155", None, 1e155), ("x=1e160", [1e160, 1e160], 0.0)]
+
+
+@pytest.mark.parametrize("label, x, y", OVERFLOWS, ids=[o[0] for o in OVERFLOWS])
+@pytest.mark.parametrize("api", ["update", "partial_fit"])
+def test_overflowing_sample_is_refused_and_model_bitwise_unchanged(trained, data, tmp_path,
+                                                                   label, x, y, api):
+    m = fresh(trained)
+    for i in range(300):  # a non-empty journal: the rollback replays it
+        m.update(data[0][i], data[1][i])
+    twin = fresh(m)
+    x = np.array(data[0][0] if x is None else x, dtype=float)
+    before, y0 = snapshot(m), m.predict(data[2])
+    with pytest.raises(ValueError, match=r"non-finite \(overflow\): refused, the model is "
+                                         r"unchanged"):
+        if api == "update":
+            m.update(x, np.array([y]))
+        else:
+            m.partial_fit(np.vstack([data[0][:7], x]), np.vstack([data[1][:7], [[y]]]))
+    assert_unchanged(before, m)
+    assert np.array_equal(m.predict(data[2]), y0)
+    assert _finite_state(m)
+    m.save(tmp_path / "m.npz")
+    assert np.array_equal(ilqg_ld.LWPR.load(tmp_path / "m.npz").predict(data[2]), y0)
+    # the model keeps learning exactly as a copy that never saw the refused sample
+    for i in range(300, 340):
+        assert np.array_equal(m.update(data[0][i], data[1][i]),
+                              twin.update(data[0][i], data[1][i]))
+    assert _same_store(m, twin)
+
+
+def _same_store(a, b):
+    sa, sb = a.__getstate__()["_state"], b.__getstate__()["_state"]
+    return all(sa[k].tobytes() == sb[k].tobytes() for k in ("F", "V", "S", "I", "Q", "cnt",
+                                                              "mstat"))
+
+
+def test_refusal_after_store_growth_and_journal_wrap(data):
+    """The rollback restores the capacity the store had, across growths and checkpoints."""
+    X, Y = data[0], data[1]
+    m = ilqg_ld.LWPR(2, 1, **REF)
+    for i in range(450):          # grows the store from 16 to 32 RF slots
+        m.update(X[i], Y[i])
+    before = snapshot(m)
+    assert before["F"].shape[1] >= 32
+    with pytest.raises(ValueError, match="refused"):   # replays 450 rows from the empty store
+        m.update(X[0], np.array([1e300]))
+    assert_unchanged(before, m)
+    m.partial_fit(X, Y)           # 500 more rows: past the journal, a new checkpoint
+    m.partial_fit(X[:20], Y[:20])
+    for i in range(30):
+        m.update(X[i], Y[i])
+    before = snapshot(m)
+    with pytest.raises(ValueError, match="refused"):
+        m.update(X[0], np.array([1e300]))
+    assert_unchanged(before, m)
+    with pytest.raises(ValueError, match="row 3"):
+        m.partial_fit(np.vstack([X[:3], X[:1]]), np.vstack([Y[:3], [[1e300]]]))
+    assert_unchanged(before, m)
+
+
+def test_overflow_of_the_normalised_sample_is_refused_before_learning():
+    m = ilqg_ld.LWPR(2, 1, norm_in=1e-300)
+    m.update(np.array([1e-300, 0.0]), np.array([0.0]))
+    before = snapshot(m)
+    with pytest.raises(ValueError, match="overflows once divided by norm_in / norm_out"):
+        m.update(np.array([1e10, 0.0]), np.array([0.0]))
+    assert_unchanged(before, m)
+
+
+def test_refused_fit_leaves_the_previous_model(trained, data):
+    m = fresh(trained)
+    before, y0 = snapshot(m), m.predict(data[2])
+    Y = data[1].copy()
+    Y[100] = 1e300
+    with pytest.raises(ValueError, match="refused"):
+        m.fit(data[0], Y, n_epochs=2)
+    assert_unchanged(before, m)
+    assert np.array_equal(m.predict(data[2]), y0)
+
+
+def test_invalid_values_are_refused_by_set_params_on_a_learned_model(trained, data, tmp_path):
+    m = fresh(trained)
+    before, params = snapshot(m), m.get_params()
+    for kwargs, exc in [({"w_gen": 5.0}, ValueError), ({"init_D": -1.0}, ValueError),
+                        ({"meta": 1}, TypeError), ({"max_rfs": 0}, ValueError)]:
+        name = next(iter(kwargs))
+        with pytest.raises(exc, match=name):
+            m.set_params(**kwargs)
+        assert m.get_params() == params
+    assert_unchanged(before, m)
+    # attribute assignment bypasses set_params: save refuses, writing nothing
+    m.w_gen = 5.0
+    with pytest.raises(ValueError, match="w_gen"):
+        m.save(tmp_path / "m.npz")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_no_temporary_file_on_any_failure_path(trained, tmp_path, monkeypatch):
+    import ilqg_ld.io as io
+
+    path = tmp_path / "m.npz"
+    trained.save(path)
+    before = path.read_bytes()
+
+    def fail(*a, **k):
+        raise OSError("simulated failure")
+
+    for target, name in ((io.os, "replace"), (io.os, "fsync"), (np, "savez")):
+        with monkeypatch.context() as mp:
+            mp.setattr(target, name, fail)
+            with pytest.raises(OSError, match="simulated"):
+                trained.save(path)
+        assert path.read_bytes() == before, name
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["m.npz"], name

@@ -63,6 +63,7 @@ import copy
 import inspect
 import logging
 import numbers
+import types
 
 import numpy as np
 
@@ -257,7 +258,10 @@ class LWPR:
         different value is refused (``ValueError`` naming the parameter, the
         model unchanged); an equal one (e.g. ``norm_in=[1.0, 1.0]`` for
         ``1.0``) is accepted. Use a new model, or ``reset()`` first.
-        The whole call is checked before any parameter is set.
+        The whole call is checked before any parameter is set; on a model that
+        has learned, every resulting value is also validated at once (an
+        invalid one is refused with the model unchanged, so a learned model
+        can never be left unable to predict or to be saved).
 
         Parameters
         ----------
@@ -273,9 +277,11 @@ class LWPR:
         Raises
         ------
         TypeError
-            On an unknown parameter name.
+            On an unknown parameter name, or (model that has learned) a value of
+            the wrong type.
         ValueError
-            On a change of a structural parameter of a model that has learned.
+            On a change of a structural parameter of a model that has learned,
+            or an invalid value for it.
         """
         valid = set(self._param_names())
         for key in params:
@@ -289,6 +295,8 @@ class LWPR:
                     raise ValueError(
                         f"{key} is fixed once the model has learned (got {value!r}); "
                         f"create a new LWPR model, or call reset() first")
+            trial = types.SimpleNamespace(**{**self.get_params(), **params})
+            _lwpr_state.validated_params(trial)
         for key, value in params.items():
             setattr(self, key, value)
         return self
@@ -862,10 +870,21 @@ class LWPR:
         Parameters
         ----------
         path : str or os.PathLike
-            Destination file (``.npz`` recommended); replaced atomically.
+            Destination file (``.npz`` recommended); replaced atomically (on any
+            failure the previous file is left as it was and no temporary file
+            remains).
+
+        Raises
+        ------
+        ValueError, TypeError
+            If a hyperparameter of a model that has learned is invalid (e.g. set
+            by attribute assignment): nothing is written, as ``load`` would
+            refuse the file.
         """
         from ._lwpr_io import save
 
+        if self.__dict__.get("_state") is not None:
+            self._pack()
         save(self, path)
 
     @classmethod
