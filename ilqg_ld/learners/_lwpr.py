@@ -368,11 +368,14 @@ class LWPR:
             object.__setattr__(self, "_journal", jr)
         return jr
 
-    def _refuse(self, st, jr, p, code, what):
-        """Undo a refused learning call (NONFINITE: roll back) and raise its ValueError."""
+    def _refuse(self, st, jr, p, code, what, touched):
+        """Undo a refused learning call and raise its ValueError. ``touched``: the call
+        may have written the store (a NONFINITE update, or any row after the first of
+        a batch), so it is rolled back to checkpoint + journal."""
         K = _KERNELS_MODULE
-        if code == K.NONFINITE:
+        if touched:
             _lwpr_guard.rollback(st, jr, p, K, _grow)
+        if code == K.NONFINITE:
             cause = "makes the model state non-finite (overflow)"
         else:
             cause = "overflows once divided by norm_in / norm_out"
@@ -441,7 +444,8 @@ class LWPR:
                 object.__setattr__(self, "_journal", jr)
                 continue
             if code == K.NONFINITE or code == K.BAD_SCALE:
-                self._refuse(st, jr, p, code, "x, y: learning this sample")
+                self._refuse(st, jr, p, code, "x, y: learning this sample",
+                             code == K.NONFINITE)
             name = "x" if code == K.BAD_X else "y"
             raise ValueError(f"{name} contains non-finite value(s) (NaN or inf)")
 
@@ -494,7 +498,8 @@ class LWPR:
             if code == K.FULL:
                 _grow(st)
             elif code != K.OK:
-                self._refuse(st, jr, p, code, f"X, Y: learning row {t}")
+                self._refuse(st, jr, p, code, f"X, Y: learning row {t}",
+                             code == K.NONFINITE or t > 0)
         if not _lwpr_guard.append(jr, X, Y):
             object.__setattr__(self, "_journal", _lwpr_guard.new_journal(st))
         return Yp

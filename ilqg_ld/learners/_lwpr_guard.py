@@ -1,8 +1,10 @@
 """LWPR's guard against non-finite states: a checkpoint, a journal, and the rollback.
 
-The update kernels (``_lwpr_kernels``) check every value an update writes
-(``_rf_finite``, the raw-input statistics and the training prediction) and
-report NONFINITE when one is inf or NaN; by then the store has been written.
+The update kernels (``_lwpr_kernels``) check every value an update writes (a
+check sum per receptive field folded into ``_update_rf``, the raw-input
+statistics, the training prediction) and report NONFINITE when one is inf or
+NaN (conservatively, also when a signed statistic exceeds ~1e154, whose square
+overflows); by then the store has been written.
 Rather than back up every receptive field an update touches (which roughly
 doubles the cost of an update of a 10-input model), the model keeps
 

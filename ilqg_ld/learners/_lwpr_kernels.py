@@ -297,11 +297,14 @@ def _meta_step(F, k, i, r, m, g, ddJ, meta_rate, trans):
 @njit(cache=True, error_model="numpy", inline="always")
 def _update_metric_diag(F, V, Q, k, i, n, nreg, w, wW, dwdq, ddwdqdq, dJ1dw, e2, e_cv2, h, W, E,
                         trans, meta, meta_rate, pen2, ws):
-    """diag_only metric step, one fused pass per diagonal element.
+    """diag_only metric step, one fused pass per diagonal element; returns a check sum.
 
     Each element only depends on its own values and on max|M| (taken first),
-    so fusing the library's separate loops gives bit-identical results.
+    so fusing the library's separate loops gives bit-identical results. The
+    check sum (of D_rr >= 0, alpha_rr >= 0 and h_rr^2) is finite only if every
+    value written is (M_rr through D_rr = M_rr^2, b_rr through alpha_rr = exp(b_rr)).
     """
+    chk = 0.0
     ddJ1dwdw = 0.0
     if meta:
         ddJ1dwdw = _ddJ1_dwdw(V, k, i, n, nreg, w, e2, e_cv2, h, W, E, ws)
@@ -331,11 +334,18 @@ def _update_metric_diag(F, V, Q, k, i, n, nreg, w, wW, dwdq, ddwdqdq, dJ1dw, e2,
         Drr = Mrr * Mrr
         F[k, i, FD, r, r] = Drr
         Q[k, i, QDG, r] = Drr
+        chk += Drr + F[k, i, FALPHA, r, r]
+        if meta:
+            hh = F[k, i, FH, r, r]
+            chk += hh * hh
+    return chk
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv, e, par, ws):
-    """Distance-metric update of one RF.
+    """Distance-metric update of one RF; returns a check sum of the values written
+    (finite only if they all are; the full metric's D, M, alpha, b, h excepted,
+    see ``_metric_finite``).
 
     The gradient step on M (D = M'M) of Vijayakumar, D'Souza & Schaal (2005),
     in the form and order of ``lwpr_aux_update_distance_metric`` (LWPR C
@@ -350,7 +360,8 @@ def _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv, e, par, ws):
     for j in range(nreg):
         ws[5 * n + 5, j] = V[k, i, VN, j] * (1.0 - V[k, i, VLAM, 0]) > 0.1
     if not ws[5 * n + 5, 0]:
-        return
+        return 0.0
+    chk = 0.0
     e2 = e * e
     e_cv2 = e_cv * e_cv
     h = 0.0
@@ -386,8 +397,8 @@ def _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv, e, par, ws):
     pen2 = penalty + penalty
 
     if diag_only:
-        _update_metric_diag(F, V, Q, k, i, n, nreg, w, wW, dwdq, ddwdqdq, dJ1dw, e2, e_cv2, h,
-                            W, E, trans, meta, par[P_META_RATE], pen2, ws)
+        chk = _update_metric_diag(F, V, Q, k, i, n, nreg, w, wW, dwdq, ddwdqdq, dJ1dw, e2,
+                                  e_cv2, h, W, E, trans, meta, par[P_META_RATE], pen2, ws)
     else:
         # derivatives of w and of the penalty J2 with respect to M (upper triangle)
         for r in range(n):
@@ -455,19 +466,33 @@ def _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv, e, par, ws):
 
     for j in range(nreg):
         if ws[5 * n + 5, j]:
-            V[k, i, VHH, j] = V[k, i, VLAM, j] * V[k, i, VHH, j] + (w / (1.0 - h)) * V[k, i, VS, j] * e_cv * trans
-            V[k, i, VRR, j] = V[k, i, VLAM, j] * V[k, i, VRR, j] + (w * w * e_cv2 / (1.0 - h)) * V[k, i, VS, j] * V[k, i, VS, j] * trans
+            hv = V[k, i, VLAM, j] * V[k, i, VHH, j] + (w / (1.0 - h)) * V[k, i, VS, j] * e_cv * trans
+            rv = V[k, i, VLAM, j] * V[k, i, VRR, j] + (w * w * e_cv2 / (1.0 - h)) * V[k, i, VS, j] * V[k, i, VS, j] * trans
+            V[k, i, VHH, j] = hv
+            V[k, i, VRR, j] = rv
+            chk += hv * hv + rv * rv
+    return chk
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, var_ref):
-    """Update RF i of output k with one sample; returns y_rf.
+    """Update RF i of output k with one sample; returns (y_rf, check sum).
 
     Weighted means, incremental PLS, distance metric, a new PLS direction, then
     counts and forgetting, in the order of ``lwpr_aux_update_one`` (LWPR C
     library v1.2.6).
+
+    The check sum adds values >= 0 and squares of signed values so that it is
+    finite only if every value the update writes is finite (conservatively, it
+    also overflows if a signed value exceeds ~1e154): var_x (which covers
+    mean_x, through (x - mean_x)^2), beta0, the sums of squares of SXresYres
+    (which cover U), SSs2, SSYres, beta, P (which covers SSXres), SSp, s, the
+    error sums, y_rf, the robust statistics and the metric's sum. sum_w, n,
+    lambda and a new direction are finite by construction (bounded recursions
+    of finite values); the full metric is checked by ``_metric_finite``.
     """
     n = xn.shape[0]
+    chk = 0.0
 
     nreg = I[k, i, INREG]
 
@@ -488,6 +513,7 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
             S[k, i, SRE] = lam1 * S[k, i, SRE] + w * res * res
             S[k, i, SRW] = lam1 * S[k, i, SRW] + w
             S[k, i, SRN] = lam1 * S[k, i, SRN] + 1.0
+            chk += S[k, i, SRE] + S[k, i, SRW]
         elif var_ref >= 0.0:
             yn = _clip(yn, y_ref, var_ref, clip)
 
@@ -499,9 +525,12 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
         V[k, i, VMX, j] = mx
         zz = xn[j] - mx
         ws[n, j] = zz
-        V[k, i, VVX, j] = (swl * V[k, i, VVX, j] + w * zz * zz) * inv_fac
+        vx = (swl * V[k, i, VVX, j] + w * zz * zz) * inv_fac
+        V[k, i, VVX, j] = vx
+        chk += vx
     beta0 = (swl * S[k, i, SB0] + w * yn) * inv_fac
     S[k, i, SB0] = beta0
+    chk += beta0 * beta0
     r = yn - beta0
 
     # PLS projections with the old U, P, keeping every residual z_j
@@ -535,6 +564,7 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
             hv = F[k, i, FSXY, j, a] * lam_slow + wyt * ws[0 + j, a]
             F[k, i, FSXY, j, a] = hv
             unorm += hv * hv
+        chk += unorm
         if unorm > 1e-24:
             unorm = 1.0 / np.sqrt(unorm)
             for a in range(n):
@@ -544,13 +574,20 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
         for a in range(n):
             F[k, i, FSSX, j, a] = V[k, i, VLAM, j] * F[k, i, FSSX, j, a] + wsj * ws[0 + j, a]
         inv = 1.0 / V[k, i, VSS2, j]
-        V[k, i, VBETA, j] = V[k, i, VSSY, j] * inv
+        bj = V[k, i, VSSY, j] * inv
+        V[k, i, VBETA, j] = bj
+        chk += V[k, i, VSS2, j] + V[k, i, VSSY, j] * V[k, i, VSSY, j] + bj * bj
         for a in range(n):
-            F[k, i, FP, j, a] = inv * F[k, i, FSSX, j, a]
+            pa = inv * F[k, i, FSSX, j, a]
+            F[k, i, FP, j, a] = pa
+            chk += pa * pa
         ws2 += wsj * wsj * inv
     S[k, i, SSP] = V[k, i, VLAM, nreg - 1] * S[k, i, SSP] + ws2
+    chk += S[k, i, SSP]
     # re-project with the new U, P
     _project_rf(ws[n], F, k, i, nreg, V[k, i, VS], ws[n + 4])
+    for j in range(nreg):
+        chk += V[k, i, VS, j] * V[k, i, VS, j]
     # residual with the R' rule (old n of the last direction)
     ypred = 0.0
     if V[k, i, VN, nreg - 1] > 2.0 * n:
@@ -567,15 +604,18 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
     # error accumulation, once n_1 (1 - lambda_1) > 0.1
     if V[k, i, VN, 0] * (1.0 - V[k, i, VLAM, 0]) > 0.1:
         S[k, i, SSE2] = S[k, i, SSE2] * V[k, i, VLAM, nreg - 1] + w * e * e
+        chk += S[k, i, SSE2]
         for j in range(nreg):
             V[k, i, VSE, j] = V[k, i, VSE, j] * V[k, i, VLAM, j] + w * ws[n + 2, j] * ws[n + 2, j]
+            chk += V[k, i, VSE, j]
     y_rf = ypred + beta0
+    chk += y_rf * y_rf
     # trustworthy once the old n_1 > 2 n_in; never reset
     if V[k, i, VN, 0] > 2.0 * n:
         I[k, i, ITRUST] = 1
 
     if par[P_UPDATE_D] != 0.0:
-        _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv_r, e, par, ws)
+        chk += _update_metric(F, V, S, I, Q, k, i, xn, w, dwdq, ddwdqdq, e_cv_r, e, par, ws)
 
     # add a PLS direction
     if nreg < n:
@@ -606,45 +646,23 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
     for j in range(nreg):
         V[k, i, VN, j] = V[k, i, VN, j] * V[k, i, VLAM, j] + 1.0
         V[k, i, VLAM, j] = tau * V[k, i, VLAM, j] + lfin * (1.0 - tau)
-    return y_rf
+    return y_rf, chk
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rf_finite(F, V, S, Q, k, i, n, nreg, full, meta):
-    """Whether every value an update may have written into RF i of output k is finite.
+def _metric_finite(F, k, i, n, meta):
+    """Whether D, M, alpha (and b, h when ``meta``) of RF i are finite (full-metric case).
 
-    Covers all of V, S and Q, the rows of U, P, SXresYres and SSXres in use, and
-    D, M, alpha (and the meta terms b, h when ``meta``): all of them when
-    ``full``, else their diagonals (the only entries a ``diag_only`` update
-    writes).  ``v - v == 0`` is false exactly for inf and NaN; the flags are
-    and-ed without branches.
+    The diagonal case folds this check into the update (``_update_metric_diag``);
+    a full metric update costs O(n^3), this scan O(n^2). ``v - v == 0`` is false
+    exactly for inf and NaN.
     """
     ok = True
-    for f in range(N_VEC):
-        for a in range(n):
-            v = V[k, i, f, a]
-            ok &= (v - v) == 0.0
-    for f in range(N_SCAL):
-        v = S[k, i, f]
-        ok &= (v - v) == 0.0
-    for a in range(n):
-        v = Q[k, i, QDG, a]
-        ok &= (v - v) == 0.0
-    for f in range(FU, FSSX + 1):
-        for j in range(nreg):
-            for a in range(n):
-                v = F[k, i, f, j, a]
-                ok &= (v - v) == 0.0
     last = FH if meta else FALPHA
     for f in range(FD, last + 1):
-        if full:
-            for r in range(n):
-                for a in range(n):
-                    v = F[k, i, f, r, a]
-                    ok &= (v - v) == 0.0
-        else:
-            for r in range(n):
-                v = F[k, i, f, r, r]
+        for r in range(n):
+            for a in range(n):
+                v = F[k, i, f, r, a]
                 ok &= (v - v) == 0.0
     return ok
 
@@ -737,6 +755,7 @@ def _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out
         ok &= (v - v) == 0.0
     full = par[P_DIAG_ONLY] == 0.0
     meta = par[P_META] != 0.0
+    update_D = par[P_UPDATE_D] != 0.0
     kern = int(par[P_KERNEL])
     diag = par[P_DIAG_D] != 0.0
     max_rfs = int(par[P_MAX_RFS])
@@ -757,9 +776,11 @@ def _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out
             w = wbuf[0, i]
             if w > W_UPDATE:
                 S[k, i, SW] = w
-                y_rf = _update_rf(F, V, S, I, Q, k, i, xn, yn, w, wbuf[1, i], wbuf[2, i], par,
-                                  ws, y_ref, var_ref)
-                ok &= _rf_finite(F, V, S, Q, k, i, n, I[k, i, INREG], full, meta)
+                y_rf, chk = _update_rf(F, V, S, I, Q, k, i, xn, yn, w, wbuf[1, i], wbuf[2, i],
+                                       par, ws, y_ref, var_ref)
+                ok &= (chk - chk) == 0.0
+                if full and update_D:
+                    ok &= _metric_finite(F, k, i, n, meta)
                 if I[k, i, ITRUST] != 0:
                     yp_sum += w * y_rf
                     sw += w
