@@ -77,6 +77,7 @@ logger = logging.getLogger(__name__)
 __all__ = ["LWPR"]
 
 _KERNELS_MODULE = None
+_PREDICT_MODULE = None
 _F64 = np.dtype(np.float64)
 
 
@@ -99,9 +100,13 @@ def _k():
 
 
 def _kp():
-    from . import _lwpr_predict
+    # as _k(): the prediction kernels, imported once
+    global _PREDICT_MODULE
+    if _PREDICT_MODULE is None:
+        from . import _lwpr_predict
 
-    return _lwpr_predict
+        _PREDICT_MODULE = _lwpr_predict
+    return _PREDICT_MODULE
 
 
 class LWPR:
@@ -580,6 +585,12 @@ class LWPR:
     # ------------------------------------------------------------ prediction
     def _query(self, X):
         p, st = self._require_state()
+        # fast path: a finite C-contiguous writeable float64 (n, n_in) array, the kernels'
+        # own array type, is used as it is (the checks below would return it unchanged)
+        if (type(X) is np.ndarray and X.dtype is _F64 and X.ndim == 2
+                and X.shape[1] == p["n"] and X.flags.c_contiguous and X.flags.writeable
+                and _kp().all_finite(X)):
+            return p, st, X, False
         arr = as_float_array(X, "X")
         if arr.ndim == 1:
             single = True
@@ -675,7 +686,8 @@ class LWPR:
         J : ndarray, shape (n_samples, n_out, n_in) or (n_out, n_in)
             J[t, k, j] = dY[t, k] / dX[t, j], in output units per input unit.
         """
-        cutoff = self._cutoff(cutoff)
+        if not (type(cutoff) is float and 0.0 <= cutoff < 1.0):
+            cutoff = self._cutoff(cutoff)
         p, st, Xa, single = self._query(X)
         npt, nout, n = Xa.shape[0], p["nout"], p["n"]
         Y = np.empty((npt, nout))

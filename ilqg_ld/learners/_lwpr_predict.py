@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 from numba import get_num_threads, njit, prange
 
-from ._lwpr_kernels import (FP, FU, INREG, ITRUST, NO_PRED_CONF, P_DIAG_D, P_KERNEL, SB0,
-                            SSP, QC, QDG, VBETA, VMX, VN, VSE, VSS2, VSW, _distance, _kernel,
-                            _rf_prediction)
+from ._lwpr_kernels import (FD, FP, FU, INREG, ITRUST, NO_PRED_CONF, P_DIAG_D, P_KERNEL,
+                            SB0, SSP, QC, QDG, VBETA, VMX, VN, VSE, VSS2, VSW, _distance,
+                            _kernel, _rf_prediction)
 
 @njit(cache=True, error_model="numpy")
 def _rf_tables(F, V, S, I, Q, cnt, diag):
@@ -266,6 +266,101 @@ def _jacobian_diag_rows(X, C, Dg, MX, G, B0, T, cnt, kern, norm_in, norm_out, cu
                     J[p, k, a] = 0.0
 
 
+@njit(cache=True, error_model="numpy")
+def _jacobian_full_rows(X, F, C, MX, G, B0, T, cnt, kern, norm_in, norm_out, cutoff, Y, J):
+    """The full-metric case of ``predict_jacobian_batch`` for many rows.
+
+    RF-major with the rows innermost, as :func:`_jacobian_diag_rows`: each RF's
+    metric D (read from the store ``F``) and table entries are loaded once per
+    call, and the per-row arithmetic runs across rows. Every row computes
+    ``_distance`` (D dx accumulated over columns in order, then q over rows in
+    order) and accumulates its RFs in store order with the per-row loop's
+    operations, so the results are bit-identical to it.
+    """
+    npt, n = X.shape
+    nout = cnt.shape[0]
+    xn = np.empty((n, npt))
+    for p in range(npt):
+        for a in range(n):
+            xn[a, p] = X[p, a] / norm_in[a]
+    dx = np.empty((n, npt))
+    Dd = np.empty((n, npt))
+    q = np.empty(npt)
+    y = np.empty(npt)
+    w = np.empty(npt)
+    two = np.empty(npt)
+    on = np.empty(npt, dtype=np.bool_)
+    sw = np.zeros((nout, npt))
+    sy = np.zeros((nout, npt))
+    sdw = np.zeros((nout, n, npt))
+    sydw = np.zeros((nout, n, npt))
+    for k in range(nout):
+        for i in range(cnt[k, 0]):
+            if not T[k, i]:
+                continue  # the per-row loop adds nothing for an untrusted RF
+            for a in range(n):
+                c = C[k, i, a]
+                for p in range(npt):
+                    dx[a, p] = xn[a, p] - c
+            for p in range(npt):
+                q[p] = 0.0
+            for j in range(n):
+                for p in range(npt):
+                    Dd[j, p] = 0.0
+                for m in range(n):
+                    djm = F[k, i, FD, j, m]
+                    for p in range(npt):
+                        Dd[j, p] += djm * dx[m, p]
+                for p in range(npt):
+                    q[p] += dx[j, p] * Dd[j, p]
+            for p in range(npt):
+                wp, dwdq, _ = _kernel(q[p], kern)
+                on[p] = wp > cutoff
+                w[p] = wp
+                two[p] = 2.0 * dwdq
+            b0 = B0[k, i]
+            for p in range(npt):
+                y[p] = b0
+            for a in range(n):
+                mx = MX[k, i, a]
+                g = G[k, i, a]
+                for p in range(npt):
+                    y[p] += (xn[a, p] - mx) * g
+            for p in range(npt):
+                if on[p]:
+                    sw[k, p] += w[p]
+                    sy[k, p] += w[p] * y[p]
+            for a in range(n):
+                g = G[k, i, a]
+                for p in range(npt):
+                    if on[p]:
+                        sdw[k, a, p] += two[p] * Dd[a, p]
+                        sydw[k, a, p] += y[p] * two[p] * Dd[a, p] + w[p] * g
+    for k in range(nout):
+        for p in range(npt):
+            if sw[k, p] > 0.0:
+                yk = sy[k, p] / sw[k, p]
+                Y[p, k] = yk * norm_out[k]
+                for a in range(n):
+                    J[p, k, a] = ((sydw[k, a, p] - yk * sdw[k, a, p]) / sw[k, p]) \
+                        * norm_out[k] / norm_in[a]
+            else:
+                Y[p, k] = 0.0
+                for a in range(n):
+                    J[p, k, a] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def all_finite(X):
+    """Whether every entry of the 2-D array X is finite (the query check, compiled)."""
+    for p in range(X.shape[0]):
+        for a in range(X.shape[1]):
+            v = X[p, a]
+            if not (v - v) == 0.0:
+                return False
+    return True
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def _jacobian_diag_rows_parallel(X, C, Dg, MX, G, B0, T, cnt, kern, norm_in, norm_out, cutoff,
                                  Y, J, n_chunks):
@@ -295,8 +390,13 @@ def predict_jacobian_batch(X, F, Q, cnt, par, tables, norm_in, norm_out, cutoff,
     kern = int(par[P_KERNEL])
     diag = par[P_DIAG_D] != 0.0
     C, Dg, MX, G, B0, T = tables
-    if diag and npt >= JAC_BATCH_ROWS:
-        _jacobian_diag_rows(X, C, Dg, MX, G, B0, T, cnt, kern, norm_in, norm_out, cutoff, Y, J)
+    if npt >= JAC_BATCH_ROWS:
+        if diag:
+            _jacobian_diag_rows(X, C, Dg, MX, G, B0, T, cnt, kern, norm_in, norm_out, cutoff,
+                                Y, J)
+        else:
+            _jacobian_full_rows(X, F, C, MX, G, B0, T, cnt, kern, norm_in, norm_out, cutoff,
+                                Y, J)
         return
     xn = np.empty(n)
     dx = np.empty(n)
@@ -351,9 +451,10 @@ def predict_jacobian(X, F, Q, cnt, par, tables, norm_in, norm_out, cutoff, Y, J)
     Rows are independent, so the result does not depend on the thread count
     (numba's, ``NUMBA_NUM_THREADS``).
     """
-    n_chunks = min(get_num_threads(), X.shape[0] // JAC_BATCH_ROWS)
-    if X.shape[0] * int(cnt[:, 0].max(initial=0)) < PARALLEL_MIN_WORK:
-        n_chunks = 1
+    # tables[0] is (n_out, max RF count, n_in): the work size without a reduction over cnt
+    n_chunks = 1
+    if X.shape[0] * tables[0].shape[1] >= PARALLEL_MIN_WORK:
+        n_chunks = min(get_num_threads(), X.shape[0] // JAC_BATCH_ROWS)
     if par[P_DIAG_D] != 0.0 and n_chunks > 1:
         C, Dg, MX, G, B0, T = tables
         _jacobian_diag_rows_parallel(X, C, Dg, MX, G, B0, T, cnt, int(par[P_KERNEL]), norm_in,
