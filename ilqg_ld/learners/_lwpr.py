@@ -11,9 +11,15 @@ Deliberate differences from the reference library
 -------------------------------------------------
 None of these changes the learned model or its predictions unless opted in.
 
-1. **Input validation.**  Non-finite or wrongly shaped samples raise
-   ``ValueError``/``TypeError`` and leave the model bitwise unchanged (the C
-   library silently creates NaN receptive fields).
+1. **Input validation and a finite state.**  Non-finite or wrongly shaped
+   samples raise ``ValueError``/``TypeError`` and leave the model bitwise
+   unchanged (the C library silently creates NaN receptive fields).  So does a
+   finite sample whose update would put an inf or NaN anywhere into the model
+   (e.g. ``y = 1e300``; conservatively also one that would push a signed
+   statistic beyond ~1e154): the kernels check what an update writes, and a
+   refused call is rolled back to a checkpoint of the store plus a journal of
+   the samples since (``_lwpr_guard``; about twice the store's memory).  The
+   state of a model is therefore always finite.
 2. **Slopes outside the RFs.**  ``predict``/``predict_jacobian`` never write the
    library's slope cache or any buffer inside the RFs.  ``predict_jacobian``
    and the compiled rollout compute every RF's local slope (reverse mode
