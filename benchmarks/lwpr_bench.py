@@ -25,9 +25,10 @@ with those of an earlier commit (``--baseline``, default the commit before the
 non-finite guard and the small-model work; ``none`` skips it) in the same process,
 on copies of the same trained models and the same samples, interleaved: time per
 ``update`` call, per ``partial_fit`` sample and per point of a 100-point
-``predict_jacobian`` batch [us], fastest and median of ``2 * repeats`` runs,
-the ratio old / new (> 1: the current code is faster) and whether both give
-bit-identical states and Jacobians. Each timing is the fastest of
+``predict_jacobian`` batch [us], fastest and median of ``6 * repeats`` runs (1000
+samples each), the ratio old / new (> 1: the current code is faster) of the fastest
+runs and the median and quartiles of the ratios of runs adjacent in time, and
+whether both give bit-identical states and Jacobians. Each timing is the fastest of
 ``--repeats`` runs (the machine is shared; the fastest run is the one least
 disturbed by other jobs). The speed reference is the official LWPR C library v1.2.6
 called once per sample from Python (ctypes); its rates depend on the machine, so
@@ -252,7 +253,7 @@ def _same_state(a, b):
     return all(np.array_equal(sa[k], sb[k]) for k in ("F", "V", "S", "I", "Q", "cnt", "mstat"))
 
 
-def compare_baseline(model, X, Y, Xq, entries, repeats, n_chunk=3000):
+def compare_baseline(model, X, Y, Xq, entries, repeats, n_chunk=1000):
     """Current vs baseline entry points on copies of ``model`` (see the module docstring)."""
     old_update, old_partial_fit, old_jacobian = entries
     extra = np.random.default_rng(1234).permutation(len(X))[:n_chunk]
@@ -277,7 +278,7 @@ def compare_baseline(model, X, Y, Xq, entries, repeats, n_chunk=3000):
         fit(Xc, Yc)
         return time.perf_counter() - t0
 
-    for rep in range(2 * repeats):
+    for rep in range(6 * repeats):
         for which in (("new", "old") if rep % 2 == 0 else ("old", "new")):
             a, b = copy.deepcopy(model), copy.deepcopy(model)
             if which == "new":
@@ -310,11 +311,16 @@ def compare_baseline(model, X, Y, Xq, entries, repeats, n_chunk=3000):
         new, old = np.array(times[f"{what}_new"]), np.array(times[f"{what}_old"])
         label = {"update": "update_us", "partial_fit": "partial_fit_us_per_sample",
                  "jacobian": "jacobian_traj100_us_per_point"}[what]
+        # runs i of old and new are adjacent in time: their ratio is the least
+        # load-dependent figure on a shared machine
+        paired = old / new
         out[label] = {"new": float(new.min() * scale), "old": float(old.min() * scale),
                       "new_median": float(np.median(new) * scale),
                       "old_median": float(np.median(old) * scale),
                       "old_over_new": float(old.min() / new.min()),
-                      "old_over_new_median": float(np.median(old) / np.median(new))}
+                      "old_over_new_paired_median": float(np.median(paired)),
+                      "old_over_new_paired_quartiles": [float(np.quantile(paired, 0.25)),
+                                                        float(np.quantile(paired, 0.75))]}
     return out
 
 

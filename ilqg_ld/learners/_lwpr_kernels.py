@@ -486,8 +486,9 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
     finite only if every value the update writes is finite (conservatively, it
     also overflows if a signed value exceeds ~1e154): var_x (which covers
     mean_x, through (x - mean_x)^2), beta0, the sums of squares of SXresYres
-    (which cover U), SSs2, SSYres, beta, P (which covers SSXres), SSp, s, the
-    error sums, y_rf, the robust statistics and the metric's sum. sum_w, n,
+    (which cover U), SSs2, SSYres, beta, the last row of P (P covers SSXres; its
+    other rows enter the re-projected s), SSp, s, the error sums, y_rf, the
+    robust statistics and the metric's sum. sum_w, n,
     lambda and a new direction are finite by construction (bounded recursions
     of finite values); the full metric is checked by ``_metric_finite``.
     """
@@ -578,9 +579,13 @@ def _update_rf(F, V, S, I, Q, k, i, xn, yn, w, dwdq, ddwdqdq, par, ws, y_ref, va
         V[k, i, VBETA, j] = bj
         chk += V[k, i, VSS2, j] + V[k, i, VSSY, j] * V[k, i, VSSY, j] + bj * bj
         for a in range(n):
-            pa = inv * F[k, i, FSSX, j, a]
-            F[k, i, FP, j, a] = pa
-            chk += pa * pa
+            F[k, i, FP, j, a] = inv * F[k, i, FSSX, j, a]
+        if j == nreg - 1:
+            # rows j < nreg - 1 of P are covered by the re-projection below (a
+            # non-finite P_j makes s_{j+1} non-finite); the last row is not used there
+            for a in range(n):
+                pa = F[k, i, FP, j, a]
+                chk += pa * pa
         ws2 += wsj * wsj * inv
     S[k, i, SSP] = V[k, i, VLAM, nreg - 1] * S[k, i, SSP] + ws2
     chk += S[k, i, SSP]
