@@ -11,13 +11,10 @@ from __future__ import annotations
 import pickle
 
 import numpy as np
-import pytest
+from hypothesis import HealthCheck, given, settings  # the test extra (pyproject.toml)
+from hypothesis import strategies as st
 
-hypothesis = pytest.importorskip("hypothesis")  # the test extra; see pyproject.toml
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
-import ilqg_ld  # noqa: E402
+import ilqg_ld
 
 _ARRAYS = ("F", "V", "S", "I", "Q", "cnt", "mstat")
 # fixed budget, reproducible examples (derandomize), no per-example deadline (numba)
