@@ -11,9 +11,15 @@ Deliberate differences from the reference library
 -------------------------------------------------
 None of these changes the learned model or its predictions unless opted in.
 
-1. **Input validation.**  Non-finite or wrongly shaped samples raise
-   ``ValueError``/``TypeError`` and leave the model bitwise unchanged (the C
-   library silently creates NaN receptive fields).
+1. **Input validation and a finite state.**  Non-finite or wrongly shaped
+   samples raise ``ValueError``/``TypeError`` and leave the model bitwise
+   unchanged (the C library silently creates NaN receptive fields).  So does a
+   finite sample whose update would put an inf or NaN anywhere into the model
+   (e.g. ``y = 1e300``; conservatively also one that would push a signed
+   statistic beyond ~1e154): the kernels check what an update writes, and a
+   refused call is rolled back to a checkpoint of the store plus a journal of
+   the samples since (``_lwpr_guard``; about twice the store's memory).  The
+   state of a model is therefore always finite.
 2. **Slopes outside the RFs.**  ``predict``/``predict_jacobian`` never write the
    library's slope cache or any buffer inside the RFs.  ``predict_jacobian``
    and the compiled rollout compute every RF's local slope (reverse mode
@@ -63,10 +69,11 @@ import copy
 import inspect
 import logging
 import numbers
+import types
 
 import numpy as np
 
-from . import _lwpr_state
+from . import _lwpr_guard, _lwpr_state
 from ._lwpr_state import _compact, _grow, _new_state
 from .._deprecation import renamed_method, renamed_property
 from ..validation import as_float_array, check_int, check_real
@@ -76,6 +83,7 @@ logger = logging.getLogger(__name__)
 __all__ = ["LWPR"]
 
 _KERNELS_MODULE = None
+_PREDICT_MODULE = None
 _F64 = np.dtype(np.float64)
 
 
@@ -98,9 +106,13 @@ def _k():
 
 
 def _kp():
-    from . import _lwpr_predict
+    # as _k(): the prediction kernels, imported once
+    global _PREDICT_MODULE
+    if _PREDICT_MODULE is None:
+        from . import _lwpr_predict
 
-    return _lwpr_predict
+        _PREDICT_MODULE = _lwpr_predict
+    return _PREDICT_MODULE
 
 
 class LWPR:
@@ -226,10 +238,12 @@ class LWPR:
         return [p for p in sig.parameters if p != "self"]
 
     def __setattr__(self, name, value):
-        # any change of a hyperparameter invalidates the packed (validated) copy
+        # any change of a hyperparameter invalidates the packed (validated) copy,
+        # and the journal, whose replay assumes the hyperparameters it was learned with
         if not name.startswith("_"):
             self.__dict__.pop("_packed", None)
             self.__dict__.pop("_table_cache", None)
+            self.__dict__.pop("_journal", None)
         object.__setattr__(self, name, value)
 
     def get_params(self, deep=True):
@@ -255,7 +269,10 @@ class LWPR:
         different value is refused (``ValueError`` naming the parameter, the
         model unchanged); an equal one (e.g. ``norm_in=[1.0, 1.0]`` for
         ``1.0``) is accepted. Use a new model, or ``reset()`` first.
-        The whole call is checked before any parameter is set.
+        The whole call is checked before any parameter is set; on a model that
+        has learned, every resulting value is also validated at once (an
+        invalid one is refused with the model unchanged, so a learned model
+        can never be left unable to predict or to be saved).
 
         Parameters
         ----------
@@ -271,9 +288,11 @@ class LWPR:
         Raises
         ------
         TypeError
-            On an unknown parameter name.
+            On an unknown parameter name, or (model that has learned) a value of
+            the wrong type.
         ValueError
-            On a change of a structural parameter of a model that has learned.
+            On a change of a structural parameter of a model that has learned,
+            or an invalid value for it.
         """
         valid = set(self._param_names())
         for key in params:
@@ -287,6 +306,8 @@ class LWPR:
                     raise ValueError(
                         f"{key} is fixed once the model has learned (got {value!r}); "
                         f"create a new LWPR model, or call reset() first")
+            trial = types.SimpleNamespace(**{**self.get_params(), **params})
+            _lwpr_state.validated_params(trial)
         for key, value in params.items():
             setattr(self, key, value)
         return self
@@ -346,10 +367,31 @@ class LWPR:
         LWPR
             ``self``.
         """
-        self.__dict__.pop("_state", None)
-        self.__dict__.pop("_packed", None)
-        self.__dict__.pop("_table_cache", None)
+        for key in ("_state", "_packed", "_table_cache", "_journal"):
+            self.__dict__.pop(key, None)
         return self
+
+    def _journal_of(self, st):
+        """The checkpoint and journal of the learned state (``_lwpr_guard``)."""
+        jr = self.__dict__.get("_journal")
+        if jr is None:
+            jr = _lwpr_guard.new_journal(st)
+            object.__setattr__(self, "_journal", jr)
+        return jr
+
+    def _refuse(self, st, jr, p, code, what, touched):
+        """Undo a refused learning call and raise its ValueError. ``touched``: the call
+        may have written the store (a NONFINITE update, or any row after the first of
+        a batch), so it is rolled back to checkpoint + journal."""
+        K = _KERNELS_MODULE
+        if touched:
+            _lwpr_guard.rollback(st, jr, p, K, _grow)
+        if code == K.NONFINITE:
+            cause = "makes the model state non-finite (overflow)"
+        else:
+            cause = "overflows once divided by norm_in / norm_out"
+        raise ValueError(f"{what} {cause}: refused, the model is unchanged (inputs and "
+                         f"targets must be finite and of moderate size in normalised units)")
 
     def update(self, x, y):
         """Learn one sample and return the training-time prediction.
@@ -371,13 +413,15 @@ class LWPR:
         Raises
         ------
         ValueError
-            If ``x`` or ``y`` has the wrong shape or non-finite entries; the
-            model is left unchanged.
+            If ``x`` or ``y`` has the wrong shape or non-finite entries, or if
+            learning the sample would put an inf or NaN anywhere into the model
+            (e.g. ``y = 1e300``): the model is left bitwise unchanged.
         TypeError
             If ``x`` or ``y`` is not numeric.
         """
         p = self.__dict__.get("_packed") or self._pack()
         st = self.__dict__["_state"]
+        jr = self.__dict__.get("_journal") or self._journal_of(st)
         self.__dict__.pop("_table_cache", None)
         n, nout = p["n"], p["nout"]
         # fast path: exactly the array type the compiled kernel was built for
@@ -394,8 +438,9 @@ class LWPR:
         while True:
             code = K.update_one(x, y, st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"],
                                 st["mstat"], p["par"], p["init"], p["norm_in"],
-                                p["norm_out"], yp, p["ws"], p["wbuf"])
+                                p["norm_out"], yp, p["ws"], p["wbuf"], jr["J"], jr["n"])
             if code == 0:
+                jr["n"] += 1
                 return yp
             if code == K.FULL:
                 _grow(st)
@@ -405,6 +450,13 @@ class LWPR:
                 # per-model scratch reused across calls (no allocation per update)
                 p["wbuf"] = np.empty((3, st["F"].shape[1]))
                 continue
+            if code == K.JOURNAL_FULL:
+                jr = _lwpr_guard.new_journal(st)
+                object.__setattr__(self, "_journal", jr)
+                continue
+            if code == K.NONFINITE or code == K.BAD_SCALE:
+                self._refuse(st, jr, p, code, "x, y: learning this sample",
+                             code == K.NONFINITE)
             name = "x" if code == K.BAD_X else "y"
             raise ValueError(f"{name} contains non-finite value(s) (NaN or inf)")
 
@@ -435,7 +487,9 @@ class LWPR:
         Raises
         ------
         ValueError, TypeError
-            On bad shapes, types or non-finite values; the model is unchanged.
+            On bad shapes, types or non-finite values, or if learning some row
+            would put an inf or NaN anywhere into the model; the model is left
+            bitwise unchanged (no row of the call is learned).
         """
         self._learn_rows(X, Y)
         return self
@@ -444,15 +498,21 @@ class LWPR:
         p, st = self._require_state()
         self.__dict__.pop("_table_cache", None)
         X, Y = self._check_XY(X, Y, p)
+        jr = self._journal_of(st)
         Yp = np.empty((X.shape[0], p["nout"]))
         K = _k()
         t = 0
         while t < X.shape[0]:
-            t = K.update_stream(X, Y, t, st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"],
-                                st["mstat"], p["par"], p["init"], p["norm_in"],
-                                p["norm_out"], Yp)
-            if t < X.shape[0]:
+            t, code = K.update_stream(X, Y, t, st["F"], st["V"], st["S"], st["I"], st["Q"],
+                                      st["cnt"], st["mstat"], p["par"], p["init"],
+                                      p["norm_in"], p["norm_out"], Yp)
+            if code == K.FULL:
                 _grow(st)
+            elif code != K.OK:
+                self._refuse(st, jr, p, code, f"X, Y: learning row {t}",
+                             code == K.NONFINITE or t > 0)
+        if not _lwpr_guard.append(jr, X, Y):
+            object.__setattr__(self, "_journal", _lwpr_guard.new_journal(st))
         return Yp
 
     def _check_XY(self, X, Y, p):
@@ -513,16 +573,30 @@ class LWPR:
         seed = check_int(seed, "seed", low=0)
         p = self._validated()
         X, Y = self._check_XY(X, Y, p)
+        saved = {key: self.__dict__[key] for key in ("_state", "_packed", "_table_cache",
+                                                     "_journal") if key in self.__dict__}
         self.reset()
-        for e in range(n_epochs):
-            order = (np.random.default_rng(seed + e).permutation(X.shape[0]) if shuffle
-                     else np.arange(X.shape[0]))
-            self._learn_rows(X[order], Y[order])
+        try:
+            for e in range(n_epochs):
+                order = (np.random.default_rng(seed + e).permutation(X.shape[0]) if shuffle
+                         else np.arange(X.shape[0]))
+                self._learn_rows(X[order], Y[order])
+        except ValueError:
+            # a refused row: the previous model comes back untouched
+            self.reset()
+            self.__dict__.update(saved)
+            raise
         return self
 
     # ------------------------------------------------------------ prediction
     def _query(self, X):
         p, st = self._require_state()
+        # fast path: a finite C-contiguous writeable float64 (n, n_in) array, the kernels'
+        # own array type, is used as it is (the checks below would return it unchanged)
+        if (type(X) is np.ndarray and X.dtype is _F64 and X.ndim == 2
+                and X.shape[1] == p["n"] and X.flags.c_contiguous and X.flags.writeable
+                and _kp().all_finite(X)):
+            return p, st, X, False
         arr = as_float_array(X, "X")
         if arr.ndim == 1:
             single = True
@@ -618,7 +692,8 @@ class LWPR:
         J : ndarray, shape (n_samples, n_out, n_in) or (n_out, n_in)
             J[t, k, j] = dY[t, k] / dX[t, j], in output units per input unit.
         """
-        cutoff = self._cutoff(cutoff)
+        if not (type(cutoff) is float and 0.0 <= cutoff < 1.0):
+            cutoff = self._cutoff(cutoff)
         p, st, Xa, single = self._query(X)
         npt, nout, n = Xa.shape[0], p["nout"], p["n"]
         Y = np.empty((npt, nout))
@@ -818,10 +893,21 @@ class LWPR:
         Parameters
         ----------
         path : str or os.PathLike
-            Destination file (``.npz`` recommended); replaced atomically.
+            Destination file (``.npz`` recommended); replaced atomically (on any
+            failure the previous file is left as it was and no temporary file
+            remains).
+
+        Raises
+        ------
+        ValueError, TypeError
+            If a hyperparameter of a model that has learned is invalid (e.g. set
+            by attribute assignment): nothing is written, as ``load`` would
+            refuse the file.
         """
         from ._lwpr_io import save
 
+        if self.__dict__.get("_state") is not None:
+            self._pack()
         save(self, path)
 
     @classmethod
