@@ -155,6 +155,49 @@ def test_batch_equals_single_queries_and_compiled_equals_numpy():
     np.testing.assert_allclose(out["J"], J, rtol=1e-8, atol=1e-10)
 
 
+@pytest.mark.parametrize("kernel, bandwidth, radius", [("tricube", 3.5, 4.0),
+                                                       ("gaussian", 1.5, 2.0),
+                                                       ("gaussian", 1.0, np.inf)])
+def test_compiled_batch_path_equals_the_numpy_path_in_ten_inputs(kernel, bandwidth, radius):
+    """The compiled path (one distance product for the batch, candidates, BLAS fits) gives
+    the values and exact Jacobians of the NumPy path (k-d tree neighbourhoods) to 1e-10."""
+    rng = np.random.default_rng(11)
+    X = rng.standard_normal((3000, 10))
+    Y = np.c_[np.sin(X[:, 0]) * X[:, 1], X[:, 2] ** 2 - X[:, 3]]
+    m = LWR(10, 2, kernel=kernel, bandwidth=bandwidth, radius=radius, x_scale=1.0).fit(X, Y)
+    Q = X[:40] + 0.05 * rng.standard_normal((40, 10))  # queries near the data, some far
+    Q[-3:] *= 3.0
+    F, J = m.predict_jacobian(Q)
+    c = m._checked()
+    r = 1.0 if kernel == "tricube" else radius
+    idx, mask = m._neighbours(Q, r)
+    out = m._local(Q, idx, mask, c, True, False, False)
+    assert not out["fallback"].all() and out["fallback"].any()
+    np.testing.assert_array_equal(m.predict_info(Q)["fallback"], out["fallback"])
+    np.testing.assert_allclose(F, out["f"], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(J, out["J"], rtol=1e-10, atol=1e-10 * np.abs(J).max())
+
+
+def test_candidates_keep_every_sample_inside_the_support():
+    """Samples on either side of the support radius by a hair: the candidate test keeps every
+    sample with q < r2 (the exact test in the fits then drops the rest)."""
+    from ilqg_ld.learners import _lwr_kernels as Kn
+
+    rng = np.random.default_rng(5)
+    Q = rng.standard_normal((4, 3)) * 10.0
+    u = rng.standard_normal((4, 500, 3))
+    u /= np.linalg.norm(u, axis=-1, keepdims=True)
+    r = 1.0 + rng.uniform(-1e-13, 1e-13, (4, 500, 1))
+    X = (Q[:, None, :] + r * u).reshape(-1, 3)
+    q = ((X[None] - Q[:, None]) ** 2).sum(-1)  # (4, 2000)
+    indptr, indices = Kn.candidates(Q @ X.T, (X * X).sum(1), (Q * Q).sum(1), 1.0)
+    for t in range(4):
+        got = set(indices[indptr[t]:indptr[t + 1]].tolist())
+        assert set(np.flatnonzero(q[t] < 1.0).tolist()) <= got
+        assert got <= set(np.flatnonzero(q[t] < 1.0 + 1e-6).tolist())
+        assert list(indices[indptr[t]:indptr[t + 1]]) == sorted(got)
+
+
 def test_thin_neighbourhood_falls_back_to_the_global_linear_model():
     m = LWR(2, 2, bandwidth=0.05, x_scale=1.0).fit(X2, Y2)
     far = np.array([[3.0, 3.0], [0.0, 0.0]])

@@ -368,33 +368,47 @@ class LWR(LearnerBase):
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
     def _compiled(self, X, c, jac):
-        """The local linear fits by the compiled scan of ``_lwr_kernels``."""
+        """The local linear fits by the compiled kernels of ``_lwr_kernels``."""
         from . import _lwr_kernels as Kn
 
-        tables = self.__dict__.get("_tables")
-        if tables is None:
-            tables = (np.ascontiguousarray(self.X_ / self.x_scale_),
-                      np.ascontiguousarray(self.Y_),
-                      np.ascontiguousarray(self._recency_weights(self.age_batch_,
-                                                                 self.n_batches_)))
-            self.__dict__["_tables"] = tables
-        Xn, Y, rec = tables
+        Xn, Y, rec, Xs, nx2 = self._kernel_tables()
         B, N, K = X.shape[0], c["n_in"], c["n_out"]
         Xq = np.ascontiguousarray(X / self.x_scale_)
+        gauss = self.kernel == "gaussian"
+        r2 = c["radius"]**2 if gauss else 1.0
+        if np.isfinite(r2):
+            Qs = Xq * np.sqrt(self.D_)
+            indptr, indices = Kn.candidates(Qs @ Xs.T, nx2, np.einsum("bn,bn->b", Qs, Qs),
+                                            float(r2))
+        else:  # every stored sample is in every neighbourhood
+            n = Xn.shape[0]
+            indptr, indices = np.arange(B + 1, dtype=np.int64) * n, np.tile(np.arange(n), B)
         F = np.empty((B, K))
         J = np.empty((B, K, N) if jac else (1, K, N))
         info = np.empty((B, 3))
-        gauss = self.kernel == "gaussian"
-        r2 = c["radius"]**2 if gauss else 1.0
-        kernel = Kn.local_linear if B * Xn.shape[0] >= Kn.PARALLEL_MIN_WORK \
+        kernel = Kn.local_linear if indices.shape[0] >= Kn.PARALLEL_MIN_WORK \
             else Kn.local_linear_serial
         kernel(Xq, Xn, Y, rec, np.ascontiguousarray(self.D_, dtype=np.float64), float(r2),
                gauss, float(self.ridge), float(c["min_eff"]), bool(jac),
-               self.jacobian == "exact", np.ascontiguousarray(self.global_coef_), F, J, info)
+               self.jacobian == "exact", np.ascontiguousarray(self.global_coef_), indptr,
+               indices, F, J, info)
         out = {"f": F, "n_eff": info[:, 0], "fallback": info[:, 1] > 0.5, "v0": info[:, 2]}
         if jac:
             out["J"] = J / self.x_scale_
         return out
+
+    def _kernel_tables(self):
+        """Cached (x~ (n, N), Y, recency weights (n,), x~ sqrt(D) (n, N), its squared norms)."""
+        tables = self.__dict__.get("_tables")
+        if tables is None or not np.array_equal(tables[-1], self.D_):
+            Xn = np.ascontiguousarray(self.X_ / self.x_scale_)
+            Xs = np.ascontiguousarray(Xn * np.sqrt(self.D_))
+            tables = (Xn, np.ascontiguousarray(self.Y_),
+                      np.ascontiguousarray(self._recency_weights(self.age_batch_,
+                                                                 self.n_batches_)),
+                      Xs, np.einsum("in,in->i", Xs, Xs), self.D_.copy())
+            self.__dict__["_tables"] = tables
+        return tables[:-1]
 
     def _local(self, Xt, idx, mask, c, jac, var, loo):
         N, K, p = c["n_in"], c["n_out"], c["p"]

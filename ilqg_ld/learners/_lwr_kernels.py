@@ -1,12 +1,23 @@
 """Compiled local linear fits of :class:`ilqg_ld.LWR` (numba): values and exact Jacobians.
 
-One query per loop iteration (``prange`` over the batch): a brute-force scan of
-the stored samples for the kernel's support, the shifted kernel weights, the
-normal equations of the local linear model [1, d] with the relative ridge on
-the slopes, a Cholesky solve for beta and v = A^-1 e_1, and the Jacobian of
-the module notes of ``_lwr.py`` (the same formula as its NumPy path, which
-serves the quadratic model and the variances). Inputs are normalised
-(x~ = x / x_scale) by the caller; the Jacobian is returned in normalised units.
+A query batch is answered in two steps:
+
+1. **Support.** One matrix product S = Q~ X~' of the scaled queries and the
+   scaled stored inputs (x~ sqrt(diag D), BLAS) gives every squared distance
+   q_ti = |x_i|^2 + |x_t|^2 - 2 S_ti at once; the pairs with q_ti below the
+   support radius (plus a rounding margin) are the candidates
+   (:func:`candidates`, compressed rows, stored samples in ascending order).
+2. **Fits** (``prange`` over the batch): each query recomputes the exact
+   q_ti = sum_j D_j (x_ij - x_tj)^2 of its candidates (so the support and the
+   weights do not depend on the rounding of step 1), gathers its neighbourhood
+   into dense matrices and forms the normal equations of the local linear model
+   [1, d] with the relative ridge on the slopes, the residuals and the Jacobian
+   sums of the module notes of ``_lwr.py`` by matrix products (BLAS), and solves
+   for beta and v = A^-1 e_1 by Cholesky.
+
+The formulas are those of the NumPy path of ``_lwr.py`` (which serves the
+quadratic model and the variances). Inputs are normalised (x~ = x / x_scale)
+by the caller; the Jacobian is returned in normalised units.
 """
 from __future__ import annotations
 
@@ -14,7 +25,9 @@ import numpy as np
 from numba import njit, prange
 
 # a query batch pays the threads' start-up once every thread gets this much work
-PARALLEL_MIN_WORK = 200_000  # queries x stored samples
+PARALLEL_MIN_WORK = 200_000  # (query, neighbour) pairs
+# relative rounding margin of the support test of step 1 (the exact test follows)
+_MARGIN = 1e-9
 
 
 @njit(cache=True, error_model="numpy")
@@ -49,16 +62,46 @@ def _cholesky_solve(A, rhs):
     return True
 
 
+@njit(cache=True)
+def candidates(S, nx2, nq2, r2):
+    """Compressed rows (indptr (B + 1,), indices) of the pairs with q_ti < r2 (+ margin).
+
+    S (B, n) = Q~ X~' of the scaled queries and stored inputs, nx2 (n,) and nq2
+    (B,) their squared norms. The test q_ti = nx2_i + nq2_t - 2 S_ti <
+    r2 + m (nx2_i + nq2_t + 1), with the relative margin m = ``_MARGIN``, covers
+    the rounding of that difference.
+    """
+    B, n = S.shape
+    a = nx2 * (1.0 - _MARGIN)
+    buf = np.empty(n + 1, dtype=np.int64)
+    rows = []
+    indptr = np.zeros(B + 1, dtype=np.int64)
+    for t in range(B):
+        rhs = r2 + _MARGIN - nq2[t] * (1.0 - _MARGIN)
+        k = 0
+        for i in range(n):  # branch-free compaction
+            buf[k] = i
+            k += a[i] - 2.0 * S[t, i] < rhs
+        rows.append(buf[:k].copy())
+        indptr[t + 1] = indptr[t] + k
+    indices = np.empty(indptr[B], dtype=np.int64)
+    for t in range(B):
+        indices[indptr[t]:indptr[t + 1]] = rows[t]
+    return indptr, indices
+
+
 @njit(cache=True, error_model="numpy")
-def _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, F, J, info):
-    n, N = Xn.shape
+def _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, cand, F, J, info):
+    N = Xn.shape[1]
     K = Y.shape[1]
     p = N + 1
-    idx = np.empty(n, dtype=np.int64)
-    qs = np.empty(n)
+    nc = cand.shape[0]
+    idx = np.empty(nc, dtype=np.int64)
+    qs = np.empty(nc)
     m = 0
     qmin = np.inf
-    for i in range(n):
+    for a in range(nc):
+        i = cand[a]
         q = 0.0
         for j in range(N):
             dj = Xn[i, j] - Xq[t, j]
@@ -94,23 +137,25 @@ def _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, F, J,
     ok = sw > 0.0 and n_eff >= min_eff
     beta = np.zeros((p, K + 1))
     if ok:
-        A = np.zeros((p, p))
-        z = np.empty(p)
-        z[0] = 1.0
+        Z = np.empty((m, p))  # rows z_a = [1, d_a]
+        Zw = np.empty((m, p))  # rows w_a z_a
+        Yn = np.empty((m, K))
         for a in range(m):
             i = idx[a]
-            for j in range(N):
-                z[j + 1] = Xn[i, j] - Xq[t, j]
             wa = w[a]
-            for r in range(p):
-                wz = wa * z[r]
-                for c in range(r + 1):
-                    A[r, c] += wz * z[c]
-                for c in range(K):
-                    beta[r, c] += wz * Y[i, c]
+            Z[a, 0] = 1.0
+            Zw[a, 0] = wa
+            for j in range(N):
+                dj = Xn[i, j] - Xq[t, j]
+                Z[a, j + 1] = dj
+                Zw[a, j + 1] = wa * dj
+            for c in range(K):
+                Yn[a, c] = Y[i, c]
+        A = np.dot(Zw.T, Z)
+        b = np.dot(Zw.T, Yn)
         for r in range(p):
-            for c in range(r):
-                A[c, r] = A[r, c]
+            for c in range(K):
+                beta[r, c] = b[r, c]
         for r in range(1, p):
             A[r, r] += lam * sw
         beta[0, K] = 1.0
@@ -136,57 +181,54 @@ def _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, F, J,
             for j in range(N):
                 J[t, c, j] = beta[j + 1, c]
         return
-    # exact: sum_i dw_i [(v'z_i) r_i - lam (v'I'beta)] - (sum_i w_i r_i) v_lin
+    # exact: sum_i dw_i [(v'z_i) r_i - lam (v'I'beta)] D d_i - (sum_i w_i r_i) v_lin
     #        + (sum_i w_i v'z_i) beta_lin  (see _lwr.py)
     cterm = np.zeros(K)
     for c in range(K):
         for r in range(1, p):
             cterm[c] += lam * beta[r, c] * beta[r, K]
-    Jt = np.zeros((K, N))
+    ZB = np.dot(Z, beta)  # (m, K + 1): fitted values and v'z_a
+    gT = np.empty((K, m))
+    Gd = np.empty((m, N))
     sr = np.zeros(K)
     svz = 0.0
-    d = np.empty(N)
-    res = np.empty(K)
     for a in range(m):
-        i = idx[a]
-        vz = beta[0, K]
-        for j in range(N):
-            d[j] = Xn[i, j] - Xq[t, j]
-            vz += beta[j + 1, K] * d[j]
-        for c in range(K):
-            yhat = beta[0, c]
-            for j in range(N):
-                yhat += beta[j + 1, c] * d[j]
-            res[c] = Y[i, c] - yhat
-            sr[c] += w[a] * res[c]
+        vz = ZB[a, K]
         svz += w[a] * vz
         for c in range(K):
-            g = vz * res[c] - cterm[c]
-            for j in range(N):
-                Jt[c, j] += g * dw[a] * D[j] * d[j]
+            res = Yn[a, c] - ZB[a, c]
+            sr[c] += w[a] * res
+            gT[c, a] = vz * res - cterm[c]
+        for j in range(N):
+            Gd[a, j] = dw[a] * D[j] * Z[a, j + 1]
+    Jt = np.dot(gT, Gd)
     for c in range(K):
         for j in range(N):
             J[t, c, j] = Jt[c, j] - sr[c] * beta[j + 1, K] + svz * beta[j + 1, c]
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def local_linear(Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, F, J, info):
+def local_linear(Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, indptr,
+                 indices, F, J, info):
     """Local linear LWR at every row of Xq (B, N), in parallel over rows.
 
     Xn (n, N) stored normalised inputs, Y (n, K) targets, rec (n,) recency
     weights, D (N,) metric diagonal, r2 the squared support radius in q, gauss
     (Gaussian, else tricube), lam the relative ridge, min_eff the smallest
-    n_eff, jac / exact what to compute, gcoef (N + 1, K) the global fallback.
+    n_eff, jac / exact what to compute, gcoef (N + 1, K) the global fallback,
+    (indptr, indices) the candidate samples of each row (:func:`candidates`).
     Writes F (B, K), J (B, K, N) (normalised units) and info (B, 3) =
     (n_eff, fallback flag, (A^-1)_00).
     """
     for t in prange(Xq.shape[0]):
-        _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, F, J, info)
+        _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef,
+             indices[indptr[t]:indptr[t + 1]], F, J, info)
 
 
 @njit(cache=True, error_model="numpy")
-def local_linear_serial(Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, F, J,
-                        info):
+def local_linear_serial(Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, indptr,
+                        indices, F, J, info):
     """:func:`local_linear` on one thread (small batches)."""
     for t in range(Xq.shape[0]):
-        _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, F, J, info)
+        _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef,
+             indices[indptr[t]:indptr[t + 1]], F, J, info)
