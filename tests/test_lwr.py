@@ -159,7 +159,7 @@ def test_batch_equals_single_queries_and_compiled_equals_numpy():
                                                        ("gaussian", 1.5, 2.0),
                                                        ("gaussian", 1.0, np.inf)])
 def test_compiled_batch_path_equals_the_numpy_path_in_ten_inputs(kernel, bandwidth, radius):
-    """The compiled path (one distance product for the batch, candidates, BLAS fits) gives
+    """The compiled path (candidates of the batch from inner products, compiled fits) gives
     the values and exact Jacobians of the NumPy path (k-d tree neighbourhoods) to 1e-10."""
     rng = np.random.default_rng(11)
     X = rng.standard_normal((3000, 10))
@@ -190,7 +190,11 @@ def test_candidates_keep_every_sample_inside_the_support():
     r = 1.0 + rng.uniform(-1e-13, 1e-13, (4, 500, 1))
     X = (Q[:, None, :] + r * u).reshape(-1, 3)
     q = ((X[None] - Q[:, None]) ** 2).sum(-1)  # (4, 2000)
-    indptr, indices = Kn.candidates(Q @ X.T, (X * X).sum(1), (Q * Q).sum(1), 1.0)
+    XT = np.ascontiguousarray(X.T)
+    indptr, indices = Kn.candidates(Q, XT, (X * X).sum(1), 1.0)
+    serial = Kn.candidates_serial(Q, XT, (X * X).sum(1), 1.0)
+    np.testing.assert_array_equal(serial[0], indptr)
+    np.testing.assert_array_equal(serial[1], indices)
     for t in range(4):
         got = set(indices[indptr[t]:indptr[t + 1]].tolist())
         assert set(np.flatnonzero(q[t] < 1.0).tolist()) <= got

@@ -371,15 +371,16 @@ class LWR(LearnerBase):
         """The local linear fits by the compiled kernels of ``_lwr_kernels``."""
         from . import _lwr_kernels as Kn
 
-        Xn, Y, rec, Xs, nx2 = self._kernel_tables()
+        Xn, Y, rec, XsT, nx2 = self._kernel_tables()
         B, N, K = X.shape[0], c["n_in"], c["n_out"]
         Xq = np.ascontiguousarray(X / self.x_scale_)
         gauss = self.kernel == "gaussian"
         r2 = c["radius"]**2 if gauss else 1.0
         if np.isfinite(r2):
-            Qs = Xq * np.sqrt(self.D_)
-            indptr, indices = Kn.candidates(Qs @ Xs.T, nx2, np.einsum("bn,bn->b", Qs, Qs),
-                                            float(r2))
+            find = Kn.candidates if B * Xn.shape[0] >= Kn.PARALLEL_MIN_WORK \
+                else Kn.candidates_serial
+            indptr, indices = find(np.ascontiguousarray(Xq * np.sqrt(self.D_)), XsT, nx2,
+                                   float(r2))
         else:  # every stored sample is in every neighbourhood
             n = Xn.shape[0]
             indptr, indices = np.arange(B + 1, dtype=np.int64) * n, np.tile(np.arange(n), B)
@@ -398,15 +399,15 @@ class LWR(LearnerBase):
         return out
 
     def _kernel_tables(self):
-        """Cached (x~ (n, N), Y, recency weights (n,), x~ sqrt(D) (n, N), its squared norms)."""
+        """Cached (x~ (n, N), Y, recency weights (n,), (x~ sqrt(D))' (N, n), its squared norms)."""
         tables = self.__dict__.get("_tables")
         if tables is None or not np.array_equal(tables[-1], self.D_):
             Xn = np.ascontiguousarray(self.X_ / self.x_scale_)
-            Xs = np.ascontiguousarray(Xn * np.sqrt(self.D_))
+            Xs = Xn * np.sqrt(self.D_)
             tables = (Xn, np.ascontiguousarray(self.Y_),
                       np.ascontiguousarray(self._recency_weights(self.age_batch_,
                                                                  self.n_batches_)),
-                      Xs, np.einsum("in,in->i", Xs, Xs), self.D_.copy())
+                      np.ascontiguousarray(Xs.T), np.einsum("in,in->i", Xs, Xs), self.D_.copy())
             self.__dict__["_tables"] = tables
         return tables[:-1]
 

@@ -2,22 +2,24 @@
 
 A query batch is answered in two steps:
 
-1. **Support.** One matrix product S = Q~ X~' of the scaled queries and the
-   scaled stored inputs (x~ sqrt(diag D), BLAS) gives every squared distance
-   q_ti = |x_i|^2 + |x_t|^2 - 2 S_ti at once; the pairs with q_ti below the
-   support radius (plus a rounding margin) are the candidates
-   (:func:`candidates`, compressed rows, stored samples in ascending order).
-2. **Fits** (``prange`` over the batch): each query recomputes the exact
-   q_ti = sum_j D_j (x_ij - x_tj)^2 of its candidates (so the support and the
+1. **Support** (:func:`candidates`). With the scaled inputs x^ = x~ sqrt(diag D),
+   q_ti = |x^_i|^2 + |x^_t|^2 - 2 x^_t . x^_i for every query t and stored
+   sample i, by one vectorised pass over the stored samples per query; the pairs
+   with q_ti below the support radius (plus a rounding margin) are the candidates
+   (compressed rows, stored samples in ascending order).
+2. **Fits** (``prange`` over the batch). Each query recomputes the exact
+   q_ti = sum_j D_j (x~_ij - x~_tj)^2 of its candidates (so the support and the
    weights do not depend on the rounding of step 1), gathers its neighbourhood
-   into dense matrices and forms the normal equations of the local linear model
-   [1, d] with the relative ridge on the slopes, the residuals and the Jacobian
-   sums of the module notes of ``_lwr.py`` by matrix products (BLAS), and solves
-   for beta and v = A^-1 e_1 by Cholesky.
+   by columns, forms the normal equations of the local linear model [1, d] with
+   the relative ridge on the slopes, the residuals and the Jacobian sums of the
+   module notes of ``_lwr.py`` as dot products over the neighbourhood
+   (contiguous, so the compiler vectorises them), and solves for beta and
+   v = A^-1 e_1 by Cholesky.
 
-The formulas are those of the NumPy path of ``_lwr.py`` (which serves the
-quadratic model and the variances). Inputs are normalised (x~ = x / x_scale)
-by the caller; the Jacobian is returned in normalised units.
+No BLAS call is made: a threaded BLAS on a busy machine can cost more than the
+products themselves. The formulas are those of the NumPy path of ``_lwr.py``
+(which serves the quadratic model and the variances). Inputs are normalised
+(x~ = x / x_scale) by the caller; the Jacobian is returned in normalised units.
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ import numpy as np
 from numba import njit, prange
 
 # a query batch pays the threads' start-up once every thread gets this much work
-PARALLEL_MIN_WORK = 200_000  # (query, neighbour) pairs
+PARALLEL_MIN_WORK = 50_000  # (query, stored sample) pairs
 # relative rounding margin of the support test of step 1 (the exact test follows)
 _MARGIN = 1e-9
 
@@ -63,31 +65,78 @@ def _cholesky_solve(A, rhs):
 
 
 @njit(cache=True)
-def candidates(S, nx2, nq2, r2):
+def _candidate_row(t, Qs, XsT, a, r2, out):
+    """Candidates of query t written to ``out`` (n,); their number."""
+    N = Qs.shape[1]
+    n = XsT.shape[1]
+    nq2 = 0.0
+    for j in range(N):
+        nq2 += Qs[t, j] * Qs[t, j]
+    rhs = r2 + _MARGIN - nq2 * (1.0 - _MARGIN)
+    s = np.zeros(n)
+    for j in range(N):
+        qj = 2.0 * Qs[t, j]
+        for i in range(n):
+            s[i] += qj * XsT[j, i]
+    k = 0
+    for i in range(n):  # branch-free compaction
+        out[k] = i
+        k += a[i] - s[i] < rhs
+    return k
+
+
+@njit(cache=True, parallel=True)
+def candidates(Qs, XsT, nx2, r2):
     """Compressed rows (indptr (B + 1,), indices) of the pairs with q_ti < r2 (+ margin).
 
-    S (B, n) = Q~ X~' of the scaled queries and stored inputs, nx2 (n,) and nq2
-    (B,) their squared norms. The test q_ti = nx2_i + nq2_t - 2 S_ti <
-    r2 + m (nx2_i + nq2_t + 1), with the relative margin m = ``_MARGIN``, covers
-    the rounding of that difference.
+    Qs (B, N) scaled queries, XsT (N, n) the scaled stored inputs (transposed),
+    nx2 (n,) their squared norms. The test q_ti = nx2_i + |Qs_t|^2 - 2 Qs_t . x_i
+    < r2 + m (nx2_i + |Qs_t|^2 + 1), with the relative margin m = ``_MARGIN``,
+    covers the rounding of that difference; stored samples in ascending order.
+    In parallel over the queries (:func:`candidates_serial` on one thread).
     """
-    B, n = S.shape
+    B = Qs.shape[0]
+    n = XsT.shape[1]
     a = nx2 * (1.0 - _MARGIN)
-    buf = np.empty(n + 1, dtype=np.int64)
-    rows = []
+    rows = np.empty((B, n + 1), dtype=np.int64)
+    counts = np.empty(B, dtype=np.int64)
+    for t in prange(B):
+        counts[t] = _candidate_row(t, Qs, XsT, a, r2, rows[t])
+    return _compress(rows, counts)
+
+
+@njit(cache=True)
+def candidates_serial(Qs, XsT, nx2, r2):
+    """:func:`candidates` on one thread (small batches)."""
+    B = Qs.shape[0]
+    n = XsT.shape[1]
+    a = nx2 * (1.0 - _MARGIN)
+    rows = np.empty((B, n + 1), dtype=np.int64)
+    counts = np.empty(B, dtype=np.int64)
+    for t in range(B):
+        counts[t] = _candidate_row(t, Qs, XsT, a, r2, rows[t])
+    return _compress(rows, counts)
+
+
+@njit(cache=True)
+def _compress(rows, counts):
+    B = counts.shape[0]
     indptr = np.zeros(B + 1, dtype=np.int64)
     for t in range(B):
-        rhs = r2 + _MARGIN - nq2[t] * (1.0 - _MARGIN)
-        k = 0
-        for i in range(n):  # branch-free compaction
-            buf[k] = i
-            k += a[i] - 2.0 * S[t, i] < rhs
-        rows.append(buf[:k].copy())
-        indptr[t + 1] = indptr[t] + k
+        indptr[t + 1] = indptr[t] + counts[t]
     indices = np.empty(indptr[B], dtype=np.int64)
     for t in range(B):
-        indices[indptr[t]:indptr[t + 1]] = rows[t]
+        indices[indptr[t]:indptr[t + 1]] = rows[t, :counts[t]]
     return indptr, indices
+
+
+@njit(cache=True, fastmath={"reassoc", "contract"})
+def _dot(a, b):
+    """Sum of a_i b_i in any order (lets the compiler vectorise the reduction)."""
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
 
 
 @njit(cache=True, error_model="numpy")
@@ -96,28 +145,27 @@ def _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, cand,
     K = Y.shape[1]
     p = N + 1
     nc = cand.shape[0]
+    # the neighbourhood by columns: ZT[r] = (z_a[r])_a with z_a = [1, d_a], ZwT[r] = w_a z_a[r];
+    # every candidate is written, and kept (m advances) if inside the support
+    ZT = np.empty((p, nc))
     idx = np.empty(nc, dtype=np.int64)
     qs = np.empty(nc)
     m = 0
-    qmin = np.inf
     for a in range(nc):
         i = cand[a]
         q = 0.0
         for j in range(N):
             dj = Xn[i, j] - Xq[t, j]
+            ZT[j + 1, m] = dj
             q += D[j] * dj * dj
-            if q >= r2:
-                break
-        if q < r2:
-            idx[m] = i
-            qs[m] = q
-            m += 1
-            if q < qmin:
-                qmin = q
+        idx[m] = i
+        qs[m] = q
+        m += q < r2
+    qmin = np.inf
+    for a in range(m):
+        qmin = min(qmin, qs[a])
     w = np.empty(m)
     dw = np.empty(m)  # -2 K'(q) (shifted like K)
-    sw = 0.0
-    sw2 = 0.0
     for a in range(m):
         q = qs[a]
         if gauss:
@@ -130,32 +178,33 @@ def _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, cand,
             dk = 9.0 * u * s * s
         w[a] = k * rec[idx[a]]
         dw[a] = dk * rec[idx[a]]
+    sw = 0.0
+    sw2 = 0.0
+    for a in range(m):
         sw += w[a]
         sw2 += w[a] * w[a]
     n_eff = sw * sw / sw2 if sw2 > 0.0 else 0.0
     info[t, 0] = n_eff
     ok = sw > 0.0 and n_eff >= min_eff
     beta = np.zeros((p, K + 1))
+    ZwT = np.empty((p, m))
+    YT = np.empty((K, m))
     if ok:
-        Z = np.empty((m, p))  # rows z_a = [1, d_a]
-        Zw = np.empty((m, p))  # rows w_a z_a
-        Yn = np.empty((m, K))
         for a in range(m):
+            ZT[0, a] = 1.0
             i = idx[a]
-            wa = w[a]
-            Z[a, 0] = 1.0
-            Zw[a, 0] = wa
-            for j in range(N):
-                dj = Xn[i, j] - Xq[t, j]
-                Z[a, j + 1] = dj
-                Zw[a, j + 1] = wa * dj
             for c in range(K):
-                Yn[a, c] = Y[i, c]
-        A = np.dot(Zw.T, Z)
-        b = np.dot(Zw.T, Yn)
+                YT[c, a] = Y[i, c]
         for r in range(p):
+            for a in range(m):
+                ZwT[r, a] = w[a] * ZT[r, a]
+        A = np.empty((p, p))
+        for r in range(p):
+            for c in range(r + 1):
+                A[r, c] = _dot(ZwT[r], ZT[c])
+                A[c, r] = A[r, c]
             for c in range(K):
-                beta[r, c] = b[r, c]
+                beta[r, c] = _dot(ZwT[r], YT[c])
         for r in range(1, p):
             A[r, r] += lam * sw
         beta[0, K] = 1.0
@@ -183,28 +232,27 @@ def _one(t, Xq, Xn, Y, rec, D, r2, gauss, lam, min_eff, jac, exact, gcoef, cand,
         return
     # exact: sum_i dw_i [(v'z_i) r_i - lam (v'I'beta)] D d_i - (sum_i w_i r_i) v_lin
     #        + (sum_i w_i v'z_i) beta_lin  (see _lwr.py)
-    cterm = np.zeros(K)
+    fit = np.zeros((K + 1, m))  # fitted values beta_c'z_a and, last, v'z_a
+    for c in range(K + 1):
+        for r in range(p):
+            br = beta[r, c]
+            for a in range(m):
+                fit[c, a] += br * ZT[r, a]
+    vz = fit[K]
+    svz = _dot(w, vz)
+    g = np.empty(m)
     for c in range(K):
+        cterm = 0.0
         for r in range(1, p):
-            cterm[c] += lam * beta[r, c] * beta[r, K]
-    ZB = np.dot(Z, beta)  # (m, K + 1): fitted values and v'z_a
-    gT = np.empty((K, m))
-    Gd = np.empty((m, N))
-    sr = np.zeros(K)
-    svz = 0.0
-    for a in range(m):
-        vz = ZB[a, K]
-        svz += w[a] * vz
-        for c in range(K):
-            res = Yn[a, c] - ZB[a, c]
-            sr[c] += w[a] * res
-            gT[c, a] = vz * res - cterm[c]
+            cterm += lam * beta[r, c] * beta[r, K]
+        sr = 0.0
+        for a in range(m):
+            res = YT[c, a] - fit[c, a]
+            sr += w[a] * res
+            g[a] = (vz[a] * res - cterm) * dw[a]
         for j in range(N):
-            Gd[a, j] = dw[a] * D[j] * Z[a, j + 1]
-    Jt = np.dot(gT, Gd)
-    for c in range(K):
-        for j in range(N):
-            J[t, c, j] = Jt[c, j] - sr[c] * beta[j + 1, K] + svz * beta[j + 1, c]
+            J[t, c, j] = (D[j] * _dot(g, ZT[j + 1]) - sr * beta[j + 1, K]
+                          + svz * beta[j + 1, c])
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
