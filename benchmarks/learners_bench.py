@@ -3,7 +3,8 @@
 Usage::
 
     python benchmarks/learners_bench.py [--n 20000] [--kinds lwr,knn,rbf,lwpr,gp] [--repeats 5]
-        [--problems kawato,cross] [--options '{"lwr": {"bandwidth": 0.8}}']
+        [--problems kawato,cross,lwr_query] [--options '{"lwr": {"bandwidth": 0.8}}']
+        [--baseline-rev REV]
 
 Problems
 --------
@@ -32,6 +33,15 @@ values only, and values plus Jacobians; the fastest of ``--repeats``),
 per output: receptive fields, stored samples or centres) and, for LWR, the
 fraction of reach states answered by the global fallback. Kinds registered but
 not available in this version are listed with ``"available": false``.
+
+* ``lwr_query`` (LWR only, on the ``kawato`` data and reach): values + Jacobians of
+  the 50-row trajectory query by the current compiled path, by the compiled
+  kernel of ``--baseline-rev`` (a per-query scan of every stored sample; its
+  ``_lwr_kernels.py`` is read from git and compiled in this process) and by the
+  NumPy path (k-d tree neighbourhoods); the fastest wall-clock and process-CPU
+  (all threads) times of ``--repeats`` [ms], the ratios baseline / current, and the largest
+  differences of the current values and Jacobians from both (relative to the
+  largest entry).
 """
 from __future__ import annotations
 
@@ -172,6 +182,89 @@ def bench_cross(kind, data, repeats, options=None):
             "num_rfs": [int(v) for v in learner.num_rfs]}
 
 
+BASELINE_REV = "a38ce74"  # the last commit whose LWR kernel scans every sample per query
+
+
+def _best_cpu(fn, repeats):
+    """(fastest wall-clock, fastest process-CPU) time of ``fn`` [s] after one warm-up call."""
+    fn()
+    wall, cpu = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return min(wall), min(cpu)
+
+
+def _baseline_kernels(rev):
+    """The ``_lwr_kernels`` module of git revision ``rev``, imported from a temporary file."""
+    import importlib.util
+    import subprocess
+    import tempfile
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    src = subprocess.run(["git", "-C", root, "show", f"{rev}:ilqg_ld/learners/_lwr_kernels.py"],
+                         check=True, capture_output=True, text=True).stdout
+    folder = tempfile.mkdtemp(prefix="lwr_baseline_")
+    path = os.path.join(folder, "lwr_kernels_baseline.py")
+    with open(path, "w") as fh:
+        fh.write(src)
+    spec = importlib.util.spec_from_file_location("lwr_kernels_baseline", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def bench_lwr_query(data, repeats, options=None, baseline_rev=BASELINE_REV):
+    import ilqg_ld
+    from scenarios._setup import family_learner
+
+    plant, study, Z, Y, _, _, (Xn, Un) = data
+    lwr = family_learner({"kind": "lwr", **(options or {})}, plant, study.seed)
+    lwr.partial_fit(Z, Y)
+    Zr = np.asarray(ilqg_ld.LearnedDynamics(plant, study.dt, lwr).inputs(Xn[: Un.shape[0]],
+                                                                          Un))[:50]
+    c = lwr._validated()
+    if lwr.degree != 1:
+        raise SystemExit("lwr_query compares the compiled (degree 1) paths")
+    old = _baseline_kernels(baseline_rev)
+    tables = lwr._kernel_tables()
+    gauss = lwr.kernel == "gaussian"
+    r2 = c["radius"] ** 2 if gauss else 1.0
+    Xq = np.ascontiguousarray(Zr / lwr.x_scale_)
+    B, K, N = Zr.shape[0], c["n_out"], c["n_in"]
+
+    def baseline():
+        F, J, info = np.empty((B, K)), np.empty((B, K, N)), np.empty((B, 3))
+        kern = old.local_linear if B * Z.shape[0] >= old.PARALLEL_MIN_WORK \
+            else old.local_linear_serial
+        kern(Xq, tables[0], tables[1], tables[2], lwr.D_, float(r2), gauss, float(lwr.ridge),
+             float(c["min_eff"]), True, lwr.jacobian == "exact", lwr.global_coef_, F, J, info)
+        return F, J / lwr.x_scale_
+
+    def numpy_path():
+        idx, mask = lwr._neighbours(Xq, 1.0 if not gauss else c["radius"])
+        out = lwr._local(Xq, idx, mask, c, True, False, False)
+        return out["f"], out["J"]
+
+    F, J = lwr.predict_jacobian(Zr)
+    out = {"n_stored": int(Z.shape[0]), "rows": int(B), "baseline_rev": baseline_rev,
+           "mean_neighbours": float(np.mean([len(a) for a in lwr.active_set(Zr)]))}
+    for name, fn in (("current", lambda: lwr.predict_jacobian(Zr)), ("baseline", baseline),
+                     ("numpy_tree", numpy_path)):
+        wall, cpu = _best_cpu(fn, repeats)
+        out[f"{name}_ms"], out[f"{name}_cpu_ms"] = 1e3 * wall, 1e3 * cpu
+        if name != "current":
+            Fo, Jo = fn()
+            out[f"max_rel_diff_values_vs_{name}"] = float(np.abs(F - Fo).max() / np.abs(Fo).max())
+            out[f"max_rel_diff_jacobians_vs_{name}"] = float(np.abs(J - Jo).max()
+                                                             / np.abs(Jo).max())
+            out[f"speedup_vs_{name}"] = out[f"{name}_ms"] / out["current_ms"]
+            out[f"speedup_cpu_vs_{name}"] = out[f"{name}_cpu_ms"] / out["current_cpu_ms"]
+    return out
+
+
 def main(argv=None):
     from ilqg_ld.learners import LEARNER_KINDS, available_kinds
 
@@ -180,7 +273,10 @@ def main(argv=None):
     ap.add_argument("--kinds", default=",".join(LEARNER_KINDS),
                     help="comma-separated learner kinds (default: every registered kind)")
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--problems", default="kawato,cross")
+    ap.add_argument("--problems", default="kawato,cross",
+                    help="comma-separated: kawato, cross, lwr_query (LWR only)")
+    ap.add_argument("--baseline-rev", default=BASELINE_REV,
+                    help="git revision of the LWR kernel lwr_query compares with")
     ap.add_argument("--options", default="{}",
                     help='JSON {kind: {option: value}} on top of each kind\'s defaults')
     args = ap.parse_args(argv)
@@ -195,17 +291,20 @@ def main(argv=None):
            "python": platform.python_version(), "machine": platform.machine(),
            "results": {}}
     data = {}
-    if "kawato" in problems:
-        data["kawato"] = kawato_data(args.n)
+    if "kawato" in problems or "lwr_query" in problems:
+        data["kawato"] = data["lwr_query"] = kawato_data(args.n)
     if "cross" in problems:
         data["cross"] = cross_data()
-    bench = {"kawato": bench_kawato, "cross": bench_cross}
+    bench = {"kawato": bench_kawato, "cross": bench_cross,
+             "lwr_query": lambda kind, d, r, o: bench_lwr_query(d, r, o, args.baseline_rev)}
     for kind in kinds:
         entry = {}
         if kind not in available_kinds():
             doc["results"][kind] = {"available": False}
             continue
         for prob in problems:
+            if prob == "lwr_query" and kind != "lwr":
+                continue
             entry[prob] = bench[prob](kind, data[prob], args.repeats, options.get(kind))
             print(f"{kind} {prob} done", file=sys.stderr, flush=True)
         doc["results"][kind] = {"available": True, **entry}

@@ -147,7 +147,7 @@ def test_batch_equals_single_queries_and_compiled_equals_numpy():
         f1, j1 = m.predict_jacobian(x)
         np.testing.assert_allclose(f1, F[t], rtol=1e-13)
         np.testing.assert_allclose(j1, J[t], rtol=1e-12, atol=1e-13)
-    c = m._checked()  # the NumPy path (quadratic model, variances) agrees with the compiled one
+    c = m._validated()  # the NumPy path (quadratic model, variances) agrees with the compiled one
     Xt = Q2 / m.x_scale_
     idx, mask = m._neighbours(Xt, 4.0)
     out = m._local(Xt, idx, mask, c, True, False, False)
@@ -168,7 +168,7 @@ def test_compiled_batch_path_equals_the_numpy_path_in_ten_inputs(kernel, bandwid
     Q = X[:40] + 0.05 * rng.standard_normal((40, 10))  # queries near the data, some far
     Q[-3:] *= 3.0
     F, J = m.predict_jacobian(Q)
-    c = m._checked()
+    c = m._validated()
     r = 1.0 if kernel == "tricube" else radius
     idx, mask = m._neighbours(Q, r)
     out = m._local(Q, idx, mask, c, True, False, False)

@@ -76,7 +76,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._lwl_base import ArrayStateLearner, check_state_arrays
+from ._base import LearnerBase, check_state_arrays
 from ..validation import as_float_array, check_choice, check_int, check_real
 
 __all__ = ["BayesianLWR"]
@@ -231,7 +231,7 @@ def _posterior_mean(Xb, Y, w, s, psi_z, sigma_b0):
     return mu
 
 
-class BayesianLWR(ArrayStateLearner):
+class BayesianLWR(LearnerBase):
     """Bayesian locally weighted regression with kernel shaping (memory-based local models).
 
     ``__init__`` only stores the hyperparameters. The module notes give the
@@ -307,6 +307,7 @@ class BayesianLWR(ArrayStateLearner):
     _FORMAT = "ilqg_ld.BayesianLWR"
     _VERSION = 1
     _KIND = "blwr"
+    _CACHES = ("_packed", "_cache")  # validated parameters, prediction tables
     _STRUCTURAL = ("n_in", "n_out", "norm_in", "norm_out")
     _STATE_KEYS = _STATE
 
@@ -447,7 +448,7 @@ class BayesianLWR(ArrayStateLearner):
             On a bad shape, type or non-finite value; the model is unchanged.
         """
         p = self._validated()
-        X, Y = self._check_xy(x, y, p["n"], p["nout"])
+        X, Y = self._check_xy(x, y)
         self._learn(X, Y)
         return self.predict(X[0])
 
@@ -470,7 +471,7 @@ class BayesianLWR(ArrayStateLearner):
             On bad shapes, types or non-finite values; the model is unchanged.
         """
         p = self._validated()
-        X, Y = self._check_XY(X, Y, p["n"], p["nout"], "BayesianLWR")
+        X, Y = self._check_XY(X, Y)
         self._learn(X, Y)
         return self
 
@@ -488,7 +489,7 @@ class BayesianLWR(ArrayStateLearner):
             ``self``.
         """
         p = self._validated()
-        X, Y = self._check_XY(X, Y, p["n"], p["nout"], "BayesianLWR")
+        X, Y = self._check_XY(X, Y)
         self.reset()
         self._learn(X, Y)
         return self
@@ -582,7 +583,7 @@ class BayesianLWR(ArrayStateLearner):
     # ------------------------------------------------------------ prediction
     def _blend(self, X, want_J, want_var):
         p = self._validated()
-        Xa, single = self._rows(X, p["n"], "X", "BayesianLWR")
+        Xa, single = self._query(X, fitted=False)
         st = self.__dict__.get("_state")
         B, d, K = Xa.shape[0], p["n"], p["nout"]
         if st is None or st["C"].shape[0] == 0:

@@ -51,7 +51,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._lwl_base import ArrayStateLearner, check_state_arrays
+from ._base import LearnerBase, check_state_arrays
 from ..validation import as_float_array, check_choice, check_int, check_real
 
 __all__ = ["CMAC"]
@@ -126,7 +126,7 @@ def _lms(A, G, Yn, W, hits, beta, normalise, Yp):
             Yp[p, o] = acc
 
 
-class CMAC(ArrayStateLearner):
+class CMAC(LearnerBase):
     """Cerebellar Model Articulation Controller (tile coding with LMS), discrete or continuous.
 
     ``__init__`` only stores the hyperparameters (validated at the first call
@@ -190,6 +190,7 @@ class CMAC(ArrayStateLearner):
     _FORMAT = "ilqg_ld.CMAC"
     _VERSION = 1
     _KIND = "cmac"
+    _CACHES = ("_packed", "_cache")  # validated parameters, prediction tables
     _STRUCTURAL = ("n_in", "n_out", "n_tilings", "quantum", "low", "high", "norm_in",
                    "norm_out", "offsets", "table_size")
     _STATE_KEYS = ("W", "hits", "cnt")
@@ -332,7 +333,7 @@ class CMAC(ArrayStateLearner):
             On a bad shape, type or non-finite value; the model is unchanged.
         """
         p = self._validated()
-        X, Y = self._check_xy(x, y, p["n"], p["nout"])
+        X, Y = self._check_xy(x, y)
         return self._learn_rows(X, Y)[0]
 
     def partial_fit(self, X, Y):
@@ -354,7 +355,7 @@ class CMAC(ArrayStateLearner):
             On bad shapes, types or non-finite values; the model is unchanged.
         """
         p = self._validated()
-        X, Y = self._check_XY(X, Y, p["n"], p["nout"], "CMAC")
+        X, Y = self._check_XY(X, Y)
         self._learn_rows(X, Y)
         return self
 
@@ -380,7 +381,7 @@ class CMAC(ArrayStateLearner):
         if not isinstance(shuffle, (bool, np.bool_)):
             raise TypeError(f"shuffle must be a bool, got {type(shuffle).__name__}")
         p = self._validated()
-        X, Y = self._check_XY(X, Y, p["n"], p["nout"], "CMAC")
+        X, Y = self._check_XY(X, Y)
         self.reset()
         for e in range(n_epochs):
             order = (np.random.default_rng(seed + e).permutation(X.shape[0]) if shuffle
@@ -430,7 +431,7 @@ class CMAC(ArrayStateLearner):
             Output units.
         """
         p, st = self._state_or_empty()
-        Xa, single = self._rows(X, p["n"], "X", "CMAC")
+        Xa, single = self._query(X, fitted=False)
         y = self._value(p, st, Xa / p["norm_in"])[0] * p["norm_out"]
         return y[0] if single else y
 
@@ -454,7 +455,7 @@ class CMAC(ArrayStateLearner):
             Output units per input unit.
         """
         p, st = self._state_or_empty()
-        Xa, single = self._rows(X, p["n"], "X", "CMAC")
+        Xa, single = self._query(X, fitted=False)
         Xn = Xa / p["norm_in"]
         B, n, nout = Xn.shape[0], p["n"], p["nout"]
         y, parts = self._value(p, st, Xn)
@@ -494,7 +495,7 @@ class CMAC(ArrayStateLearner):
             Values in [0, 1], repeated per output.
         """
         p, st = self._state_or_empty()
-        Xa, single = self._rows(X, p["n"], "X", "CMAC")
+        Xa, single = self._query(X, fitted=False)
         if "empty" in st:
             f = np.zeros(Xa.shape[0])
         else:
@@ -536,7 +537,7 @@ class CMAC(ArrayStateLearner):
             Inputs, input units.
         """
         p = self._validated()
-        Xa, _ = self._rows(X, p["n"], "X", "CMAC")
+        Xa, _ = self._query(X, fitted=False)
         return self._cells(p, Xa / p["norm_in"])[0]
 
 

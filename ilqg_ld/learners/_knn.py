@@ -80,8 +80,10 @@ class KNNRegressor(LearnerBase):
 
     _KIND = "knn"
     _FORMAT = "ilqg_ld.KNNRegressor"
-    _VERSION = 1
+    _VERSION = 2  # 2: the family's header (``learned``, tagged ndarray parameters)
+    _READS = (1, 2)
     _STRUCTURAL = ("n_in", "n_out", "x_scale")
+    _CACHES = ("_tree",)
     _ARRAYS = ("X_", "Y_", "x_scale_")
 
     def __init__(self, n_in, n_out, *, n_neighbors=5, weights="uniform", power=None,
@@ -95,13 +97,7 @@ class KNNRegressor(LearnerBase):
         self.jacobian = jacobian
         self.ridge = ridge
 
-    def _is_fitted(self):
-        return "X_" in self.__dict__
-
-    def _params_changed(self, names):
-        self.__dict__.pop("_tree", None)
-
-    def _checked(self):
+    def _validated(self):
         self._dims()
         check_int(self.n_neighbors, "n_neighbors", low=1)
         check_choice(self.weights, "weights", WEIGHTS)
@@ -133,7 +129,7 @@ class KNNRegressor(LearnerBase):
         -------
         self
         """
-        self._checked()
+        self._validated()
         X, Y = self._check_XY(X, Y)
         xs = self._scale_from(X)
         self.X_, self.Y_, self.x_scale_ = X.copy(), Y.copy(), xs
@@ -159,16 +155,11 @@ class KNNRegressor(LearnerBase):
         """
         if not self._is_fitted():
             return self.fit(X, Y)
-        self._checked()
+        self._validated()
         X, Y = self._check_XY(X, Y)
         self.X_, self.Y_ = np.vstack([self.X_, X]), np.vstack([self.Y_, Y])
         self.__dict__.pop("_tree", None)
         return self
-
-    def __getstate__(self):
-        state = dict(self.__dict__)
-        state.pop("_tree", None)  # a cache, rebuilt on first use
-        return state
 
     # --------------------------------------------------------- prediction
     def _k(self):
@@ -207,7 +198,7 @@ class KNNRegressor(LearnerBase):
 
     def _values(self, Xt, jac):
         """Normalised-unit values (B, K) and (if ``jac``) Jacobians (B, K, N)."""
-        p = self._checked()
+        p = self._validated()
         Xn = self.X_ / self.x_scale_
         if self.weights == "shepard":
             B, n, N = Xt.shape[0], Xn.shape[0], Xn.shape[1]
@@ -246,40 +237,9 @@ class KNNRegressor(LearnerBase):
         J = (fp[:, :N] - fp[:, N:]) / (2.0 * delta[:, :, None])  # (B, N, K)
         return f, np.swapaxes(J, 1, 2).copy()
 
-    def predict(self, X):
-        """Predicted outputs.
-
-        Parameters
-        ----------
-        X : array_like, shape (n, n_in) or (n_in,)
-            Query inputs, raw units.
-
-        Returns
-        -------
-        ndarray, shape (n, n_out) or (n_out,)
-        """
-        X, single = self._query(X)
-        f, _ = self._values(X / self.x_scale_, False)
-        return f[0] if single else f
-
-    def predict_jacobian(self, X):
-        """Predictions and Jacobians (analytic, or the secant / local fit for ``"uniform"``).
-
-        Parameters
-        ----------
-        X : array_like, shape (n, n_in) or (n_in,)
-
-        Returns
-        -------
-        Y : ndarray, shape (n, n_out)
-            Same values as :meth:`predict`.
-        J : ndarray, shape (n, n_out, n_in)
-            Raw units (see module notes for what it is in each mode).
-        """
-        X, single = self._query(X)
-        f, J = self._values(X / self.x_scale_, True)
-        J = np.ascontiguousarray(J / self.x_scale_)
-        return (f[0], J[0]) if single else (f, J)
+    def _outputs(self, X, *, jac=False, conf=False):
+        f, J = self._values(X / self.x_scale_, jac)
+        return {"f": f, "J": J / self.x_scale_} if jac else {"f": f}
 
     def active_set(self, X):
         """Indices of the k nearest samples per query (all samples for Shepard), for tests.
@@ -294,7 +254,7 @@ class KNNRegressor(LearnerBase):
             Sorted per row.
         """
         X, _ = self._query(X)
-        self._checked()
+        self._validated()
         if self.weights == "shepard":
             return np.broadcast_to(np.arange(self.X_.shape[0]), (X.shape[0], self.X_.shape[0]))
         return np.sort(self._nearest(X / self.x_scale_)[1], axis=1)

@@ -131,8 +131,10 @@ class LWR(LearnerBase):
 
     _KIND = "lwr"
     _FORMAT = "ilqg_ld.LWR"
-    _VERSION = 1
+    _VERSION = 2  # 2: the family's header (``learned``, tagged ndarray parameters)
+    _READS = (1, 2)
     _STRUCTURAL = ("n_in", "n_out", "x_scale")
+    _CACHES = ("_tree", "_tables")
     _ARRAYS = ("X_", "Y_", "age_batch_", "x_scale_", "D_", "global_coef_", "global_std_")
     _SCALARS = ("n_batches_", "cv_scores_")
 
@@ -154,13 +156,9 @@ class LWR(LearnerBase):
         self.seed = seed
 
     # ------------------------------------------------------------- checks
-    def _is_fitted(self):
-        return "X_" in self.__dict__
-
     def _params_changed(self, names):
         # a new bandwidth replaces the metric in use (and any searched one); a new ridge or
         # recency refits the global fallback; both at the next (validated) call
-        self._drop_caches()
         if self._is_fitted() and "bandwidth" in names:
             self.__dict__["_stale_metric"] = True
         if self._is_fitted() and names & {"ridge", "recency"}:
@@ -175,7 +173,7 @@ class LWR(LearnerBase):
                 self.X_ / self.x_scale_, self.Y_,
                 self._recency_weights(self.age_batch_, self.n_batches_), float(self.ridge))
 
-    def _checked(self):
+    def _validated(self):
         """Validated hyperparameters as a dict."""
         n_in, n_out = self._dims()
         check_choice(self.kernel, "kernel", KERNELS)
@@ -230,7 +228,7 @@ class LWR(LearnerBase):
         -------
         self
         """
-        self._checked()
+        self._validated()
         X, Y = self._check_XY(X, Y)
         D = self._metric()
         self._scale_from(X)
@@ -260,7 +258,7 @@ class LWR(LearnerBase):
         ValueError, TypeError
             On bad shapes or non-finite values; the model is then unchanged.
         """
-        self._checked()
+        self._validated()
         X, Y = self._check_XY(X, Y)
         if self._is_fitted():
             self._metric()  # validated before anything changes
@@ -326,15 +324,9 @@ class LWR(LearnerBase):
             self.__dict__["_tree"] = tree
         return tree
 
-    def __getstate__(self):
-        state = dict(self.__dict__)
-        state.pop("_tree", None)  # caches, rebuilt on first use
-        state.pop("_tables", None)
-        return state
-
     def _drop_caches(self):
-        self.__dict__.pop("_tree", None)
-        self.__dict__.pop("_tables", None)
+        for key in self._CACHES:
+            self.__dict__.pop(key, None)
 
     def _neighbours(self, Xt, radius):
         """Padded neighbour indices (B, m) and a validity mask, by the k-d tree."""
@@ -353,7 +345,7 @@ class LWR(LearnerBase):
 
     def _evaluate(self, X, *, jac, var, loo=False):
         """Local fits at the raw-unit rows X (B, n_in): a dict of values and statistics."""
-        c = self._checked()
+        c = self._validated()
         self._refresh()
         if self.degree == 1 and not var:
             return self._compiled(X, c, jac)
@@ -505,41 +497,8 @@ class LWR(LearnerBase):
             out["sd"] = sd
         return out
 
-    def predict(self, X):
-        """Local-fit predictions.
-
-        Parameters
-        ----------
-        X : array_like, shape (n, n_in) or (n_in,)
-            Query inputs, raw units.
-
-        Returns
-        -------
-        ndarray, shape (n, n_out) or (n_out,)
-            Predictions, output units (the global linear fallback where the
-            neighbourhood is too thin).
-        """
-        X, single = self._query(X)
-        f = self._evaluate(X, jac=False, var=False)["f"]
-        return f[0] if single else f
-
-    def predict_jacobian(self, X):
-        """Predictions and their input derivatives (exact or local slope, per ``jacobian``).
-
-        Parameters
-        ----------
-        X : array_like, shape (n, n_in) or (n_in,)
-
-        Returns
-        -------
-        Y : ndarray, shape (n, n_out)
-            Same values as :meth:`predict`.
-        J : ndarray, shape (n, n_out, n_in)
-            J[t, k, j] = dY[t, k] / dX[t, j], raw units (see module notes).
-        """
-        X, single = self._query(X)
-        out = self._evaluate(X, jac=True, var=False)
-        return (out["f"][0], out["J"][0]) if single else (out["f"], out["J"])
+    def _outputs(self, X, *, jac=False, conf=False):
+        return self._evaluate(X, jac=jac, var=conf)
 
     def predict_conf(self, X):
         """Predictions and the local predictive standard deviation.
@@ -556,9 +515,7 @@ class LWR(LearnerBase):
             most one residual degree of freedom; the global fit's residual standard
             deviation where the fallback is used.
         """
-        X, single = self._query(X)
-        out = self._evaluate(X, jac=False, var=True)
-        return (out["f"][0], out["sd"][0]) if single else (out["f"], out["sd"])
+        return self._answer(X, "sd", conf=True)
 
     def predict_info(self, X):
         """Neighbourhood statistics of each query.
@@ -590,7 +547,7 @@ class LWR(LearnerBase):
             Sorted indices per query.
         """
         X, _ = self._query(X)
-        c = self._checked()
+        c = self._validated()
         Xt = X / self.x_scale_
         radius = 1.0 if self.kernel == "tricube" else c["radius"]
         idx, mask = self._neighbours(Xt, radius)

@@ -115,7 +115,8 @@ class RBFNetwork(LearnerBase):
 
     _KIND = "rbf"
     _FORMAT = "ilqg_ld.RBFNetwork"
-    _VERSION = 1
+    _VERSION = 2  # 2: the family's header (``learned``, tagged ndarray parameters)
+    _READS = (1, 2)
     _STRUCTURAL = ("n_in", "n_out", "x_scale", "centers", "n_centers", "grid_size",
                    "width_factor", "widths", "normalized", "linear_tail")
     _ARRAYS = ("centers_", "widths_", "coef_", "x_scale_", "cov_", "noise_var_")
@@ -142,10 +143,7 @@ class RBFNetwork(LearnerBase):
         self.kmeans_iter = kmeans_iter
         self.seed = seed
 
-    def _is_fitted(self):
-        return "coef_" in self.__dict__
-
-    def _checked(self):
+    def _validated(self):
         n_in, _ = self._dims()
         check_int(self.n_centers, "n_centers", low=1)
         check_choice(self.centers, "centers", CENTERS)
@@ -248,7 +246,7 @@ class RBFNetwork(LearnerBase):
         -------
         self
         """
-        self._checked()
+        self._validated()
         X, Y = self._check_XY(X, Y)
         xs = self._scale_from(X)
         Xt = X / xs
@@ -301,7 +299,7 @@ class RBFNetwork(LearnerBase):
         """
         if not self._is_fitted():
             return self.fit(X, Y)
-        self._checked()
+        self._validated()
         X, Y = self._check_XY(X, Y)
         F, _ = self._features(X / self.x_scale_, self.centers_, self.widths_)
         coef = self.coef_.copy()
@@ -324,41 +322,15 @@ class RBFNetwork(LearnerBase):
         return self
 
     # --------------------------------------------------------- prediction
-    def predict(self, X):
-        """Network outputs.
-
-        Parameters
-        ----------
-        X : array_like, shape (n, n_in) or (n_in,)
-            Query inputs, raw units.
-
-        Returns
-        -------
-        ndarray, shape (n, n_out) or (n_out,)
-        """
-        X, single = self._query(X)
-        F, _ = self._features(X / self.x_scale_, self.centers_, self.widths_)
-        Y = F @ self.coef_
-        return Y[0] if single else Y
-
-    def predict_jacobian(self, X):
-        """Outputs and their analytic input derivatives.
-
-        Parameters
-        ----------
-        X : array_like, shape (n, n_in) or (n_in,)
-
-        Returns
-        -------
-        Y : ndarray, shape (n, n_out)
-        J : ndarray, shape (n, n_out, n_in)
-            J[t, k, j] = dY[t, k] / dX[t, j], raw units.
-        """
-        X, single = self._query(X)
-        F, G = self._features(X / self.x_scale_, self.centers_, self.widths_, grad=True)
-        Y = F @ self.coef_
-        J = np.ascontiguousarray(np.einsum("bpn,pk->bkn", G, self.coef_) / self.x_scale_)
-        return (Y[0], J[0]) if single else (Y, J)
+    def _outputs(self, X, *, jac=False, conf=False):
+        F, G = self._features(X / self.x_scale_, self.centers_, self.widths_, grad=jac)
+        out = {"f": F @ self.coef_}
+        if jac:
+            out["J"] = np.einsum("bpn,pk->bkn", G, self.coef_) / self.x_scale_
+        if conf:
+            quad = np.maximum(np.einsum("bp,pq,bq->b", F, self.cov_, F), 0.0)
+            out["sd"] = np.sqrt(self.noise_var_[None, :] * (1.0 + quad[:, None]))
+        return out
 
     def predict_conf(self, X):
         """Outputs and their predictive standard deviation (from the batch fit).
@@ -373,12 +345,7 @@ class RBFNetwork(LearnerBase):
         conf : ndarray, shape (n, n_out)
             sqrt(sigma^2 (1 + phi_bar' (Phi'Phi + lambda I')^-1 phi_bar)), output units.
         """
-        X, single = self._query(X)
-        F, _ = self._features(X / self.x_scale_, self.centers_, self.widths_)
-        Y = F @ self.coef_
-        quad = np.maximum(np.einsum("bp,pq,bq->b", F, self.cov_, F), 0.0)
-        conf = np.sqrt(self.noise_var_[None, :] * (1.0 + quad[:, None]))
-        return (Y[0], conf[0]) if single else (Y, conf)
+        return self._answer(X, "sd", conf=True)
 
     def rf_centers(self, output=0):
         """The centres in raw input units (shared by all outputs).

@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._lwl_base import ArrayStateLearner, check_state_arrays
+from ._base import LearnerBase, check_state_arrays
 from ..validation import as_float_array, check_choice, check_int, check_real
 
 __all__ = ["RFWR"]
@@ -80,7 +80,7 @@ def _vector(value, name, n, positive=True):
     return np.ascontiguousarray(arr)
 
 
-class RFWR(ArrayStateLearner):
+class RFWR(LearnerBase):
     """Receptive Field Weighted Regression (incremental, memoryless).
 
     ``__init__`` only stores the hyperparameters; they are validated on the
@@ -172,6 +172,7 @@ class RFWR(ArrayStateLearner):
     _FORMAT = "ilqg_ld.RFWR"
     _VERSION = 1
     _KIND = "rfwr"
+    _CACHES = ("_packed", "_cache")  # validated parameters, prediction tables
     _STRUCTURAL = ("n_in", "n_out", "norm_in", "norm_out", "kernel", "diag_only",
                    "local_model")
 
@@ -331,7 +332,7 @@ class RFWR(ArrayStateLearner):
             On a bad shape, type or non-finite value; the model is unchanged.
         """
         p = self._validated()
-        X, Y = self._check_xy(x, y, p["n"], p["nout"])
+        X, Y = self._check_xy(x, y)
         return self._learn_rows(X, Y)[0]
 
     def partial_fit(self, X, Y):
@@ -356,7 +357,7 @@ class RFWR(ArrayStateLearner):
             first); the model is unchanged.
         """
         p = self._validated()
-        X, Y = self._check_XY(X, Y, p["n"], p["nout"], "RFWR")
+        X, Y = self._check_XY(X, Y)
         self._learn_rows(X, Y)
         return self
 
@@ -387,7 +388,7 @@ class RFWR(ArrayStateLearner):
         if not isinstance(shuffle, (bool, np.bool_)):
             raise TypeError(f"shuffle must be a bool, got {type(shuffle).__name__}")
         p = self._validated()
-        X, Y = self._check_XY(X, Y, p["n"], p["nout"], "RFWR")
+        X, Y = self._check_XY(X, Y)
         self.reset()
         for e in range(n_epochs):
             order = (np.random.default_rng(seed + e).permutation(X.shape[0]) if shuffle
@@ -424,7 +425,7 @@ class RFWR(ArrayStateLearner):
             st = self._new_state(p, cap=1)
         else:
             p, st = self._require_state()
-        Xa, single = self._rows(X, p["n"], "X", "RFWR")
+        Xa, single = self._query(X, fitted=False)
         npt, nout, n = Xa.shape[0], p["nout"], p["n"]
         Y = np.empty((npt, nout))
         J = np.empty((npt, nout, n) if want_J else (1, 1, 1))
