@@ -117,6 +117,28 @@ def test_make_learner_builds_each_kind():
     assert inner.n_in == 4 and inner.widths == [1.0, 2.0, 3.0, 4.0]
 
 
+def test_a_study_built_two_rate_learner_of_family_parts_saves_and_loads(tmp_path):
+    import arm_models
+    from scenarios._setup import make_learner
+
+    plant = arm_models.KawatoArm()
+    s = LearnerSettings.from_dict({"kind": "two-rate", "slow": {"kind": "lwr"},
+                                   "fast": {"kind": "rbf", "n_centers": 20},
+                                   "fast_inputs": "q_qdot"})
+    m = make_learner(s, plant, seed=1)
+    rng = np.random.default_rng(2)
+    Z = rng.uniform(-1, 1, (600, 10))
+    Yz = np.c_[np.sin(Z[:, 0]) + Z[:, 4], Z[:, 1] * Z[:, 5]]
+    m.partial_fit(Z[:400], Yz[:400])
+    m.consolidate()
+    m.partial_fit(Z[400:], Yz[400:] + 0.1)
+    m.save(tmp_path / "learner.npz")
+    back = ilqg_ld.TwoRateLearner.load(tmp_path / "learner.npz")
+    assert back.config() == m.config()
+    np.testing.assert_array_equal(back.predict(Z[:30]), m.predict(Z[:30]))
+    np.testing.assert_array_equal(back.predict_jacobian(Z[:30])[1], m.predict_jacobian(Z[:30])[1])
+
+
 def _short(kind_table):
     base = Study.default("adaptation", "kawato").to_dict()
     learner = {**base["learner"], "n_babble": 600, **kind_table}

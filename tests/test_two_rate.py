@@ -280,7 +280,7 @@ def test_version_1_files_load_and_unsaveable_models_are_named(tmp_path, babbled)
     path = tmp_path / "v2.npz"
     babbled.save(path)
     header, arrays = read_npz(path, "model")
-    assert header["version"] == 2 and header["slow"]["kind"] == "lwpr"
+    assert header["version"] == 3 and header["slow"]["kind"] == "lwpr"
     v1 = {**header, "version": 1, "slow": header["slow"]["model"],
           "fast": header["fast"]["model"]}
     write_npz(tmp_path / "v1.npz", v1, arrays)
@@ -294,3 +294,104 @@ def test_version_1_files_load_and_unsaveable_models_are_named(tmp_path, babbled)
     with pytest.raises(TypeError, match="slow model; got PlantPrior"):
         prior.save(tmp_path / "prior.npz")
     assert not (tmp_path / "prior.npz").exists()
+
+
+FAMILY_PARTS = {
+    "lwr": lambda n: ilqg_ld.LWR(n, 2, bandwidth=0.6),
+    "knn": lambda n: ilqg_ld.KNNRegressor(n, 2, n_neighbors=6, weights="distance"),
+    "rbf": lambda n: ilqg_ld.RBFNetwork(n, 2, n_centers=30),
+    "rfwr": lambda n: ilqg_ld.RFWR(n, 2, init_D=4.0),
+    "blwr": lambda n: ilqg_ld.BayesianLWR(n, 2, init_h=4.0),
+    "cmac": lambda n: ilqg_ld.CMAC(n, 2, n_tilings=4, quantum=0.25),
+}
+
+
+@pytest.mark.parametrize("slow_kind, fast_kind, subset", [
+    ("lwr", "rfwr", False), ("rbf", "knn", True), ("blwr", "cmac", False),
+    ("cmac", "lwr", True), ("knn", "blwr", True), ("rfwr", "rbf", False)])
+def test_family_parts_round_trip(slow_kind, fast_kind, subset, tmp_path, data):
+    """A TwoRateLearner of family learners (the study kind "two-rate" with [learner.slow]
+    and [learner.fast] tables) saves and loads: same predictions and Jacobians, same
+    further learning, part kinds in the header, no temporary file left behind."""
+    X, Y = data
+    idx = (0, 2)
+    fast = (ilqg_ld.InputSubset(FAMILY_PARTS[fast_kind](len(idx)), idx, N_IN) if subset
+            else FAMILY_PARTS[fast_kind](N_IN))
+    tr = ilqg_ld.TwoRateLearner(FAMILY_PARTS[slow_kind](N_IN), fast)
+    tr.partial_fit(X[:400], Y[:400])
+    tr.consolidate()
+    tr.partial_fit(X[400:600], Y[400:600] + _residual(X[400:600]))
+    path = tmp_path / "two_rate.npz"
+    tr.save(path)
+    assert [p.name for p in tmp_path.iterdir()] == ["two_rate.npz"]
+    from ilqg_ld.io import read_npz
+
+    header, _ = read_npz(path, "model")
+    assert header["version"] == 3 and header["slow"]["kind"] == slow_kind
+    if subset:
+        assert header["fast"]["kind"] == "input_subset"
+        assert header["fast"]["inner"] == fast_kind
+    else:
+        assert header["fast"]["kind"] == fast_kind
+    back = ilqg_ld.TwoRateLearner.load(path)
+    assert type(back.slow) is type(tr.slow) and type(back.fast) is type(tr.fast)
+    assert back.learn_slow is False
+    if subset:
+        assert back.fast.indices == idx and type(back.fast.learner) is type(tr.fast.learner)
+    Xq = X[2000:2030]
+    np.testing.assert_array_equal(back.predict(Xq), tr.predict(Xq))
+    np.testing.assert_array_equal(back.predict_jacobian(Xq)[1], tr.predict_jacobian(Xq)[1])
+    a = pickle.loads(pickle.dumps(tr))
+    for m in (a, back):  # both continue learning (the fast model) identically
+        m.partial_fit(X[600:700], Y[600:700] + _residual(X[600:700]))
+    np.testing.assert_array_equal(back.predict(Xq), a.predict(Xq))
+    # an unlearned fast family model (the babbling stage) survives too
+    fresh = ilqg_ld.TwoRateLearner(FAMILY_PARTS[slow_kind](N_IN), FAMILY_PARTS[fast_kind](N_IN))
+    fresh.partial_fit(X[:300], Y[:300])
+    fresh.save(path)
+    again = ilqg_ld.TwoRateLearner.load(path)
+    assert again.learn_slow is True and not again.fast._is_fitted()
+    np.testing.assert_array_equal(again.predict(Xq), fresh.predict(Xq))
+
+
+def test_family_part_errors_name_the_part(tmp_path, data):
+    X, Y = data
+    tr = ilqg_ld.TwoRateLearner(FAMILY_PARTS["lwr"](N_IN), FAMILY_PARTS["rfwr"](N_IN))
+    tr.partial_fit(X[:300], Y[:300])
+    path = tmp_path / "tr.npz"
+    tr.save(path)
+    from ilqg_ld.io import read_npz, write_npz
+
+    header, arrays = read_npz(path, "model")
+    bad = tmp_path / "bad.npz"
+    write_npz(bad, header, {k: v for k, v in arrays.items() if k != "slow.X_"})
+    with pytest.raises(ValueError, match="slow model of the TwoRateLearner.*incomplete"):
+        ilqg_ld.TwoRateLearner.load(bad)
+    write_npz(bad, {**header, "slow": {**header["slow"], "kind": "input_subset"}}, arrays)
+    with pytest.raises(ValueError, match="slow model.*kind 'input_subset'"):
+        ilqg_ld.TwoRateLearner.load(bad)
+    write_npz(bad, {**header, "fast": {**header["fast"], "kind": "lwr"}}, arrays)
+    with pytest.raises(ValueError, match="fast model of the TwoRateLearner"):
+        ilqg_ld.TwoRateLearner.load(bad)
+    with pytest.raises(TypeError, match="fast model; got _Plain"):
+        ilqg_ld.TwoRateLearner(FAMILY_PARTS["lwr"](N_IN), _Plain()).save(tmp_path / "x.npz")
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_version_2_input_subset_parts_are_lwpr(tmp_path, data):
+    X, Y = data
+    fast = ilqg_ld.InputSubset(ilqg_ld.LWPR(2, 2, init_D=4.0), (0, 2), N_IN)
+    tr = ilqg_ld.TwoRateLearner(_lwpr(), fast).partial_fit(X[:500], Y[:500]).consolidate()
+    tr.partial_fit(X[500:700], Y[500:700] + _residual(X[500:700]))
+    path = tmp_path / "v3.npz"
+    tr.save(path)
+    from ilqg_ld.io import read_npz, write_npz
+
+    header, arrays = read_npz(path, "model")
+    assert header["fast"]["inner"] == "lwpr"
+    v2 = {**header, "version": 2,
+          "fast": {k: v for k, v in header["fast"].items() if k != "inner"}}
+    write_npz(tmp_path / "v2.npz", v2, arrays)
+    back = ilqg_ld.TwoRateLearner.load(tmp_path / "v2.npz")
+    assert isinstance(back.fast.learner, ilqg_ld.LWPR)
+    np.testing.assert_array_equal(back.predict(X[:20]), tr.predict(X[:20]))

@@ -16,22 +16,28 @@ separates the two roles, like the two-state model of motor adaptation
 
 The prediction is slow(z) + fast(z). Any pair of objects implementing
 :class:`ilqg_ld.Learner` with equal ``n_in``/``n_out`` works; ``save``/``load``
-take a slow :class:`ilqg_ld.LWPR` or :class:`ilqg_ld.GaussianProcess` and a fast
-:class:`ilqg_ld.LWPR`, optionally behind an :class:`ilqg_ld.InputSubset` (every
-learner the studies build except the known arm's ``PlantPrior``, which holds a
-plant).
+take as the slow model an :class:`ilqg_ld.LWPR`, a
+:class:`ilqg_ld.GaussianProcess` or a learner of the locally weighted family
+(``LWR``, ``KNNRegressor``, ``RBFNetwork``, ``RFWR``, ``BayesianLWR``, ``CMAC``),
+and as the fast model an LWPR or a family learner, optionally behind an
+:class:`ilqg_ld.InputSubset` (every learner the studies build except the known
+arm's ``PlantPrior``, which holds a plant).
 
-File format of :meth:`TwoRateLearner.save` (version 2)
+File format of :meth:`TwoRateLearner.save` (version 3)
 ------------------------------------------------------
 One ``.npz`` archive (``allow_pickle=False``), written atomically: member
-``header`` is JSON ``{"format": "ilqg_ld.TwoRateLearner", "version": 2,
+``header`` is JSON ``{"format": "ilqg_ld.TwoRateLearner", "version": 3,
 "learn_slow": bool, "slow": <part>, "fast": <part>}`` with a part
-``{"kind": "lwpr" | "gp" | "input_subset", "model": <header of the model's own
-format>}`` (``input_subset`` also has ``indices`` and ``n_in``; its model is an
-LWPR), and the state arrays of the two models are members ``slow.<name>`` and
+``{"kind": <kind>, "model": <header of the model's own format>}``, ``<kind>``
+the model's learner kind (``ilqg_ld.learners.LEARNER_KINDS``: ``"lwpr"``,
+``"gp"``, ``"lwr"``, ``"knn"``, ...), or ``"input_subset"`` with also
+``indices``, ``n_in`` and ``inner`` (the kind of the model behind the subset).
+The state arrays of the two models are members ``slow.<name>`` and
 ``fast.<name>`` with the names, shapes and dtypes of the models' own formats
-(``ilqg_ld.learners._lwpr_io``, ``ilqg_ld.learners._gp``). Version 1 (two LWPR models, the parts
-being their headers) is still read.
+(``ilqg_ld.learners._lwpr_io``, ``ilqg_ld.learners._gp``,
+``ilqg_ld.learners._base``). Version 2 (parts ``lwpr``, ``gp`` and
+``input_subset`` of an LWPR, without ``inner``) and version 1 (two LWPR models,
+the parts being their headers) are still read.
 """
 from __future__ import annotations
 
@@ -43,8 +49,8 @@ from .._deprecation import renamed_method
 from ..validation import as_float_array
 
 FORMAT = "ilqg_ld.TwoRateLearner"
-VERSION = 2
-_READS = (1, 2)
+VERSION = 3
+_READS = (1, 2, 3)
 _METHODS = ("update", "partial_fit", "predict", "predict_jacobian")
 
 
@@ -424,10 +430,12 @@ class TwoRateLearner:
         Raises
         ------
         TypeError
-            If ``slow`` is not an :class:`ilqg_ld.LWPR` or
-            :class:`ilqg_ld.GaussianProcess`, or ``fast`` not an
-            :class:`ilqg_ld.LWPR` (optionally behind an :class:`ilqg_ld.InputSubset`);
+            If ``slow`` is not an :class:`ilqg_ld.LWPR`, an
+            :class:`ilqg_ld.GaussianProcess` or a family learner, or ``fast`` not an
+            LWPR or a family learner (optionally behind an :class:`ilqg_ld.InputSubset`);
             nothing is written then.
+        ValueError
+            If a model's hyperparameters cannot be stored (nothing is written).
         """
         from ..io import write_npz
 
@@ -488,45 +496,75 @@ class TwoRateLearner:
             raise ValueError(f"{path!r}: inconsistent TwoRateLearner models ({exc})") from None
 
 
-def _part_members(name, model):
-    """(part header, state arrays) of the slow or fast model for :meth:`TwoRateLearner.save`."""
+def _model_members(model, role):
+    """(kind, header, state arrays) of a model a part can hold, or None."""
     from . import _lwpr_io
+    from ._base import LearnerBase
     from ._gp import GaussianProcess
     from ._lwpr import LWPR
-    from ._subset import InputSubset
 
     if isinstance(model, LWPR):
-        head, state = _lwpr_io.members(model, what="TwoRateLearner")
-        return {"kind": "lwpr", "model": head}, state
-    if name == "slow" and isinstance(model, GaussianProcess):
-        head, state = model._members()
-        return {"kind": "gp", "model": head}, state
-    if name == "fast" and isinstance(model, InputSubset) and isinstance(model.learner, LWPR):
-        head, state = _lwpr_io.members(model.learner, what="TwoRateLearner")
-        return {"kind": "input_subset", "indices": list(model.indices), "n_in": model.n_in,
-                "model": head}, state
-    wanted = ("an LWPR or a GaussianProcess" if name == "slow"
-              else "an LWPR, optionally behind an InputSubset")
+        return ("lwpr",) + _lwpr_io.members(model, what="TwoRateLearner")
+    if role == "slow" and isinstance(model, GaussianProcess):
+        return ("gp",) + model._members()
+    if isinstance(model, LearnerBase):
+        return (model._KIND,) + model._members()
+    return None
+
+
+def _part_members(name, model):
+    """(part header, state arrays) of the slow or fast model for :meth:`TwoRateLearner.save`."""
+    from ._subset import InputSubset
+
+    if name == "fast" and isinstance(model, InputSubset):
+        got = _model_members(model.learner, "inner")
+        if got is not None:
+            kind, head, state = got
+            return {"kind": "input_subset", "inner": kind, "indices": list(model.indices),
+                    "n_in": model.n_in, "model": head}, state
+    else:
+        got = _model_members(model, name)
+        if got is not None:
+            kind, head, state = got
+            return {"kind": kind, "model": head}, state
+    wanted = ("an LWPR, a GaussianProcess or a learner of the family (LWR, KNNRegressor, "
+              "RBFNetwork, RFWR, BayesianLWR, CMAC)" if name == "slow"
+              else "an LWPR or a learner of the family, optionally behind an InputSubset")
     raise TypeError(f"save needs {wanted} as the {name} model; got {type(model).__name__}")
+
+
+def _model_from_members(kind, role, path, head, state):
+    """The model of one part's header and state arrays; ValueError if corrupt."""
+    from . import _lwpr_io
+    from ._base import LearnerBase
+    from ._gp import GaussianProcess
+    from ._lwpr import LWPR
+    from ._registry import LEARNER_KINDS, learner_class
+
+    family = [k for k in LEARNER_KINDS if k not in ("lwpr", "gp")]
+    kinds = ["lwpr"] + (["gp"] if role == "slow" else []) + family
+    if kind not in kinds or not isinstance(head, dict):
+        what = kinds + (["input_subset"] if role == "fast" else [])
+        raise ValueError(f"corrupt part header (kind {kind!r}, expected one of {what})")
+    if kind == "lwpr":
+        return _lwpr_io.from_members(LWPR, path, head, state)
+    if kind == "gp":
+        return GaussianProcess._from_members(path, head, state)
+    cls = learner_class(kind)
+    if not issubclass(cls, LearnerBase):  # pragma: no cover - the registry's family
+        raise ValueError(f"corrupt part header (kind {kind!r} has no file format)")
+    return cls._from_members(path, head, state)
 
 
 def _part_from_members(name, path, part, state):
     """The slow or fast model of a part header and its state arrays; ValueError if corrupt."""
-    from . import _lwpr_io
-    from ._gp import GaussianProcess
-    from ._lwpr import LWPR
     from ._subset import InputSubset
 
-    kinds = ("lwpr", "gp") if name == "slow" else ("lwpr", "input_subset")
     kind, head = part.get("kind"), part.get("model")
-    if kind not in kinds or not isinstance(head, dict):
-        raise ValueError(f"corrupt part header (kind {kind!r}, expected one of {list(kinds)})")
-    if kind == "gp":
-        return GaussianProcess._from_members(path, head, state)
-    lwpr = _lwpr_io.from_members(LWPR, path, head, state)
-    if kind == "lwpr":
-        return lwpr
+    if not (kind == "input_subset" and name == "fast"):
+        return _model_from_members(kind, name, path, head, state)
+    model = _model_from_members(part.get("inner", "lwpr"), "inner", path, head, state)
     try:
-        return InputSubset(lwpr, part["indices"], part["n_in"])
+        return InputSubset(model, part["indices"], part["n_in"])
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"corrupt input subset ({exc})") from None
