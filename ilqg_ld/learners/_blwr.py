@@ -84,10 +84,6 @@ __all__ = ["BayesianLWR"]
 _STATE = ("X", "Y", "C", "H", "MU", "PSIY", "PSIZ", "SB", "ITER", "cnt")
 
 
-def _sigmoid(a):
-    return 0.5 * (1.0 + np.tanh(0.5 * a))
-
-
 def em_local_model(Xl, Y, h, *, mu=None, psi_y=None, psi_z=None, sigma_b0=1e3, a0=1e-6,
                    b0=1e-6, max_iter=200, tol=1e-6, h_clip=(1e-8, 1e8), update_h=True,
                    update_w=True, update_psi=True, exact_mean=False, noise_prior=None, likelihood="marginal"):
@@ -117,7 +113,8 @@ def em_local_model(Xl, Y, h, *, mu=None, psi_y=None, psi_z=None, sigma_b0=1e3, a
     n, d = Xl.shape
     K = Y.shape[1]
     Xb = np.hstack([np.ones((n, 1)), Xl])
-    X2 = Xl * Xl
+    Xb2 = Xb * Xb
+    X2 = Xb2[:, 1:]
     h = np.clip(np.asarray(h, dtype=float).copy(), *h_clip)
     prior = np.full(d + 1, 1.0 / sigma_b0)
     prior[0] = 0.0
@@ -146,7 +143,7 @@ def em_local_model(Xl, Y, h, *, mu=None, psi_y=None, psi_z=None, sigma_b0=1e3, a
             h_old = h.copy()
             s = psi_y + psi_z.sum(0)                                   # (K,)
             sw = max(w.sum(), 1e-300)
-            Sxx = w @ (Xb * Xb)                                        # (d+1,)
+            Sxx = w @ Xb2                                              # (d+1,)
             den = prior + Sxx
             # 1-2. q(z), then q(b). With <z_im> - mu_m xbar_im = (psi_zm / s) r_i, the b
             # update sum_i <w_i> xbar_im <z_im> / den_m needs only Xb' W r (O(n d K))
@@ -185,14 +182,24 @@ def em_local_model(Xl, Y, h, *, mu=None, psi_y=None, psi_z=None, sigma_b0=1e3, a
                                   + ((psi_y / s) ** 2 * r2 + tr1) / psi_y)).sum(1)
                     ll += -0.5 * (np.log(2 * np.pi * psi_z).sum() + (cz / psi_z).sum())
                     ll += -0.5 * (r2 @ ((psi_z / s) ** 2 / psi_z).sum(0)
-                                  + (Xb * Xb) @ (var_b / psi_z).sum(1))
+                                  + Xb2 @ (var_b / psi_z).sum(1))
                 else:
                     ll = (-0.5 * (np.log(2 * np.pi * s)[None] + r * r / s[None])).sum(1)
-                logit_q = -np.log(h[None] * X2)                        # logit(q_im)
-                ones = np.ones((n, 1))
-                pre = np.cumprod(np.hstack([ones, wd[:, :-1]]), axis=1)
-                suf = np.cumprod(np.hstack([ones, wd[:, :0:-1]]), axis=1)[:, ::-1]
-                wd = _sigmoid(logit_q + (pre * suf) * ll[:, None])
+                # wd = sigmoid(logit(q_im) + t_im) = 1 / (1 + h_m x_im^2 exp(-t_im)), with
+                # t_im = prod_{k != m} wd_ik ll_i (exponent clipped: 0 * inf would be NaN)
+                pre = np.empty_like(wd)
+                pre[:, 0] = 1.0
+                np.cumprod(wd[:, :-1], axis=1, out=pre[:, 1:])
+                suf = np.empty_like(wd)
+                suf[:, -1] = 1.0
+                np.cumprod(wd[:, :0:-1], axis=1, out=suf[:, -2::-1])
+                t = pre * suf
+                t *= -ll[:, None]
+                np.minimum(t, 700.0, out=t)
+                np.exp(t, out=t)
+                t *= h[None] * X2
+                t += 1.0
+                wd = np.reciprocal(t, out=t)
                 w = np.prod(wd, axis=1)
             # 5. bandwidths
             if update_h:
@@ -214,7 +221,7 @@ def em_local_model(Xl, Y, h, *, mu=None, psi_y=None, psi_z=None, sigma_b0=1e3, a
     for k in range(K):
         L0 = np.diag(np.r_[0.0, 1.0 / (psi_z[1:, k] * sigma_b0)])
         Sigma_b[k] = np.linalg.pinv(L0 + G / s[k], hermitian=True)
-    return {"mu": mu, "var_b": psi_z / (prior + w @ (Xb * Xb))[:, None], "psi_y": psi_y,
+    return {"mu": mu, "var_b": psi_z / (prior + w @ Xb2)[:, None], "psi_y": psi_y,
             "psi_z": psi_z, "h": h, "w": w, "w_dims": wd, "Sigma_b": Sigma_b, "n_iter": it,
             "h_history": np.array(history)}
 
