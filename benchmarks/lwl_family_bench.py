@@ -9,7 +9,8 @@ Parts
 * ``speed``: 10-input Kawato-arm babbling data (q, qdot, u) -> qddot (2000 samples,
   ``scenarios._babble.babble`` with seed 0, dt 0.01 s, joints in [20, 100] deg,
   ``u_exponent=2``, ``p_silent=0.5``). For each learner: ``partial_fit`` of the first
-  1000 samples into a fresh model [s] (fastest of ``--repeats``), then ``predict`` plus
+  1000 samples into a fresh model [s] (fastest of ``--repeats``; wall clock and process
+  CPU time, all threads), then ``predict`` plus
   ``predict_jacobian`` of a 50-row batch (rows 1000-1049) [ms] (fastest of 20 calls),
   the model size (``num_rfs``) and the nMSE per output on rows 1000-1999. ``LWPR`` with
   ``ilqg_ld.default_lwpr_options`` is the baseline in the same process; ratios are to it.
@@ -81,12 +82,13 @@ def speed(repeats):
         m.predict(Zq), m.predict_jacobian(Zq), m.predict_jacobian(Zq[:3])
     out = {}
     for name, make in learners.items():
-        t_fit = np.inf
+        t_fit = c_fit = np.inf
         for _ in range(repeats):
             m = make()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             m.partial_fit(Ztr, Ytr)
             t_fit = min(t_fit, time.perf_counter() - t0)
+            c_fit = min(c_fit, time.process_time() - c0)
         t_pj = np.inf
         for _ in range(20):
             t0 = time.perf_counter()
@@ -96,6 +98,7 @@ def speed(repeats):
         P = m.predict(Zt)
         out[name] = {"settings": settings.get(name, "default_lwpr_options"),
                      "partial_fit_1000_s": round(t_fit, 4),
+                     "partial_fit_1000_cpu_s": round(c_fit, 4),
                      "predict_and_jacobian_50_rows_ms": round(1e3 * t_pj, 3),
                      "size": int(m.num_rfs[0]),
                      "nmse": [round(float(v), 3) for v in np.mean((P - Yt) ** 2, 0) / np.var(Yt, 0)]}

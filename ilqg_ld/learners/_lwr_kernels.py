@@ -95,12 +95,8 @@ def candidates(Qs, XsT, nx2, r2):
     covers the rounding of that difference; stored samples in ascending order.
     In parallel over the queries (:func:`candidates_serial` on one thread).
     """
-    B = Qs.shape[0]
-    n = XsT.shape[1]
-    a = nx2 * (1.0 - _MARGIN)
-    rows = np.empty((B, n + 1), dtype=np.int64)
-    counts = np.empty(B, dtype=np.int64)
-    for t in prange(B):
+    rows, counts, a = _buffers(Qs, XsT, nx2)
+    for t in prange(Qs.shape[0]):
         counts[t] = _candidate_row(t, Qs, XsT, a, r2, rows[t])
     return _compress(rows, counts)
 
@@ -108,14 +104,18 @@ def candidates(Qs, XsT, nx2, r2):
 @njit(cache=True)
 def candidates_serial(Qs, XsT, nx2, r2):
     """:func:`candidates` on one thread (small batches)."""
-    B = Qs.shape[0]
-    n = XsT.shape[1]
-    a = nx2 * (1.0 - _MARGIN)
-    rows = np.empty((B, n + 1), dtype=np.int64)
-    counts = np.empty(B, dtype=np.int64)
-    for t in range(B):
+    rows, counts, a = _buffers(Qs, XsT, nx2)
+    for t in range(Qs.shape[0]):
         counts[t] = _candidate_row(t, Qs, XsT, a, r2, rows[t])
     return _compress(rows, counts)
+
+
+@njit(cache=True)
+def _buffers(Qs, XsT, nx2):
+    """Row buffers (B, n + 1), counts (B,) and the margin-scaled squared norms (n,)."""
+    B, n = Qs.shape[0], XsT.shape[1]
+    return (np.empty((B, n + 1), dtype=np.int64), np.empty(B, dtype=np.int64),
+            nx2 * (1.0 - _MARGIN))
 
 
 @njit(cache=True)
