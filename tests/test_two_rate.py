@@ -373,6 +373,11 @@ def test_family_part_errors_name_the_part(tmp_path, data):
     write_npz(bad, {**header, "fast": {**header["fast"], "kind": "lwr"}}, arrays)
     with pytest.raises(ValueError, match="fast model of the TwoRateLearner"):
         ilqg_ld.TwoRateLearner.load(bad)
+    class MyLWR(ilqg_ld.LWR):  # not a registered class: it would load as an LWR
+        pass
+
+    with pytest.raises(TypeError, match="slow model; got MyLWR"):
+        ilqg_ld.TwoRateLearner(MyLWR(N_IN, 2), FAMILY_PARTS["lwr"](N_IN)).save(tmp_path / "x.npz")
     with pytest.raises(TypeError, match="fast model; got _Plain"):
         ilqg_ld.TwoRateLearner(FAMILY_PARTS["lwr"](N_IN), _Plain()).save(tmp_path / "x.npz")
     assert not (tmp_path / "x.npz").exists()

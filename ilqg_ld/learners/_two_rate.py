@@ -502,12 +502,14 @@ def _model_members(model, role):
     from ._base import LearnerBase
     from ._gp import GaussianProcess
     from ._lwpr import LWPR
+    from ._registry import LEARNER_KINDS, learner_class
 
     if isinstance(model, LWPR):
         return ("lwpr",) + _lwpr_io.members(model, what="TwoRateLearner")
     if role == "slow" and isinstance(model, GaussianProcess):
         return ("gp",) + model._members()
-    if isinstance(model, LearnerBase):
+    if isinstance(model, LearnerBase) and model._KIND in LEARNER_KINDS and \
+            learner_class(model._KIND) is type(model):  # a registered class, not a subclass
         return (model._KIND,) + model._members()
     return None
 
