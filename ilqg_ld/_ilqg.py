@@ -424,17 +424,26 @@ def _reduction_ratio(s, dJ, expected):
 def _accept_or_reject(ctx, s, accepted, best):
     """Apply the line-search outcome and the λ schedule; the stop status or None.
 
-    Accepted: the candidate becomes the nominal trajectory, λ decreases, and a reduction
-    below ``tol_fun`` ends the solve (tolFun). Rejected: λ increases, up to ``lambda_max``.
+    Accepted: the candidate becomes the nominal trajectory, λ decreases and a reduction
+    below ``tol_fun`` ends the solve (tolFun); if the accepted α is below
+    ``lambda_raise_alpha``, λ increases instead (at most to ``lambda_max``) and the solve
+    goes on. Rejected: λ increases, up to ``lambda_max``.
     """
     o = ctx.o
     dJ_best, Xb, Ub, Cb = best[1], best[4], best[5], best[6]
     if accepted:
-        s.lam, s.dlam = _decrease(s.lam, s.dlam, o)
+        # a step accepted only at a small α raises λ (the model was trusted too far)
+        short = best[0] < o.lambda_raise_alpha
+        if short:
+            s.lam, s.dlam = _increase(s.lam, s.dlam, o)
+            s.lam = min(s.lam, o.lambda_max)
+        else:
+            s.lam, s.dlam = _decrease(s.lam, s.dlam, o)
         s.X, s.U, s.cps = Xb.copy(), Ub.copy(), Cb.copy()
         s.J = float(s.cps.sum())
         s.at_nominal = False
-        if dJ_best < o.tol_fun:
+        # a small reduction of a step cut short by the line search is no sign of convergence
+        if dJ_best < o.tol_fun and not short:
             return Status.TOL_FUN
     else:
         s.lam, s.dlam = _increase(s.lam, s.dlam, o)

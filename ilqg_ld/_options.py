@@ -53,6 +53,7 @@ _CONSTRAINTS = {
     "lambda_min": _Range(float, 0.0, low_open=True),
     "lambda_max": _Range(float, "lambda_min", low_open=True),
     "lambda_tol_grad": _Range(float, 0.0, low_open=True),
+    "lambda_raise_alpha": _Range(float, 0.0, 1.0),
     "z_min": _Range(float, 0.0, 1.0, high_open=True),
     "divergence_limit": _Range(float, 0.0, low_open=True),
     "time_limit": _Range(float, 0.0, low_open=True, none_ok=True),
@@ -95,6 +96,13 @@ class SolverOptions:
         Stop (``Status.LAMBDA_MAX``) when an increase makes λ exceed this. Must be > lambda_min.
     lambda_tol_grad : float, default=1e-5
         The gradient test only applies while λ is below this. Must be > 0.
+    lambda_raise_alpha : float, default=0.0
+        An accepted step whose line-search α is below this raises λ (as a rejected step
+        does, capped at ``lambda_max``) instead of lowering it, and does not end the solve
+        by ``tol_fun``: the local model was trusted too far, so the next step is more
+        regularised (a step-length reading of the Levenberg–Marquardt update; a project
+        choice). The default 0 is the schedule of Tassa's ``iLQG.m`` (every accepted step
+        lowers λ). Must be in [0, 1].
     reg_type : {"control", "state"}, default="control"
         Regularise Q_uu directly (``"control"``, Tassa regType 1) or V_xx' (``"state"``, regType 2).
     alphas : tuple of float, default=10**linspace(0, -3, 11)
@@ -168,6 +176,7 @@ class SolverOptions:
     lambda_min: float = 1e-6
     lambda_max: float = 1e10
     lambda_tol_grad: float = 1e-5
+    lambda_raise_alpha: float = 0.0
     reg_type: str = "control"
     alphas: tuple = dataclasses.field(default_factory=_default_alphas)
     line_search: str = "parallel"

@@ -74,6 +74,55 @@ def test_reference_bounded_matches_ipopt(ipopt, casadi_problems, mode):
         assert rec.accepted == np.isfinite(rec.alpha)
 
 
+@pytest.mark.parametrize("mode", ["parallel", "serial"])
+def test_lambda_raise_alpha_shortens_bounded_reference_solves(ipopt, casadi_problems, mode):
+    # a step accepted only at a small alpha raises lambda instead of lowering it: on the
+    # bounded reference arm this takes fewer iterations than Tassa's schedule (the default)
+    # and ends at IPOPT's optimum
+    U0 = np.zeros((T, 2))
+    base = ilqg_ld.solve(casadi_problems[0.3], X0, U0,
+                         options=ilqg_ld.SolverOptions(line_search=mode))
+    opts = ilqg_ld.SolverOptions(line_search=mode, lambda_raise_alpha=0.5)
+    res = ilqg_ld.solve(casadi_problems[0.3], X0, U0, options=opts)
+    J_ip = ipopt[0.3]["cost"]
+    assert res.converged and abs(res.cost - J_ip) / J_ip < 1e-5
+    assert np.all(np.abs(res.U) <= 0.3) and 50 <= res.n_active_bounds <= 80
+    assert res.iterations < base.iterations
+    _assert_monotone(res)
+    # the schedule: after an accepted step (no backward-pass retry in the next iteration)
+    # lambda went up if alpha < 0.5 (capped at lambda_max), down otherwise
+    o = opts
+    lam = o.lambda_init
+    raised = 0
+    for rec in res.trace:
+        if rec.accepted and rec.backward_retries == 0:
+            if rec.alpha < 0.5:
+                raised += 1
+                assert rec.lam >= min(lam * o.lambda_factor, o.lambda_max) or lam == 0.0
+                assert rec.lam >= o.lambda_min
+            else:
+                assert rec.lam < lam or rec.lam == 0.0
+        lam = rec.lam
+    assert raised > 0
+
+
+def test_lambda_raise_alpha_leaves_full_steps_unchanged(casadi_problems):
+    # every accepted step of the unbounded reference solve has alpha >= 0.5, so the option
+    # changes nothing there: bitwise the same result
+    U0 = np.zeros((T, 2))
+    base = ilqg_ld.solve(casadi_problems[None], X0, U0)
+    assert all(r.alpha >= 0.5 for r in base.trace if r.accepted)
+    res = ilqg_ld.solve(casadi_problems[None], X0, U0,
+                        options=ilqg_ld.SolverOptions(lambda_raise_alpha=0.5))
+    np.testing.assert_array_equal(res.U, base.U)
+    np.testing.assert_array_equal(res.K, base.K)
+    assert res.iterations == base.iterations and res.cost == base.cost
+    # with lambda_raise_alpha=1 every step with alpha < 1 raises lambda; same optimum
+    full = ilqg_ld.solve(casadi_problems[None], X0, U0,
+                         options=ilqg_ld.SolverOptions(lambda_raise_alpha=1.0))
+    assert full.converged and abs(full.cost - base.cost) / base.cost < 1e-6
+
+
 def test_clamped_gain_rows_are_zero(casadi_problems):
     from ilqg_ld._backward import backward_pass
 

@@ -308,6 +308,9 @@ def test_nan_derivatives_mid_solve_status():
     ({"qp_max_iter": 0}, ValueError, "qp_max_iter must be >= 1"),
     ({"qp_min_step": 0.0}, ValueError, "qp_min_step must be > 0"),
     ({"divergence_limit": np.inf}, ValueError, "divergence_limit must be finite"),
+    ({"lambda_raise_alpha": -0.1}, ValueError, "lambda_raise_alpha must be >= 0"),
+    ({"lambda_raise_alpha": 1.5}, ValueError, "lambda_raise_alpha must be <= 1"),
+    ({"lambda_raise_alpha": "0.5"}, TypeError, "lambda_raise_alpha"),
 ])
 def test_options_validation(kw, exc, match):
     with pytest.raises(exc, match=match):
