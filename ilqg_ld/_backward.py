@@ -66,6 +66,8 @@ def _backward_kernel(A, B, lx, lu, lxx, lux, luu, lfx, lfxx, lcost, U, u_min, u_
     W = np.empty((n, n))
     qp_work = np.empty((5, m))
     qp_bwork = np.empty((2, m), dtype=np.bool_)
+    qp_count = np.zeros(1)
+    n_qp = 0
     for t in range(T - 1, -1, -1):
         # Loops are ordered so the innermost index writes independent accumulators (no
         # serial add chain): at these tiny sizes the kernel is latency-bound otherwise.
@@ -215,7 +217,8 @@ def _backward_kernel(A, B, lx, lu, lxx, lux, luu, lfx, lfxx, lcost, U, u_min, u_
             if not interior:
                 res = box_qp_core(Quu_r, Qu, lo, hi, kprev, qp_max_iter, qp_min_grad,
                                   qp_min_rel_improve, qp_step_dec, qp_min_step, qp_armijo, kt,
-                                  free, L, qp_work, qp_bwork)
+                                  free, L, qp_work, qp_bwork, qp_count)
+                n_qp += 1
                 if res < 1:
                     out[0] = QP_FAILED
                     out[1] = t
@@ -317,6 +320,8 @@ def _backward_kernel(A, B, lx, lu, lxx, lux, luu, lfx, lfxx, lcost, U, u_min, u_
     out[5] = n_clamped_total
     out[6] = q0_total
     out[7] = g_sum / T
+    out[8] = n_qp
+    out[9] = qp_count[0]
 
 
 class BackwardResult(NamedTuple):
@@ -335,6 +340,8 @@ class BackwardResult(NamedTuple):
     free: np.ndarray        #: (T, n_u) bool, controls free in the box-QP
     n_clamped: int
     g_norm: float           #: mean_t max_i |k_ti| / (|U_ti| + 1), the gradient-test norm
+    qp_solves: int = 0      #: time steps whose gains needed the box-QP iterations
+    qp_iterations: int = 0  #: projected-Newton iterations of those box-QPs, summed
 
 
 _EMPTY = {}
@@ -418,7 +425,7 @@ def backward_pass(d, lcost, U, u_min, u_max, bounded, lam, reg_type, noise_terms
     Vx = np.empty((T + 1, n))
     Vxx = np.empty((T + 1, n, n))
     free = np.empty((T, m), dtype=np.bool_)
-    out = np.zeros(8)
+    out = np.zeros(10)
     nc, nC, nD = noise_terms if noise_terms is not None else _empty_noise(T, n, m)
     _kernel_for(n, m)(d.A, d.B, d.lx, d.lu, d.lxx, d.lux, d.luu, d.lfx, d.lfxx, lcost, U,
                      u_min, u_max, bool(bounded), float(lam), reg_type == "state", nc, nC, nD,
@@ -434,7 +441,8 @@ def backward_pass(d, lcost, U, u_min, u_max, bounded, lam, reg_type, noise_terms
                               np.full(2, np.nan), float("nan"), float("nan"), free, 0,
                               float("nan"))
     return BackwardResult(True, "", -1, k, K, Vx, Vxx, out[2:4].copy(), float(out[4]),
-                          float(out[6]), free, int(out[5]), float(out[7]))
+                          float(out[6]), free, int(out[5]), float(out[7]), int(out[8]),
+                          int(out[9]))
 
 
 @njit(cache=True, error_model="numpy")

@@ -110,8 +110,11 @@ def _qp_value(H, g, x):
 
 @njit(cache=True, error_model="numpy")
 def box_qp_core(H, g, lo, hi, x0, max_iter, min_grad, min_rel_improve, step_dec, min_step,
-                armijo, x, free, L, work, bwork):
+                armijo, x, free, L, work, bwork, count):
     """Projected-Newton box-QP kernel. Writes ``x``, ``free`` and ``L``; returns the status code.
+
+    ``count`` (1,) float: the number of projected-Newton iterations run is added to
+    ``count[0]`` (the gradient evaluations, the final stationarity check included).
 
     ``L[:nf, :nf]`` is the Cholesky factor of ``H[free][:, free]`` for the returned free set
     (``nf = free.sum()``), unless the status is ALL_CLAMPED (then ``free`` is all False).
@@ -137,6 +140,7 @@ def box_qp_core(H, g, lo, hi, x0, max_iter, min_grad, min_rel_improve, step_dec,
         if it > 0 and (old_value - value) < min_rel_improve * abs(old_value):
             result = 4
             break
+        count[0] += 1.0
         old_value = value
         for i in range(n):
             s = g[i]
@@ -266,6 +270,6 @@ def box_qp(H, g, lo, hi, x0=None, *, max_iter=100, min_grad=1e-8, min_rel_improv
     L = np.zeros((n, n))
     code = box_qp_core(H, g, lo, hi, x0, int(max_iter), float(min_grad), float(min_rel_improve),
                        float(step_dec), float(min_step), float(armijo), x, free, L,
-                       np.empty((5, n)), np.empty((2, n), dtype=np.bool_))
+                       np.empty((5, n)), np.empty((2, n), dtype=np.bool_), np.zeros(1))
     nf = int(free.sum())
     return BoxQPResult(x, QPStatus(code), free, np.tril(L[:nf, :nf]))

@@ -194,7 +194,7 @@ class _Iterate:
     derivatives and backward pass, and the trace and notes so far."""
 
     __slots__ = ("X", "U", "cps", "J", "lam", "dlam", "d", "nt", "bw", "at_nominal",
-                 "checked", "warned_expected", "it", "trace", "notes")
+                 "checked", "warned_expected", "it", "trace", "notes", "qp")
 
     def __init__(self, X, U, cps, lam, dlam, notes):
         self.X, self.U, self.cps = X, U, cps
@@ -207,6 +207,7 @@ class _Iterate:
         self.it = 0
         self.trace: list = []
         self.notes: list = notes
+        self.qp = [0, 0]
 
 
 def _solve(problem, x0, U0, options, t_start):
@@ -344,6 +345,8 @@ def _regularised_backward_pass(ctx, s):
     while True:
         s.bw = _backward(ctx, s.d, s.nt, s.cps, s.U, s.lam)
         if s.bw.ok:
+            s.qp[0] += s.bw.qp_solves
+            s.qp[1] += s.bw.qp_iterations
             return None, retries
         # non-finite derivatives always make the pass fail (NaN reaches V_xx,0, k or K,
         # or the factorisations), so they are checked here, once, instead of every time
@@ -545,7 +548,8 @@ def _finish(ctx, s, status):
     meta = problem.metadata()
     meta.update(line_search=o.line_search, reg_type=o.reg_type, alphas=list(o.alphas),
                 expected_cost_line_search=o.expected_cost_line_search,
-                solve_time=time.perf_counter() - ctx.t_start, notes=list(notes))
+                solve_time=time.perf_counter() - ctx.t_start, notes=list(notes),
+                qp_solves=int(s.qp[0]), qp_iterations=int(s.qp[1]))
     res = Result(X=X, U=U, K=K, k=k, Vx=Vx, Vxx=Vxx, cost=J, cost_per_step=cps,
                  expected_cost=expected_cost, iterations=it, converged=status.converged,
                  status=status, message=msg, stationarity=stationarity,

@@ -151,7 +151,10 @@ class Result:
         One record per iteration.
     metadata : mapping
         Problem and solver settings: ``dt``, ``integrator``, ``u_min``, ``u_max``, ``noise``,
-        ``line_search``, ``reg_type``, ``derivatives`` (source), ``solve_time`` [s].
+        ``line_search``, ``reg_type``, ``derivatives`` (source), ``solve_time`` [s],
+        ``qp_solves`` and ``qp_iterations`` (time steps of the iterations' successful
+        backward passes whose gains needed box-QP iterations, and the projected-Newton
+        iterations of those box-QPs; 0 for an unbounded problem).
     u_min, u_max : ndarray, shape (n_u,)
         Control bounds used (±inf when unbounded).
     """

@@ -123,6 +123,23 @@ def test_lambda_raise_alpha_leaves_full_steps_unchanged(casadi_problems):
     assert full.converged and abs(full.cost - base.cost) / base.cost < 1e-6
 
 
+def test_qp_counters_in_metadata(casadi_problems):
+    from ilqg_ld._backward import backward_pass
+
+    U0 = np.zeros((T, 2))
+    free = ilqg_ld.solve(casadi_problems[None], X0, U0)
+    assert free.metadata["qp_solves"] == 0 and free.metadata["qp_iterations"] == 0
+    res = ilqg_ld.solve(casadi_problems[0.3], X0, U0)
+    n, its = res.metadata["qp_solves"], res.metadata["qp_iterations"]
+    assert 0 < n <= res.iterations * T and n <= its <= 100 * n
+    # one pass counted directly: a QP runs exactly where the unconstrained step leaves the box
+    prob = casadi_problems[0.3]
+    d = prob.derivatives(np.asarray(res.X), np.asarray(res.U))
+    bw = backward_pass(d, np.asarray(res.cost_per_step), np.asarray(res.U), prob.u_min,
+                       prob.u_max, True, 0.0, "control", None, ilqg_ld.SolverOptions())
+    assert bw.ok and bw.n_clamped <= 2 * bw.qp_solves <= 2 * T and bw.qp_iterations >= bw.qp_solves
+
+
 def test_clamped_gain_rows_are_zero(casadi_problems):
     from ilqg_ld._backward import backward_pass
 
