@@ -100,8 +100,10 @@ class Problem:
     dt : float, optional
         Time step [s], reported in results. Must be None or a finite number > 0.
     integrator : str, optional
-        Name of the discretisation (e.g. ``"euler"``, ``"semi_implicit_euler"``), reported
-        in results.
+        A label only, reported in results: the name of the discretisation by which the
+        caller obtained ``dynamics`` (e.g. ``"semi_implicit_euler"``). ``Problem`` integrates
+        nothing: ``dynamics`` must already be the discrete step. For a continuous-time
+        ``ẋ = f(x, u, t)`` use :meth:`Problem.from_ode`, which applies the integrator.
     rollout : callable, optional
         Fused closed-loop line-search rollout, ``rollout(x0, Xbar, Ubar, k, K, alphas)`` with
         ``x0`` (n_x,), ``Xbar`` (T+1, n_x), ``Ubar`` (T, n_u), ``k`` (T, n_u), ``K``
@@ -154,10 +156,77 @@ class Problem:
         self.rollout = rollout
         self.name = name
         self._fused_derivatives = None   # set by from_casadi: all derivatives in one call
+        self._integrated_by = "user"     # "ilqg_ld" when from_ode built the discrete step
         self.derivative_source = "user" if linearize is not None else "finite_differences"
         self.cost_derivative_source = "user" if quadratize is not None else "finite_differences"
 
     # constructors -----------------------------------------------------------------------
+    @classmethod
+    def from_ode(cls, ode, running_cost, final_cost, n_x, n_u, horizon, u_min=None, u_max=None,
+                 quadratize=None, noise=None, *, dt, integrator="rk4", substeps=1,
+                 name=None) -> "Problem":
+        """Build a problem whose discrete step integrates a continuous-time ODE.
+
+        The step is ``x_{t+1} = Φ(x_t, u_t, t)`` with ``Φ`` the integrator applied to
+        ``ẋ = ode(x, u, t)`` over ``dt``, the control held constant over the step
+        (zero-order hold); Jacobians by central finite differences of ``Φ``.
+
+        Parameters
+        ----------
+        ode : callable
+            ``ode(X, U, t) -> Xdot``: the time derivative [state units/s], vectorised like
+            ``dynamics`` of :class:`Problem` (``t`` is the step index, the same in every
+            sub-step); returns an array of the shape of ``X`` (..., n_x).
+        running_cost, final_cost, n_x, n_u, horizon, u_min, u_max, quadratize, noise
+            As for :class:`Problem` (``running_cost`` includes the Δt factor).
+        dt : float
+            Keyword-only, required: the control interval [s], a finite number > 0.
+        integrator : {"rk4", "euler"}, default="rk4"
+            The classical fourth-order Runge–Kutta method or explicit Euler (order 1).
+        substeps : int, default=1
+            Equal sub-steps of ``dt / substeps`` per control step. Must be >= 1.
+        name : str, optional
+
+        Returns
+        -------
+        Problem
+            With ``dt``, ``integrator`` and ``metadata()["integrated_by"] == "ilqg_ld"``
+            (``"user"`` for a problem built from a discrete step).
+
+        Raises
+        ------
+        TypeError
+            If ``ode`` is not callable or ``dt``/``substeps`` have the wrong type.
+        ValueError
+            For ``dt`` missing, not finite or <= 0, an unknown ``integrator``,
+            ``substeps`` < 1, or (when called) ``ode`` returning the wrong shape.
+
+        Examples
+        --------
+        >>> import numpy as np, ilqg_ld
+        >>> prob = ilqg_ld.Problem.from_ode(lambda X, U, t: -X + U,
+        ...                                 lambda X, U, t: 0.01 * (U**2).sum(-1),
+        ...                                 lambda X: ((X - 1.0)**2).sum(-1), 1, 1, 20, dt=0.1)
+        >>> bool(np.isclose(prob.step(np.zeros(1), np.ones(1), 0)[0], 1 - np.exp(-0.1)))
+        True
+        """
+        from ._integrators import ODE_INTEGRATORS, ode_step
+        from .validation import check_choice
+
+        if not callable(ode):
+            raise TypeError(f"ode must be callable, got {type(ode).__name__}")
+        if dt is None:
+            raise ValueError("dt must be given (the integration step [s]) for Problem.from_ode")
+        dt = _check_dt(dt)
+        check_choice(integrator, "integrator", ODE_INTEGRATORS)
+        substeps = check_int(substeps, "substeps", low=1)
+        label = integrator if substeps == 1 else f"{integrator} x{substeps}"
+        prob = cls(ode_step(ode, integrator, dt, substeps), running_cost, final_cost, n_x, n_u,
+                   horizon, u_min=u_min, u_max=u_max, quadratize=quadratize, noise=noise,
+                   dt=dt, integrator=label, name=name)
+        prob._integrated_by = "ilqg_ld"
+        return prob
+
     @classmethod
     def from_casadi(cls, dynamics, running_cost, final_cost, horizon, u_min=None, u_max=None,
                     noise=None, *, dt=None, integrator=None, name=None,
@@ -284,6 +353,7 @@ class Problem:
             "name": self.name,
             "dt": self.dt,
             "integrator": self.integrator,
+            "integrated_by": self._integrated_by,
             "horizon": self.horizon,
             "n_x": self.n_x,
             "n_u": self.n_u,
