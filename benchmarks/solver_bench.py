@@ -7,6 +7,11 @@ Functions for both solvers. Each configuration: one warm-up solve (numba/casadi 
 then the median wall time of ``--repeats`` solves. IPOPT uses the exact Hessian, the NLP
 expanded to SX and its default tolerance (1e-8); the NLP is built once, outside the timing.
 
+Besides the default options, each case is solved with the opt-in bounded-solve settings
+``SolverOptions(lambda_raise_alpha=0.5, lambda_init=100)`` (``*_raise`` entries; see
+docs/design_notes/solver.rst). Targets (issue 16): bounded ≤ 1/3 of IPOPT's time, unbounded
+≤ 1/10; bounded iterations ≤ 1.5 × the unbounded iterations of the same solver settings.
+
 Usage: ``python benchmarks/solver_bench.py [--repeats 15]``; prints JSON to stdout.
 """
 from __future__ import annotations
@@ -46,28 +51,41 @@ def run(repeats: int) -> dict:
                          "iterations": sol["iterations"], "cost": sol["cost"],
                          "max_abs_u": float(np.abs(sol["U"]).max()), "status": sol["status"]}
         problem = reference_problem(bound, "casadi")
-        for mode in ("parallel", "serial"):
-            opts = ilqg_ld.SolverOptions(line_search=mode)
+        for key, mode, extra in _VARIANTS:
+            opts = ilqg_ld.SolverOptions(line_search=mode, **extra)
             med, best, res = _median_time(
                 lambda: ilqg_ld.solve(problem, X0, U0, options=opts), repeats)
-            case[f"ilqg_ld_{mode}"] = {
+            case[key] = {
                 "median_ms": med * 1e3, "min_ms": best * 1e3, "iterations": res.iterations,
                 "cost": res.cost, "status": res.status.value,
+                "cost_rel_diff_vs_ipopt": (res.cost - case["ipopt"]["cost"]) / case["ipopt"]["cost"],
                 "stationarity": res.stationarity, "max_abs_u": float(np.abs(res.U).max()),
                 "ms_per_iteration": med * 1e3 / res.iterations,
+                "qp_solves": res.metadata["qp_solves"],
+                "qp_iterations": res.metadata["qp_iterations"],
                 "time_split_ms": {
                     "derivatives": 1e3 * float(res.trace_array("time_derivatives").sum()),
                     "backward": 1e3 * float(res.trace_array("time_backward").sum()),
                     "forward": 1e3 * float(res.trace_array("time_forward").sum())},
                 "ratio_to_ipopt": med / (case["ipopt"]["median_ms"] * 1e-3)}
-        case["target_ratio"] = 1 / 3 if bound is None else 1 / 2
-        for mode in ("parallel", "serial"):
-            case[f"meets_target_{mode}"] = (case[f"ilqg_ld_{mode}"]["ratio_to_ipopt"]
-                                            <= case["target_ratio"])
-        case["cost_rel_diff_vs_ipopt"] = (case["ilqg_ld_parallel"]["cost"]
-                                          - case["ipopt"]["cost"]) / case["ipopt"]["cost"]
+        case["target_ratio"] = 1 / 10 if bound is None else 1 / 3
+        for key, _, _ in _VARIANTS:
+            case[f"meets_target_{key}"] = case[key]["ratio_to_ipopt"] <= case["target_ratio"]
+        case["cost_rel_diff_vs_ipopt"] = case["ilqg_ld_parallel"]["cost_rel_diff_vs_ipopt"]
         report["cases"][label] = case
+    free, box = report["cases"]["unbounded"], report["cases"]["bounded_0.3"]
+    report["bounded_over_unbounded_iterations"] = {
+        key: box[key]["iterations"] / free[key]["iterations"] for key, _, _ in _VARIANTS}
+    report["iteration_target"] = 1.5
     return report
+
+
+# (entry, line search, extra options): the defaults, and the opt-in bounded-solve settings
+_VARIANTS = (("ilqg_ld_parallel", "parallel", {}),
+             ("ilqg_ld_serial", "serial", {}),
+             ("ilqg_ld_parallel_raise", "parallel",
+              {"lambda_raise_alpha": 0.5, "lambda_init": 100.0}),
+             ("ilqg_ld_serial_raise", "serial", {"lambda_raise_alpha": 0.5, "lambda_init": 100.0}))
 
 
 def main():
