@@ -13,6 +13,9 @@ docs/design_notes/solver.rst). Targets (issue 16): bounded ≤ 1/3 of IPOPT's ti
 ≤ 1/10; bounded iterations ≤ 1.5 × the unbounded iterations of the same solver settings.
 
 Usage: ``python benchmarks/solver_bench.py [--repeats 15]``; prints JSON to stdout.
+``--sweep`` instead solves the reference problem once per bound |u| ≤ 0.2, 0.25, ..., 0.4
+(and unbounded) with every entry's settings and reports iterations, status and the cost
+difference to IPOPT at tol 1e-10 (no timing).
 """
 from __future__ import annotations
 
@@ -88,11 +91,30 @@ _VARIANTS = (("ilqg_ld_parallel", "parallel", {}),
              ("ilqg_ld_serial_raise", "serial", {"lambda_raise_alpha": 0.5, "lambda_init": 100.0}))
 
 
+def sweep(bounds=(None, 0.2, 0.25, 0.3, 0.35, 0.4)) -> dict:
+    """Iterations of every entry's settings per bound, against IPOPT (tol 1e-10)."""
+    U0 = np.zeros((HORIZON, 2))
+    out = {"problem": "reference torque 2-link arm, T=100, dt=0.01, U0=0", "bounds": {}}
+    for bound in bounds:
+        sol = ipopt_multiple_shooting(bound, tol=1e-10)()
+        row = {"ipopt_iterations": sol["iterations"], "ipopt_cost": sol["cost"]}
+        problem = reference_problem(bound, "casadi")
+        for key, mode, extra in _VARIANTS:
+            opts = ilqg_ld.SolverOptions(line_search=mode, warn=False, **extra)
+            res = ilqg_ld.solve(problem, X0, U0, options=opts)
+            row[key] = {"iterations": res.iterations, "status": res.status.value,
+                        "cost_rel_diff_vs_ipopt": (res.cost - sol["cost"]) / sol["cost"]}
+        out["bounds"]["unbounded" if bound is None else str(bound)] = row
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--sweep", action="store_true",
+                    help="iterations per control bound instead of the timed cases")
     args = ap.parse_args()
-    print(json.dumps(run(args.repeats), indent=2))
+    print(json.dumps(sweep() if args.sweep else run(args.repeats), indent=2))
 
 
 if __name__ == "__main__":

@@ -75,19 +75,21 @@ def test_reference_bounded_matches_ipopt(ipopt, casadi_problems, mode):
 
 
 @pytest.mark.parametrize("mode", ["parallel", "serial"])
-def test_lambda_raise_alpha_shortens_bounded_reference_solves(ipopt, casadi_problems, mode):
+@pytest.mark.parametrize("extra, most", [({}, 35), ({"lambda_init": 100.0}, 25)])
+def test_lambda_raise_alpha_shortens_bounded_reference_solves(ipopt, casadi_problems, mode,
+                                                             extra, most):
     # a step accepted only at a small alpha raises lambda instead of lowering it: on the
-    # bounded reference arm this takes fewer iterations than Tassa's schedule (the default)
-    # and ends at IPOPT's optimum
+    # bounded reference arm this takes fewer iterations than Tassa's schedule (the default,
+    # 44 parallel / 29 serial) and ends at IPOPT's optimum
     U0 = np.zeros((T, 2))
     base = ilqg_ld.solve(casadi_problems[0.3], X0, U0,
                          options=ilqg_ld.SolverOptions(line_search=mode))
-    opts = ilqg_ld.SolverOptions(line_search=mode, lambda_raise_alpha=0.5)
+    opts = ilqg_ld.SolverOptions(line_search=mode, lambda_raise_alpha=0.5, **extra)
     res = ilqg_ld.solve(casadi_problems[0.3], X0, U0, options=opts)
     J_ip = ipopt[0.3]["cost"]
     assert res.converged and abs(res.cost - J_ip) / J_ip < 1e-5
     assert np.all(np.abs(res.U) <= 0.3) and 50 <= res.n_active_bounds <= 80
-    assert res.iterations < base.iterations
+    assert res.iterations < base.iterations and res.iterations <= most
     _assert_monotone(res)
     # the schedule: after an accepted step (no backward-pass retry in the next iteration)
     # lambda went up if alpha < 0.5 (capped at lambda_max), down otherwise
