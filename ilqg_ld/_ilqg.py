@@ -194,7 +194,7 @@ class _Iterate:
     derivatives and backward pass, and the trace and notes so far."""
 
     __slots__ = ("X", "U", "cps", "J", "lam", "dlam", "d", "nt", "bw", "at_nominal",
-                 "checked", "warned_expected", "it", "trace", "notes")
+                 "checked", "warned_expected", "it", "trace", "notes", "qp")
 
     def __init__(self, X, U, cps, lam, dlam, notes):
         self.X, self.U, self.cps = X, U, cps
@@ -207,6 +207,7 @@ class _Iterate:
         self.it = 0
         self.trace: list = []
         self.notes: list = notes
+        self.qp = [0, 0]
 
 
 def _solve(problem, x0, U0, options, t_start):
@@ -344,6 +345,8 @@ def _regularised_backward_pass(ctx, s):
     while True:
         s.bw = _backward(ctx, s.d, s.nt, s.cps, s.U, s.lam)
         if s.bw.ok:
+            s.qp[0] += s.bw.qp_solves
+            s.qp[1] += s.bw.qp_iterations
             return None, retries
         # non-finite derivatives always make the pass fail (NaN reaches V_xx,0, k or K,
         # or the factorisations), so they are checked here, once, instead of every time
@@ -424,17 +427,26 @@ def _reduction_ratio(s, dJ, expected):
 def _accept_or_reject(ctx, s, accepted, best):
     """Apply the line-search outcome and the λ schedule; the stop status or None.
 
-    Accepted: the candidate becomes the nominal trajectory, λ decreases, and a reduction
-    below ``tol_fun`` ends the solve (tolFun). Rejected: λ increases, up to ``lambda_max``.
+    Accepted: the candidate becomes the nominal trajectory, λ decreases and a reduction
+    below ``tol_fun`` ends the solve (tolFun); if the accepted α is below
+    ``lambda_raise_alpha``, λ increases instead (at most to ``lambda_max``) and the solve
+    goes on. Rejected: λ increases, up to ``lambda_max``.
     """
     o = ctx.o
     dJ_best, Xb, Ub, Cb = best[1], best[4], best[5], best[6]
     if accepted:
-        s.lam, s.dlam = _decrease(s.lam, s.dlam, o)
+        # a step accepted only at a small α raises λ (the model was trusted too far)
+        short = best[0] < o.lambda_raise_alpha
+        if short:
+            s.lam, s.dlam = _increase(s.lam, s.dlam, o)
+            s.lam = min(s.lam, o.lambda_max)
+        else:
+            s.lam, s.dlam = _decrease(s.lam, s.dlam, o)
         s.X, s.U, s.cps = Xb.copy(), Ub.copy(), Cb.copy()
         s.J = float(s.cps.sum())
         s.at_nominal = False
-        if dJ_best < o.tol_fun:
+        # a small reduction of a step cut short by the line search is no sign of convergence
+        if dJ_best < o.tol_fun and not short:
             return Status.TOL_FUN
     else:
         s.lam, s.dlam = _increase(s.lam, s.dlam, o)
@@ -536,7 +548,8 @@ def _finish(ctx, s, status):
     meta = problem.metadata()
     meta.update(line_search=o.line_search, reg_type=o.reg_type, alphas=list(o.alphas),
                 expected_cost_line_search=o.expected_cost_line_search,
-                solve_time=time.perf_counter() - ctx.t_start, notes=list(notes))
+                solve_time=time.perf_counter() - ctx.t_start, notes=list(notes),
+                qp_solves=int(s.qp[0]), qp_iterations=int(s.qp[1]))
     res = Result(X=X, U=U, K=K, k=k, Vx=Vx, Vxx=Vxx, cost=J, cost_per_step=cps,
                  expected_cost=expected_cost, iterations=it, converged=status.converged,
                  status=status, message=msg, stationarity=stationarity,
