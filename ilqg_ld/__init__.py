@@ -49,6 +49,9 @@ _EXPORTS = {
     "default_lwpr_options": "._learned",
     "default_fast_lwpr_options": "._learned",
     "TrialRegression": "._trial_regression",
+    "limit_threads": "._threads",
+    "thread_budget": "._threads",
+    "thread_settings": "._threads",
     # any MuJoCo model as an iLQG problem
     "MujocoDynamics": "._mujoco_dynamics",
     "mujoco_problem": "._mujoco_dynamics",

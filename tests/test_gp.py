@@ -180,7 +180,12 @@ def test_unfitted_and_bad_settings():
     gp = GaussianProcess(3, 2)
     assert gp.num_rfs == [0, 0] and gp.rf_centers(1).shape == (0, 3)
     assert gp.get_params() == {"max_points": 1000, "n_fit": 20000, "n_hyper": 400,
-                               "n_restarts": 3, "max_iter": 200, "seed": 0}
+                               "n_screen": 200, "n_restarts": 3, "max_iter": 200, "tol": 1e-7,
+                               "seed": 0}
+    with pytest.raises(ValueError, match="tol must be"):
+        GaussianProcess(3, 2, tol=0.0)
+    with pytest.raises(ValueError, match="n_screen must be >= 2"):
+        GaussianProcess(3, 2, n_screen=1)
     with pytest.raises(ValueError, match="n_fit must be >= 2"):
         GaussianProcess(3, 2, n_fit=0)
 
@@ -301,3 +306,79 @@ def test_renamed_attributes_keep_deprecated_aliases(fitted):
             assert getattr(gp, old) == getattr(gp, old + "_")
     with pytest.warns(DeprecationWarning, match="rf_centers"):
         np.testing.assert_array_equal(gp.rf_centres(0), gp.rf_centers(0))
+
+
+def _direct_neg_log_evidence(p, Z, Y):
+    """-log p(Y | Z, theta) of independent columns, from the dense formula (R&W eq. 2.30)."""
+    n, d = Z.shape
+    ell, sf = np.exp(p[:d]), np.exp(p[d])
+    K = _kernel(Z, Z, ell, sf) + (np.exp(2 * p[d + 1]) + 1e-8) * np.eye(n)
+    _, logdet = np.linalg.slogdet(K)
+    return sum(0.5 * y @ np.linalg.solve(K, y) + 0.5 * logdet + 0.5 * n * np.log(2 * np.pi)
+               for y in Y.T)
+
+
+def test_evidence_and_its_gradient_against_the_dense_formula_and_finite_differences():
+    from ilqg_ld.learners._gp import _neg_log_evidence, _pairs
+
+    rng = np.random.default_rng(21)
+    Z = rng.uniform(-1.0, 1.0, (60, 3))
+    Y = _smooth(Z)[0] + 0.05 * rng.standard_normal((60, 2))
+    for p in (np.r_[np.log([0.7, 1.3, 0.5]), 0.2, np.log(0.1)],
+              np.r_[np.log([2.0, 0.4, 1.1]), -0.3, np.log(0.3)]):
+        f, g = _neg_log_evidence(p, Z, Y, _pairs(Z))
+        np.testing.assert_allclose(f, _direct_neg_log_evidence(p, Z, Y), rtol=1e-10)
+        h = 1e-6
+        g_fd = [(_direct_neg_log_evidence(p + h * e, Z, Y)
+                 - _direct_neg_log_evidence(p - h * e, Z, Y)) / (2 * h) for e in np.eye(5)]
+        np.testing.assert_allclose(g, g_fd, rtol=1e-5, atol=1e-5)
+    # outside any sensible range: an infinite value, not an overflow
+    f, g = _neg_log_evidence(np.r_[np.zeros(3), 40.0, 0.0], Z, Y)
+    assert f == np.inf and np.all(g == 0)
+
+
+def test_hyperparameters_are_a_bounded_evidence_optimum():
+    from ilqg_ld.learners import _gp as G
+
+    rng = np.random.default_rng(22)
+    X = rng.uniform(-1.0, 1.0, (500, 3))
+    Y = _smooth(X)[0] + 0.01 * rng.standard_normal((500, 2))
+    gp = GaussianProcess(3, 2, max_points=300, n_hyper=150, n_screen=60, seed=3).partial_fit(X, Y)
+    h = gp.hyperparameters_
+    # the recorded evidence is that of the recorded hyperparameters on the hyperparameter rows
+    scale = gp._scale
+    p = np.r_[np.log(gp._ell), np.log(gp._sf),
+              0.5 * np.log((np.asarray(h["noise_std"])[0] / scale[0]) ** 2 - 1e-8)]
+    Yh = (Y[np.isin(X, gp._Zh).all(1)] - gp._mean) / scale
+    assert h["hyper_points"] == 150 and Yh.shape == (150, 2)
+    np.testing.assert_allclose(h["neg_log_evidence"], _direct_neg_log_evidence(p, gp._Zh, Yh),
+                               rtol=1e-8)
+    # inside the bounds, and no start screened on all the rows finds a clearly better evidence
+    lo = np.log(X.std(0)) + G._LOG_ELL_RANGE[0]
+    hi = np.log(X.std(0)) + G._LOG_ELL_RANGE[1]
+    assert np.all((np.log(gp._ell) >= lo) & (np.log(gp._ell) <= hi))
+    full = GaussianProcess(3, 2, max_points=300, n_hyper=150, n_screen=150, seed=3).partial_fit(X, Y)
+    assert h["neg_log_evidence"] <= full.hyperparameters_["neg_log_evidence"] + 0.01 * abs(
+        full.hyperparameters_["neg_log_evidence"])
+    # and the fit still follows the function and its derivatives
+    Zq = np.random.default_rng(23).uniform(-0.8, 0.8, (50, 3))
+    Y_true, J_true = _smooth(Zq)
+    _, J = gp.predict_jacobian(Zq)
+    assert np.abs(J - J_true).max() < 2e-2 * np.abs(J_true).max()
+
+
+def test_fit_is_independent_of_the_callers_blas_threads():
+    # the fit runs on the package's thread budget (ilqg_ld.limit_threads) whatever BLAS was set to
+    from threadpoolctl import threadpool_limits
+
+    # (without the limit, these sizes give weights that differ by O(1) between 1 and 2 BLAS
+    # threads on a 2-core machine: the projected-process solve is ill-conditioned)
+    rng = np.random.default_rng(24)
+    X = rng.uniform(-1.0, 1.0, (2000, 3))
+    Y = _smooth(X)[0]
+    fits = []
+    for n in (1, 2):
+        with threadpool_limits(n):
+            fits.append(GaussianProcess(3, 2, max_points=400, n_hyper=120, seed=4).partial_fit(X, Y))
+    np.testing.assert_array_equal(fits[0]._alpha, fits[1]._alpha)
+    assert fits[0].hyperparameters_ == fits[1].hyperparameters_

@@ -4,7 +4,9 @@ Independent GPs per output sharing one ARD squared-exponential kernel
 k(z, z') = s_f^2 exp(-1/2 sum_j (z_j - z'_j)^2 / l_j^2) and Gaussian noise s_n^2
 (Rasmussen & Williams 2006, ch. 2 and 5). Hyperparameters are type-II maximum
 likelihood (L-BFGS-B with the analytic gradient of the log marginal likelihood,
-several seeded starts, the best kept) on a subset of the data. The posterior mean
+bounded, with several starts screened on a small subset and the best one
+refined on a larger subset, each search stopped early once the evidence
+stops improving) on subsets of the data. The posterior mean
 is a weighted sum of kernels on up to ``max_points`` rows (its centres); with more
 rows seen, the weights are fitted to up to ``n_fit`` rows by the projected-process
 (DTC / subset-of-regressors) mean (Seeger, Williams & Lawrence 2003;
@@ -26,9 +28,15 @@ from __future__ import annotations
 import numpy as np
 
 from .._deprecation import renamed_method, renamed_property
-from ..validation import as_float_array, check_int, check_trailing_dim
+from ..validation import as_float_array, check_int, check_real, check_trailing_dim
 
 _JITTER = 1e-8  # added to the noise variance: keeps K's Cholesky factor well defined
+# bounds of the hyperparameter search (natural logs; scaled outputs, length scales relative to
+# each input's standard deviation): wide enough for any sensible model (an input whose length
+# scale is 10^4 standard deviations is irrelevant), narrow enough to keep exp() finite
+_LOG_ELL_RANGE = (np.log(1e-3), np.log(1e4))
+_LOG_SF_RANGE = (np.log(1e-3), np.log(1e6))
+_LOG_SN_RANGE = (np.log(1e-6), np.log(10.0))
 FORMAT = "ilqg_ld.GaussianProcess"
 VERSION = 2
 # version 1 (before n_fit): an exact posterior on max_points rows, read as n_fit = max_points
@@ -64,45 +72,88 @@ def _projected_weights(Z, X, Y, ell, sf, sn2, chunk=2000):
     w = (sn2 K_ZZ + K_ZX K_XZ)^-1 K_ZX Y, solved in the stable form
     L^-T (sn2 I + V V^T)^-1 V Y with K_ZZ = L L^T and V = L^-1 K_ZX, whose rows
     are accumulated in chunks of ``chunk`` fitted rows (memory O(N^2 + N chunk)).
+    V V^T is a symmetric rank-k update (half the flops of a general product).
+    (Forming K_ZX K_XZ first and applying L^-1 on both sides would save the N^2 n
+    flops of solving for V, but its rounding is amplified by 1 / lambda_min(K_ZZ),
+    which for the long length scales of a smooth map swamps sn2.)
     """
     from scipy.linalg import cho_solve, solve_triangular
+    from scipy.linalg.blas import dsyrk
 
+    N = Z.shape[0]
     L, _ = _cholesky(_kernel(Z, Z, ell, sf), sf**2)
-    A = sn2 * np.eye(Z.shape[0])
-    b = np.zeros((Z.shape[0], Y.shape[1]))
+    A = np.zeros((N, N), order="F")  # upper triangle of V V^T
+    b = np.zeros((N, Y.shape[1]))
     for start in range(0, X.shape[0], chunk):
         V = solve_triangular(L, _kernel(Z, X[start:start + chunk], ell, sf), lower=True,
                              check_finite=False)
-        A += V @ V.T
+        A = dsyrk(1.0, V, beta=1.0, c=A, overwrite_c=1)
         b += V @ Y[start:start + chunk]
+    A = np.triu(A) + np.triu(A, 1).T
+    A[np.diag_indices(N)] += sn2
     beta = cho_solve((np.linalg.cholesky(A), True), b, check_finite=False)
     return solve_triangular(L.T, beta, lower=False, check_finite=False)
 
 
-def _neg_log_evidence(p, Z, Y):
+def _pairs(Z):
+    """(rows i, rows j, squared differences (P, d)) of the P = n (n - 1) / 2 row pairs i < j
+    of Z (n, d): what the evidence needs of the inputs, computed once per search."""
+    i, j = np.triu_indices(Z.shape[0], 1)
+    return i, j, (Z[i] - Z[j]) ** 2
+
+
+def _neg_log_evidence(p, Z, Y, pairs=None):
     """-log p(Y | Z, theta) of the columns of Y (n, m) as independent GPs sharing one kernel,
-    and its gradient in theta = (log l (d), log s_f, log s_n)."""
+    and its gradient in theta = (log l (d), log s_f, log s_n) (Rasmussen & Williams 2006,
+    eqs. 2.30 and 5.9). ``pairs``: ``_pairs(Z)``, precomputed for repeated calls."""
+    from scipy.linalg.lapack import dpotrf, dpotri, dpotrs
+
     n, d = Z.shape
     m = Y.shape[1]
-    if np.any(np.abs(p) > 30.0):  # e^30: far outside any sensible scale, and overflow beyond
+    if not np.all(np.isfinite(p)) or np.any(np.abs(p) > 30.0):  # e^30: overflow beyond
         return np.inf, np.zeros_like(p)
-    ell, sf, sn2 = np.exp(p[:d]), np.exp(p[d]), np.exp(2.0 * p[d + 1]) + _JITTER
-    diff2 = ((Z[:, None, :] - Z[None, :, :]) / ell) ** 2  # (n, n, d)
-    K0 = sf**2 * np.exp(-0.5 * diff2.sum(-1))
-    try:
-        L = np.linalg.cholesky(K0 + sn2 * np.eye(n))
-    except np.linalg.LinAlgError:
+    i, j, D = _pairs(Z) if pairs is None else pairs
+    sf2, sn2 = np.exp(2.0 * p[d]), np.exp(2.0 * p[d + 1]) + _JITTER
+    inv_ell2 = np.exp(-2.0 * p[:d])
+    k = sf2 * np.exp(-0.5 * (D @ inv_ell2))  # kernel of the pairs i < j
+    K = np.empty((n, n))
+    K[i, j] = k
+    K[j, i] = k
+    K[np.diag_indices(n)] = sf2 + sn2
+    L, info = dpotrf(K, lower=1, clean=1, overwrite_a=1)
+    if info != 0:
         return np.inf, np.zeros_like(p)
-    alpha = np.linalg.solve(L.T, np.linalg.solve(L, Y))  # (n, m)
-    Kinv = np.linalg.solve(L.T, np.linalg.solve(L, np.eye(n)))
-    W = m * Kinv - alpha @ alpha.T
+    alpha, _ = dpotrs(L, Y, lower=1)  # K^-1 Y (n, m)
+    Kinv, info = dpotri(L, lower=1)  # lower triangle of K^-1
+    if info != 0:
+        return np.inf, np.zeros_like(p)
+    # W = m K^-1 - alpha alpha^T on the pairs and the diagonal
+    W_pairs = m * Kinv[j, i] - np.einsum("pk,pk->p", alpha[i], alpha[j])
+    W_diag = m * np.diag(Kinv) - np.einsum("ik,ik->i", alpha, alpha)
     f = 0.5 * np.sum(Y * alpha) + m * (np.sum(np.log(np.diag(L))) + 0.5 * n * np.log(2.0 * np.pi))
-    WK = W * K0
+    WK = W_pairs * k
     g = np.empty_like(p)
-    g[:d] = 0.5 * np.einsum("ij,ijk->k", WK, diff2)
-    g[d] = np.sum(WK)
-    g[d + 1] = np.trace(W) * (sn2 - _JITTER)
+    g[:d] = (WK @ D) * inv_ell2  # 0.5 sum_{i != j} W K d2/l^2: each pair counted once
+    g[d] = 2.0 * np.sum(WK) + sf2 * np.sum(W_diag)
+    g[d + 1] = np.sum(W_diag) * (sn2 - _JITTER)
     return f, g
+
+
+def _search(Z, Y, starts, bounds, max_iter, tol):
+    """The L-BFGS-B minimum of the negative log evidence on (Z, Y) over ``starts``
+    (theta vectors); the best finite result (scipy OptimizeResult) or None."""
+    from scipy.optimize import minimize
+
+    pairs = _pairs(Z)
+    best = None
+    for p0 in starts:
+        with np.errstate(over="ignore", under="ignore"):
+            res = minimize(_neg_log_evidence, np.clip(p0, bounds[:, 0], bounds[:, 1]),
+                           args=(Z, Y, pairs), jac=True, method="L-BFGS-B", bounds=bounds,
+                           options={"maxiter": max_iter, "ftol": tol})
+        if np.isfinite(res.fun) and (best is None or res.fun < best.fun):
+            best = res
+    return best
 
 
 class GaussianProcess:
@@ -126,12 +177,22 @@ class GaussianProcess:
         n_fit * max_points^2, memory as max_points^2 (rows are taken in chunks).
     n_hyper : int, default=400
         Rows (a seeded random subset) on which the hyperparameters are fitted.
+    n_screen : int, default=200
+        Rows (a seeded random subset of the ``n_hyper`` rows) on which the
+        ``n_restarts`` starts are screened; the search on all ``n_hyper`` rows
+        is then warm-started from the best of them (one start). With
+        ``n_screen >= n_hyper`` every start searches on all ``n_hyper`` rows.
+        Each evidence evaluation costs O(rows^3).
     n_restarts : int, default=3
         Starts of the hyperparameter search, with length scales 1, 2, 1/2, 4,
         1/4, ... times each input's standard deviation (signal std 1, noise
         std 0.05 on the scaled outputs); the highest evidence wins.
     max_iter : int, default=200
-        L-BFGS-B iterations per start.
+        L-BFGS-B iterations per search.
+    tol : float, default=1e-7
+        Early stop of each search: L-BFGS-B stops when an iteration lowers the
+        negative log evidence f by less than ``tol * max(|f|, 1)`` (its
+        ``ftol``). In (0, 1).
     seed : int, default=0
         Seeds the row subsets (same data and seed, same model).
 
@@ -163,14 +224,17 @@ class GaussianProcess:
     """
 
     def __init__(self, n_in: int, n_out: int, *, max_points: int = 1000, n_fit: int = 20000,
-                 n_hyper: int = 400, n_restarts: int = 3, max_iter: int = 200, seed: int = 0):
+                 n_hyper: int = 400, n_screen: int = 200, n_restarts: int = 3,
+                 max_iter: int = 200, tol: float = 1e-7, seed: int = 0):
         self.n_in = check_int(n_in, "n_in", low=1)
         self.n_out = check_int(n_out, "n_out", low=1)
         self.max_points = check_int(max_points, "max_points", low=2)
         self.n_fit = check_int(n_fit, "n_fit", low=2)
         self.n_hyper = check_int(n_hyper, "n_hyper", low=2)
+        self.n_screen = check_int(n_screen, "n_screen", low=2)
         self.n_restarts = check_int(n_restarts, "n_restarts", low=1)
         self.max_iter = check_int(max_iter, "max_iter", low=1)
+        self.tol = check_real(tol, "tol", low=0.0, low_open=True, high=1.0, high_open=True)
         self.seed = check_int(seed, "seed", low=0)
         self.num_rfs = [0] * self.n_out
         self._X = np.empty((0, self.n_in))
@@ -186,7 +250,8 @@ class GaussianProcess:
     def get_params(self) -> dict:
         """Constructor settings (JSON-able)."""
         return {"max_points": self.max_points, "n_fit": self.n_fit, "n_hyper": self.n_hyper,
-                "n_restarts": self.n_restarts, "max_iter": self.max_iter, "seed": self.seed}
+                "n_screen": self.n_screen, "n_restarts": self.n_restarts,
+                "max_iter": self.max_iter, "tol": self.tol, "seed": self.seed}
 
     # ------------------------------------------------------------- learning
     def partial_fit(self, X, Y):
@@ -232,7 +297,13 @@ class GaussianProcess:
         return self.predict(x)
 
     def _fitted_state(self, X, Y) -> dict:
-        from scipy.optimize import minimize
+        from .._threads import limit_threads
+
+        with limit_threads():  # BLAS on the package's thread budget: see ilqg_ld._threads
+            return self._fit(X, Y)
+
+    def _fit(self, X, Y) -> dict:
+        from scipy.linalg import cho_solve
 
         rng = np.random.default_rng([self.seed, X.shape[0]])
         n = X.shape[0]
@@ -240,19 +311,26 @@ class GaussianProcess:
             else np.arange(n)
         hyper_rows = rows if rows.size <= self.n_hyper else \
             np.sort(rng.choice(rows, self.n_hyper, replace=False))
+        # the starts are screened on a subset of the hyperparameter rows (a stream of its own)
+        screen_rows = hyper_rows if hyper_rows.size <= self.n_screen else np.sort(
+            np.random.default_rng([self.seed, n, 1]).choice(hyper_rows, self.n_screen,
+                                                             replace=False))
         Z, Zh = X[rows], X[hyper_rows]
         z_std = np.maximum(X.std(0), 1e-12)
         mean, scale = Y.mean(0), np.maximum(Y.std(0), 1e-12)
         Yh = (Y[hyper_rows] - mean) / scale
-        best = None
+        bounds = np.vstack([np.c_[np.log(z_std) + _LOG_ELL_RANGE[0],
+                                  np.log(z_std) + _LOG_ELL_RANGE[1]],
+                            _LOG_SF_RANGE, _LOG_SN_RANGE])
+        starts = []
         for r in range(self.n_restarts):
             factor = 2.0 ** (((r + 1) // 2) * (1 if r % 2 else -1))  # 1, 2, 1/2, 4, 1/4 ..
-            p0 = np.r_[np.log(factor * z_std), 0.0, np.log(0.05)]
-            with np.errstate(over="ignore", under="ignore"):
-                res = minimize(_neg_log_evidence, p0, args=(Zh, Yh), jac=True,
-                               method="L-BFGS-B", options={"maxiter": self.max_iter})
-            if np.isfinite(res.fun) and (best is None or res.fun < best.fun):
-                best = res
+            starts.append(np.r_[np.log(factor * z_std), 0.0, np.log(0.05)])
+        if screen_rows.size < hyper_rows.size:
+            screened = _search(X[screen_rows], (Y[screen_rows] - mean) / scale, starts, bounds,
+                               self.max_iter, self.tol)
+            starts = [] if screened is None else [screened.x]  # warm start of the full search
+        best = _search(Zh, Yh, starts, bounds, self.max_iter, self.tol) if starts else None
         if best is None:
             raise ValueError("no finite Gaussian-process fit: the data may be degenerate "
                              "(e.g. repeated rows with different outputs)")
@@ -265,7 +343,7 @@ class GaussianProcess:
         if fit_rows.size <= rows.size:
             fit_rows = rows  # every fitted row is a centre: the exact posterior mean
             L, _ = _cholesky(_kernel(Z, Z, ell, sf) + sn2 * np.eye(Z.shape[0]), sf**2)
-            alpha = np.linalg.solve(L.T, np.linalg.solve(L, Ys[rows]))  # (N, m)
+            alpha = cho_solve((L, True), Ys[rows], check_finite=False)  # (N, m)
         else:
             alpha = _projected_weights(Z, X[fit_rows], Ys[fit_rows], ell, sf, sn2)
         Ls, _ = _cholesky(_kernel(Zh, Zh, ell, sf) + sn2 * np.eye(Zh.shape[0]), sf**2)
@@ -370,7 +448,9 @@ class GaussianProcess:
         X, single = self._query(X)
         Y = self.predict(X)
         Ks = _kernel(X, self._Zh, self._ell, self._sf)
-        v = np.linalg.solve(self._chol_sub, Ks.T)
+        from scipy.linalg import solve_triangular
+
+        v = solve_triangular(self._chol_sub, Ks.T, lower=True, check_finite=False)
         sd = np.sqrt(np.maximum(self._sf**2 - np.sum(v**2, 0), 0.0))  # (n,)
         conf = sd[:, None] * self._scale[None, :]
         w = np.repeat((Ks.max(1) / self._sf**2)[:, None], self.n_out, axis=1)
