@@ -19,7 +19,15 @@ Prints one JSON object:
   non-vectorised planner does), with their ratios, measured interleaved in
   this process.
 
-Usage: ``python benchmarks/study_bench.py [--repeats 30] [--study NAME_OR_FILE]``
+``--loaded`` (issue 16, thread discipline) prints instead: the study's wall time quiet
+and beside 1 and 3 CPU-bound neighbour processes (each a Python busy loop, started
+just before and killed right after the run), with the ratios to the quiet time measured
+in the same process (the package's default budget, one BLAS and numba thread), each
+run's GP ``learn_time_s`` and the load averages before each run. Neighbours
+compete for the cores, so on a 2-core machine the ideal beside one is 1.0 and beside
+three about 2.0.
+
+Usage: ``python benchmarks/study_bench.py [--repeats 30] [--study NAME_OR_FILE] [--loaded]``
 (``--study``: time a study file or shipped study, e.g. ``lwpr_adaptation``, instead of
 the default; its learner is the one linearised).
 """
@@ -42,11 +50,55 @@ def _median_time(fn, repeats):
     return float(np.median(ts))
 
 
+def _neighbours(k):
+    """``k`` CPU-bound neighbour processes (Python busy loops); the caller kills them."""
+    import subprocess
+    import sys
+
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(k)]
+
+
+def loaded(study, neighbours=(1, 3)):
+    """The study's wall time quiet and beside each number of CPU-bound neighbours (JSON-able)."""
+    import os
+
+    import scenarios
+    from ilqg_ld import thread_settings
+
+    scenarios.run_adaptation(study.replace(n_baseline=1, n_field=1, n_washout=1))  # warm caches
+    runs = {}
+    for k in (0, *neighbours):
+        procs = _neighbours(k)
+        try:
+            load = os.getloadavg()
+            t0 = time.perf_counter()
+            res = scenarios.run_adaptation(study)
+            wall = time.perf_counter() - t0
+        finally:
+            for p in procs:
+                p.kill()
+                p.wait()
+        runs[k] = {"wall_time_s": wall, "learn_time_s": res.config["babble"]["learn_time_s"],
+                   "babble_time_s": res.config["babble"]["babble_time_s"],
+                   "load_average_before": list(load)}
+    quiet = runs[0]["wall_time_s"]
+    return {
+        "benchmark": "study_loaded", "study": study.name, "learner": study.learner.kind,
+        "n_trials": study.n_trials, "threads": thread_settings(), "cpu_count": os.cpu_count(),
+        "quiet": runs[0],
+        "loaded": {str(k): {**runs[k], "over_quiet": runs[k]["wall_time_s"] / quiet}
+                   for k in neighbours},
+        "targets_over_quiet": {"1": 1.2, "3": 2.5},
+    }
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--study", default=None,
                         help="study file or shipped study name (default: the default study)")
+    parser.add_argument("--loaded", action="store_true",
+                        help="only the study beside 1 and 3 CPU-bound neighbour processes")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
 
@@ -59,6 +111,10 @@ def main(argv=None):
 
     study = (Study.default("adaptation", "kawato") if args.study is None
              else scenarios.load_study(_study_path(Path(args.study))))
+    if args.loaded:
+        out = loaded(study)
+        print(json.dumps(out, indent=2))
+        return out
     if study.plant != "kawato":
         parser.error("--study must be a Kawato-arm study (the FD baseline is the Kawato plant)")
     scenarios.run_adaptation(study.replace(n_baseline=1, n_field=1, n_washout=1))  # warm caches

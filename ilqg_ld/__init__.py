@@ -52,6 +52,7 @@ _EXPORTS = {
     "limit_threads": "._threads",
     "thread_budget": "._threads",
     "thread_settings": "._threads",
+    "uncached_kernels": "._kernel_cache",
     # any MuJoCo model as an iLQG problem
     "MujocoDynamics": "._mujoco_dynamics",
     "mujoco_problem": "._mujoco_dynamics",

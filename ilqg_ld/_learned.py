@@ -783,7 +783,10 @@ class LearnedDynamics:
             qddot = as_float_array(qddot, "qddot", shape=(X.shape[0], 2))
         Z = self.inputs(X, U)
         Y = self.targets(X, X_next, qddot)
-        self.learner.partial_fit(Z, Y)
+        from ._threads import limit_threads
+
+        with limit_threads():  # BLAS and numba on the package's budget (ilqg_ld._threads)
+            self.learner.partial_fit(Z, Y)
         self.n_updates_ += int(X.shape[0])
         return int(X.shape[0])
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import _measures as M
 from . import _setup as S
+from ._phases import announce_compilation, say
 from ._records import TrialRecord
 
 RF_OUTPUT_NAMES = ["qddot1", "qddot2"]
@@ -91,6 +92,16 @@ class Experiment:
         self.U_init = np.full((study.n_steps, self.plant.n_u), float(study.u_init))
         self.model = None
         self.babble_info: dict = {}
+        #: kernels compile during the set-up (announced; its end is reported by _set_up)
+        self.compiling = announce_compilation(study, self.plant)
+
+    def _set_up(self) -> None:
+        """Say that the set-up (and any kernel compilation) has finished."""
+        seconds = time.perf_counter() - self.t_start
+        if self.compiling:
+            say("kernels compiled and cached; set-up took %.0f s", seconds)
+        else:
+            say("set-up took %.1f s", seconds)
 
     # ------------------------------------------------------------------ pieces
     def _analytic(self, task, field=None, U0=None):
@@ -147,11 +158,12 @@ class Experiment:
         return self.U_init if self.cold else np.asarray(analytic.result.U)
 
     def _config(self, **extra) -> dict:
-        from ilqg_ld import __version__
+        from ilqg_ld import __version__, thread_settings
 
         study, model = self.study, self.model
         return {
             **study.to_dict(), "package_version": __version__,
+            "versions": dependency_versions(), "threads": thread_settings(),
             "plant_config": S.plant_config(self.plant), "model": model.config(),
             "update_mode": study.learner.update_mode, "training_target": model.target,
             "integrator": "euler", "babble": self.babble_info, **extra,
@@ -200,6 +212,8 @@ class AdaptationExperiment(Experiment):
         self.field = field = S.make_field(study.field, task)
         self.trial_fields = tuple(field if p == "field" else None for p in study.phases)
         # analytic references, planned once, executed on the plant
+        say("planning the analytic references (null-field plan%s)",
+            "" if field is None else ", the oracle that knows the field")
         null_plan = self._analytic(task)
         self.null = null = self._execute(task, null_plan)
         if field is not None:
@@ -216,6 +230,9 @@ class AdaptationExperiment(Experiment):
         lin_null = S.planning_linearizer(task, self.loop, None)  # None unless the ablation
         lin_field = S.planning_linearizer(task, self.loop, field) if field is not None else lin_null
         self.linearizers = (lin_null, lin_field)
+        if self.loop.explore_trials:
+            say("exploring: %d noisy reaches on the unperturbed plant, learned",
+                self.loop.explore_trials)
         self.explore_info = S.explore(self.model, self.plant, task, study,
                                       self._warm_start(null), self.options, linearize=lin_null)
         self.explore_info["model_quality_null_plan"] = self._null_quality()
@@ -231,6 +248,9 @@ class AdaptationExperiment(Experiment):
                                               memory=loop.regression_trials,
                                               window=loop.regression_window,
                                               ridge=loop.regression_ridge)
+        self._set_up()
+        say("trials: %d baseline, %d in the field, %d washout", study.n_baseline, study.n_field,
+            study.n_washout)
 
     def _null_quality(self) -> dict:
         return M.model_quality(self.model, self.plant, self.null.X, self.null.U)
@@ -361,6 +381,7 @@ class ReachingExperiment(Experiment):
                          for i, task in enumerate(self.tasks)]
         self.linearizers = [S.planning_linearizer(task, self.loop, None) for task in self.tasks]
         self.explore_info: list[dict] = []
+        self._set_up()
 
     def practise(self, i: int) -> tuple[Any, TrialRecord, np.ndarray]:
         """Target ``i``: exploratory reaches, then ``study.n_baseline`` practice trials
@@ -375,6 +396,8 @@ class ReachingExperiment(Experiment):
         """
         study, task, analytic, lin = self.study, self.tasks[i], self.analytic[i], self.linearizers[i]
         U_warm = self._warm_start(analytic)
+        say("target %d of %d: %d exploratory reaches, %d practice trials", i + 1,
+            len(self.tasks), self.loop.explore_trials, study.n_baseline)
         self.explore_info.append(S.explore(self.model, self.plant, task, study, U_warm,
                                            self.options, target_index=i, linearize=lin))
         n = max(1, study.n_baseline)
@@ -410,6 +433,24 @@ class ReachingExperiment(Experiment):
         config = self._config(explore=self.explore_info, motor_noise=self._noise_config())
         return self._result(records, {"analytic": tuple(a.record for a in self.analytic)},
                             trajectories, config)
+
+
+#: distributions whose versions results.json records (config["versions"])
+VERSIONED = ("ilqg-ld", "numpy", "scipy", "numba", "casadi", "mujoco", "threadpoolctl")
+
+
+def dependency_versions() -> dict:
+    """``{distribution: version}`` of :data:`VERSIONED` and Python (None where not installed)."""
+    import platform
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
 
 
 def _corrected(model, offsets):

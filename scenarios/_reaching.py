@@ -34,6 +34,13 @@ def run_reaching(study, *, progress: Callable | None = None):
     TypeError
         If ``study`` is not a Study.
     """
+    from ilqg_ld import limit_threads
+
+    with limit_threads():  # BLAS and numba on the package's budget (ILQG_LD_THREADS)
+        return _run(study, progress)
+
+
+def _run(study, progress):
     from ._experiment import ReachingExperiment
 
     exp = ReachingExperiment(study)

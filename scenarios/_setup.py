@@ -295,14 +295,19 @@ def build_model(study, plant):
         # the known arm: nothing to babble, the fast model learns from the reaches only
         data_config, t_babble, t_learn = {"n_samples": 0, "prior": "PlantPrior"}, 0.0, 0.0
     else:
+        from ._phases import say
+
+        say("babbling: %d samples on the unperturbed plant", ls.n_babble)
         t0 = time.perf_counter()
         data = babble(plant, ls.n_babble, seed=study.seed, **kw)
         data_config = data.config()
         t_babble = time.perf_counter() - t0
         qdd = model.exact_qddot(data.X, data.U) if ls.target == "exact" else None
+        say("fitting the model (%s) to the %d babbling samples", ls.kind, data.n_samples)
         t0 = time.perf_counter()
         model.learn(data.X, data.U, data.X_next, qdd)
         t_learn = time.perf_counter() - t0
+        say("model fitted in %.1f s", t_learn)
         if two_rate:
             model.learner.consolidate()  # from now on only the fast (residual) model learns
     # held-out check on fresh babbling (another seed stream), never learned from

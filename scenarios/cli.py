@@ -18,6 +18,7 @@ field; an interrupted run (Ctrl-C, status 130) leaves no results file.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import os
@@ -179,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="figure file format; repeat for several (default png)")
     o.add_argument("--dpi", type=_number_dpi, default=130, metavar="DPI",
                    help="resolution of PNG figures (default 130)")
-    o.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    o.add_argument("--quiet", action="store_true", help="no progress bar, no phase messages and no summary")
     o.add_argument("--print-study", action="store_true",
                    help="print the resolved study as TOML and exit without running")
     o.add_argument("--traceback", action="store_true",
@@ -543,6 +544,38 @@ class _Progress:
             self.bar = None
 
 
+class _PhaseHandler(logging.Handler):
+    """Prints the runners' phase messages (logger ``scenarios.progress``) on stderr, above
+    the progress bar (``tqdm.write`` keeps the bar intact)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            from tqdm.auto import tqdm
+
+            tqdm.write(f"ilqg-ld: {record.getMessage()}", file=sys.stderr)
+        except Exception:  # a broken message must not stop the run
+            self.handleError(record)
+
+
+@contextlib.contextmanager
+def _phase_messages(enabled: bool):
+    """Show the ``scenarios.progress`` messages while the block runs (unless not ``enabled``)."""
+    if not enabled:
+        yield
+        return
+    logger = logging.getLogger("scenarios.progress")
+    handler, level, propagate = _PhaseHandler(), logger.level, logger.propagate
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    logger.propagate = False
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+        logger.propagate = propagate
+
+
 def _postfix(record) -> str:
     from scenarios import TrialRecord
 
@@ -583,7 +616,8 @@ def _run_study(study, args) -> int:
                          total=study.n_trials if adapt else None)
     try:
         try:
-            result = runner(study, progress=progress)
+            with _phase_messages(not args.quiet):
+                result = runner(study, progress=progress)
         finally:
             progress.close()
     except KeyboardInterrupt:

@@ -295,3 +295,31 @@ def test_quickstart_command_default_study(tmp_path, capsys, monkeypatch):
     assert res.summary() in stdout
     for name in ("hand_paths", "learning_curves", "activations", "receptive_fields"):
         assert (tmp_path / "out" / "adapt" / f"{name}.png").exists()
+
+
+def test_phase_messages_on_stderr_unless_quiet(tmp_path, capsys, monkeypatch):
+    import logging
+
+    def runner(study, *, progress=None):
+        logging.getLogger("scenarios.progress").info("babbling: %d samples", 7)
+        return _fake_runner(fake_adaptation(), [])(study, progress=progress)
+    monkeypatch.setitem(vars(scenarios), "run_adaptation", runner)
+    status, _, err = run(["adapt", "--no-figures", "--out", str(tmp_path / "a")], capsys)
+    assert status == 0 and "ilqg-ld: babbling: 7 samples" in err
+    status, out, err = run(["adapt", "--quiet", "--no-figures", "--out", str(tmp_path / "b")],
+                           capsys)
+    assert status == 0 and out == "" and err == ""
+    assert not logging.getLogger("scenarios.progress").handlers  # removed after the run
+
+
+def test_first_run_announces_the_kernel_compilation(tmp_path, monkeypatch, caplog):
+    import logging
+
+    import arm_models
+    from scenarios._phases import announce_compilation
+
+    study = scenarios.Study.default()
+    monkeypatch.setenv("ILQG_LD_CACHE_DIR", str(tmp_path))  # no generated kernels cached
+    with caplog.at_level(logging.INFO, logger="scenarios.progress"):
+        assert announce_compilation(study, arm_models.KawatoArm())
+    assert "compiling kernels for n_x=4, n_u=6, once per machine" in caplog.text
