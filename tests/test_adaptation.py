@@ -127,7 +127,8 @@ def test_default_learner_is_consolidated_after_babbling(short_run):
     assert model["fast_inputs"] == ["q1", "q2", "qdot1", "qdot2"] and model["lwpr_options"] is None
     assert model["gp_points"] == 1000 and model["gp_fitted_rows"] == 5000
     assert model["gp_options"] == {"max_points": 1000, "n_fit": 20000, "n_hyper": 400,
-                                   "n_restarts": 3, "max_iter": 200, "seed": study.seed}
+                                   "n_screen": 200, "n_restarts": 3, "max_iter": 200,
+                                   "tol": 1e-7, "seed": study.seed}
     assert model["fast_lwpr_options"]["init_D"] == [30.0, 30.0, 4.0, 4.0]
     assert res.config["babble"]["num_rfs"] == [0, 0]  # the fast model is empty after babbling
     fast = [len(res.trajectories[f"fast_rf_centers_{k}"]) for k in range(2)]
