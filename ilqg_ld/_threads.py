@@ -82,10 +82,12 @@ def limit_threads(n: int | None = None):
     Parameters
     ----------
     n : int, optional
-        Thread count (>= 1); default :func:`thread_budget`. numba gets
-        ``min(n, NUMBA_NUM_THREADS)`` (it cannot start more than it was
-        launched with). Nested blocks with the same count cost nothing; the
-        previous limits are restored on exit.
+        Thread count (>= 1); default that of the enclosing ``limit_threads``
+        block, or :func:`thread_budget` outside any (so a caller's explicit
+        limit, e.g. a sweep's one thread per point, holds in the package's own
+        blocks). numba gets ``min(n, NUMBA_NUM_THREADS)`` (it cannot start more
+        than it was launched with). Nested blocks with the same count cost
+        nothing; the previous limits are restored on exit.
 
     Raises
     ------
@@ -100,7 +102,10 @@ def limit_threads(n: int | None = None):
     """
     from .validation import check_int
 
-    n = thread_budget() if n is None else check_int(n, "n", low=1)
+    if n is None:
+        n = _active[-1] if _active else thread_budget()
+    else:
+        n = check_int(n, "n", low=1)
     if _active and _active[-1] == n:
         _active.append(n)
         try:

@@ -41,6 +41,7 @@ LOG_NAME = "run.log"
 PINNED_THREADS_ENV = {
     "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
     "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1",
+    "ILQG_LD_THREADS": "1",
 }
 
 
@@ -52,10 +53,13 @@ def single_threaded():
     import numba
     from threadpoolctl import threadpool_limits
 
+    from ilqg_ld import limit_threads
+
     old = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
-        with threadpool_limits(limits=1):
+        # limit_threads(1): the study's own blocks inherit one thread whatever ILQG_LD_THREADS
+        with threadpool_limits(limits=1), limit_threads(1):
             yield
     finally:
         numba.set_num_threads(old)

@@ -46,6 +46,10 @@ def test_limit_threads_sets_and_restores_blas_and_numba(monkeypatch):
                 assert blas() == [1]
             with ilqg_ld.limit_threads(2):
                 assert blas() == [2] and numba.get_num_threads() == min(2, n_max)
+                monkeypatch.setenv("ILQG_LD_THREADS", "1")
+                with ilqg_ld.limit_threads():  # inherits the enclosing block's count
+                    assert blas() == [2]
+                monkeypatch.delenv("ILQG_LD_THREADS")
             assert blas() == [1] and numba.get_num_threads() == 1
         assert blas() == before_blas and numba.get_num_threads() == before_numba
     with pytest.raises(ValueError, match="n must be >= 1"):
