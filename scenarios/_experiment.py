@@ -303,6 +303,7 @@ class AdaptationExperiment(Experiment):
         trajectories = {
             "X": _stack([o.X for o in outcomes], (n, T + 1, plant.n_x)),
             "U": _stack([o.U for o in outcomes], (n, T, plant.n_u)),
+            "plan_U": _stack([np.asarray(o.result.U) for o in outcomes], (n, T, plant.n_u)),
             "hand": _stack(hands, (n, T + 1, 2)),
             "plan_hand": _stack([task.hand(np.asarray(o.result.X)) for o in outcomes],
                                 (n, T + 1, 2)),

@@ -179,6 +179,8 @@ class StudyResult:
         ``{"analytic": (record per target)}``.
     trajectories : dict of str to ndarray
         Adaptation: ``X`` (n_trials, T+1, n_x), ``U`` (n_trials, T, n_u),
+        ``plan_U`` (n_trials, T, n_u) (the planner's commands, before feedback,
+        clipping and noise),
         ``hand``, ``plan_hand`` (n_trials, T+1, 2) [m], ``null_hand``,
         ``oracle_hand``, ``field_ignoring_hand`` (T+1, 2), ``null_X``,
         ``null_U``, ``start_hand``, ``target_hand`` (2,), ``t`` (T+1,) [s].

@@ -94,9 +94,29 @@ def test_model_oracle_cost_is_the_planning_models_view_of_the_best_plan(short_ru
 
 
 def test_r5_commands_in_bounds_and_coactivation_reported(short_run):
-    _, res, _ = short_run
-    U = res.trajectories["U"]
-    assert U.min() >= 0.0 and U.max() <= 1.0
+    """R5 on what the planner produced, not on what the executor clipped: every planned
+    command of every trial lies in [0, 1] and the bounds are active (so the check can
+    fail); the solver clamps exactly the commands at a bound, with zero feedback, so
+    its closed-loop commands stay at the bound whatever the state (Tassa et al. 2014)."""
+    study, res, _ = short_run
+    P = res.trajectories["plan_U"]
+    assert P.shape == res.trajectories["U"].shape
+    assert P.min() >= 0.0 and P.max() <= 1.0
+    assert np.mean(P <= 1e-12) > 0.05  # effort-optimal reaches silence muscles
+    from scenarios import _setup as S
+    from scenarios._trial import plan
+
+    plant = S.make_plant(study)
+    task = S.make_task(study, plant, 0)
+    planned, _ = plan(S.analytic_problem(task), task.x0, np.full((task.n_steps, 6), 0.1),
+                      S.solver_options(study))
+    U, K, X = np.asarray(planned.U), np.asarray(planned.K), np.asarray(planned.X)
+    at_bound = (U <= plant.u_min) | (U >= plant.u_max)
+    assert at_bound.sum() == planned.n_active_bounds > 0
+    np.testing.assert_array_equal(np.abs(K).max(axis=2) == 0.0, at_bound)
+    dx = np.random.default_rng(0).normal(0.0, 0.05, X[:-1].shape)
+    closed = U + np.einsum("tij,tj->ti", K, dx)  # unclipped feedback commands
+    np.testing.assert_array_equal(closed[at_bound], U[at_bound])
     assert all(r.coactivation >= 0.0 for r in res.records)
     assert all(0.0 <= r.bound_share <= 1.0 for r in res.records)
 

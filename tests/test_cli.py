@@ -242,7 +242,6 @@ def _strip_timing(obj):
 
 
 def test_adapt_end_to_end_tiny_study(tmp_path, capsys):
-    pytest.importorskip("scenarios._adaptation")
     argv = ["adapt", "--baseline", "1", "--field-trials", "2", "--washout", "1", *TINY]
     status, _, err = run(argv + ["--out", str(tmp_path / "a")], capsys)
     assert status == 0, err
@@ -270,7 +269,6 @@ def test_adapt_end_to_end_tiny_study(tmp_path, capsys):
 
 
 def test_reach_end_to_end_tiny_study(tmp_path, capsys):
-    pytest.importorskip("scenarios._reaching")
     status, _, err = run(["reach", "--target", "80,40", "--target", "60,60", *TINY,
                           "--out", str(tmp_path)], capsys)
     assert status == 0, err

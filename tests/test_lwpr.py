@@ -73,7 +73,7 @@ def test_cross_protocol_final(reference, cross):
     model, _ = reference
     _, _, Xt, Yt = cross
     assert model.num_rfs.tolist() == [40]
-    assert abs(nmse(model, Xt, Yt) - 0.0322454657) < 1e-4
+    assert abs(nmse(model, Xt, Yt) - 0.0322454657) < 1e-9  # the C library's figure, 10 digits
     assert abs(nmse(model, Xt, Yt, cutoff=0.0) - 0.03231) < 1e-4
     assert model.n_pruned_.tolist() == [0]
     assert np.mean(model.receptive_fields()["n_reg"]) == 2.0

@@ -12,7 +12,7 @@ import pytest
 
 import arm_models
 
-mujoco = pytest.importorskip("mujoco")
+import mujoco  # a hard dependency: an import failure must fail, not skip
 
 DEG = math.pi / 180.0
 DT = 0.01

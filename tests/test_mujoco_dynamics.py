@@ -8,7 +8,7 @@ import pytest
 
 import ilqg_ld
 
-mujoco = pytest.importorskip("mujoco")
+import mujoco  # a hard dependency: an import failure must fail, not skip
 
 TOY = str(resources.files("arm_models").joinpath("assets", "toy_arm.xml"))
 DT = 0.01

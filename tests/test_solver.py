@@ -1,4 +1,6 @@
 """Solver against independent references: IPOPT optima, exact Riccati, central differences."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -243,7 +245,7 @@ def test_policy_clips_and_matches_feedback_law(casadi_problems):
 
 def test_result_is_immutable(casadi_problems):
     res = ilqg_ld.solve(casadi_problems[None], X0, np.zeros((T, 2)))
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         res.cost = 1.0
     with pytest.raises(ValueError):
         res.U[0, 0] = 1.0

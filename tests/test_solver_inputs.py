@@ -1,4 +1,5 @@
 """Bad input and numerical trouble: clear errors, or the best iterate with a status saying why."""
+import dataclasses
 import re
 import warnings
 
@@ -321,7 +322,7 @@ def test_options_defaults_from_reference():
         (1.0, 1.0, 1.6, 1e-6, 1e10)
     np.testing.assert_allclose(o.alphas, 10 ** np.linspace(0, -3, 11))
     assert o.line_search == "parallel" and o.reg_type == "control" and o.z_min == 0.0
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         o.max_iter = 3
     assert o.replace(max_iter=3).max_iter == 3
 
