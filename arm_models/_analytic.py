@@ -31,7 +31,7 @@ from ilqg_ld.validation import (
 )
 
 from ._fields import as_field
-from ._plant import CONTROL_BOUNDS, PlantBase, broadcast_leading
+from ._plant import CONTROL_BOUNDS, PlantBase, broadcast_leading, check_activation_range
 
 INTEGRATORS = ("euler", "semi_implicit", "rk4")
 
@@ -74,6 +74,9 @@ class AnalyticArm(PlantBase):
     def _check_state(self, X, name="X") -> np.ndarray:
         X = as_float_array(X, name)
         check_trailing_dim(X, self.n_x, name)
+        if self.n_act:
+            check_activation_range(X[..., 2 * self.n_q:], f"{name}[..., {2 * self.n_q}:] "
+                                                          "(activations)")
         return X
 
     def _check_xut(self, X, U, t):

@@ -40,7 +40,7 @@ from ._mujoco_model import (
     passive_muscle_energy,
 )
 from ._mjcf_arm import MjcfArmMixin
-from ._plant import CONTROL_BOUNDS, PlantBase, broadcast_leading
+from ._plant import CONTROL_BOUNDS, PlantBase, broadcast_leading, check_activation_range
 
 __all__ = ["MujocoArm", "MjcfArm", "MujocoParams", "mujoco_inertials", "calibrated_peak_forces"]
 
@@ -177,7 +177,8 @@ class MujocoArm(PlantBase):
                     if X.ndim and X.shape[-1] == 4 else "")
             raise ValueError(f"trailing dimension of {name} must be {self.n_x} "
                              f"(q, qdot, activations), got shape {X.shape}{hint}")
-        if np.any(X[..., 4:] < 0.0) or np.any(X[..., 4:] > 1.0):
+        check_activation_range(X[..., 4:], f"{name}[..., 4:] (activations)")
+        if np.any(X[..., 4:] < 0.0) or np.any(X[..., 4:] > 1.0):  # within the slack
             X = X.copy()
             np.clip(X[..., 4:], 0.0, 1.0, out=X[..., 4:])
         return X

@@ -30,7 +30,9 @@ Activation plants (``n_act > 0``) also expose the activation dynamics separately
 ``step``), because the learned model maps (q, qdot, a) -> qddot and keeps them
 analytic. Commands outside [u_min, u_max] are clipped (default,
 ``control_bounds="clip"``) or rejected (``"raise"``); NaN/inf input always raises
-ValueError, and a step that would produce a non-finite state raises
+ValueError, so do activations (in a state ``X[..., 4:]`` or an argument ``a``)
+outside [0, 1] (beyond a slack of ``ACTIVATION_SLACK``: a muscle cannot push or be
+more than fully active), and a step that would produce a non-finite state raises
 FloatingPointError instead of returning it.
 
 :class:`PlantBase` implements the parts of the protocol that every arm does alike
@@ -49,6 +51,10 @@ from ._fields import as_field
 
 MUSCLE_NAMES = ("SF", "SE", "EF", "EE", "BF", "BE")
 CONTROL_BOUNDS = ("clip", "raise")
+#: Slack of the activation range check [-, dimensionless]: activations may lie this far
+#: outside [0, 1] (rounding, and the 1e-6 central differences of the learned model's
+#: activation Jacobians); beyond it a state is refused.
+ACTIVATION_SLACK = 1e-5
 
 
 @runtime_checkable
@@ -103,6 +109,31 @@ def broadcast_leading(named, tails) -> tuple:
         raise ValueError(f"leading dimensions of {desc} do not broadcast") from None
 
 
+def check_activation_range(a: np.ndarray, name: str) -> None:
+    """Refuse muscle activations outside [0, 1] (beyond ``ACTIVATION_SLACK``).
+
+    Parameters
+    ----------
+    a : ndarray, shape (..., n_act)
+        Activations (finite: ``as_float_array`` has checked them).
+    name : str
+        How the message names them (e.g. ``"a"`` or ``"X[..., 4:] (activations)"``).
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``, the range found and the range expected.
+    """
+    if a.size == 0:
+        return
+    lo, hi = float(np.min(a)), float(np.max(a))
+    if lo < -ACTIVATION_SLACK or hi > 1.0 + ACTIVATION_SLACK:
+        raise ValueError(
+            f"{name} must lie in [0, 1] (muscle activations), got range [{lo:.4g}, {hi:.4g}] "
+            "(an explicit activation step longer than the activation time constant "
+            "overshoots: reduce dt)")
+
+
 class PlantBase:
     """What every arm plant implements alike, on top of ``self.rigid_body``.
 
@@ -143,6 +174,7 @@ class PlantBase:
     def _check_activations(self, a, name="a") -> np.ndarray:
         a = as_float_array(a, name)
         check_trailing_dim(a, self.n_act, name)
+        check_activation_range(a, name)
         return a
 
     def _check_rollout_args(self, x0, U, dt, t0):

@@ -17,6 +17,11 @@ from dataclasses import dataclass
 __all__ = ["TrialRecord"]
 
 
+#: the values of TrialRecord.phase (the adaptation phases) and TrialRecord.planner
+RECORD_PHASES = ("baseline", "field", "washout")
+RECORD_PLANNERS = ("analytic", "learned")
+
+
 @dataclass(frozen=True)
 class TrialRecord:
     """The measures of one executed reach (project definitions, not from the papers).
@@ -147,6 +152,16 @@ class TrialRecord:
                     raise TypeError(f"TrialRecord.{f.name} must not be None")
                 continue
             object.__setattr__(self, f.name, _convert(value, f.type, f"TrialRecord.{f.name}"))
+        for name, allowed in (("phase", RECORD_PHASES), ("planner", RECORD_PLANNERS)):
+            value = getattr(self, name)
+            if value is not None and value not in allowed:
+                raise ValueError(f"TrialRecord.{name} must be one of {list(allowed)} or None, "
+                                 f"got {value!r}")
+        for name in ("trial", "target_index", "iterations", "practice_trials", "n_updates"):
+            value = getattr(self, name)
+            if value is not None and value < (1 if name == "trial" else 0):
+                raise ValueError(f"TrialRecord.{name} must be >= {1 if name == 'trial' else 0}, "
+                                 f"got {value}")
 
     def to_dict(self) -> dict:
         """The record as a plain dict (JSON-able apart from non-finite floats); fields

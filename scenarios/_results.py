@@ -33,6 +33,7 @@ import json
 import logging
 import math
 import os
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -451,6 +452,11 @@ class StudyResult:
         ValueError
             If the file is corrupt, not an ilqg-ld results file, of an unsupported
             version, or its trajectories do not match; the message names the file.
+            Checked: the format and version, the ``kind``, every record (a table
+            of known keys with values of their types, phases and planners among
+            the documented ones), the references, the trajectories' SHA-256, the
+            stored shapes against the arrays, the arrays each kind needs, and
+            (adaptation) one trial row per record.
         """
         p = Path(path)
         if p.is_dir():
@@ -467,9 +473,32 @@ class StudyResult:
             raise ValueError(f"{where}: corrupt results file: kind {doc['kind']!r} is not one "
                              f"of {list(RESULT_KINDS)}")
         arrays = _load_trajectories(p, doc) if trajectories else {}
+        if trajectories:
+            _check_trajectories(where, doc["kind"], records, arrays)
         return cls(kind=doc["kind"], study=_study_of(doc["config"], where),
                    config=doc["config"], records=records, references=references,
                    trajectories=arrays)
+
+
+#: trajectories each kind of result needs (the figures draw them)
+REQUIRED_TRAJECTORIES = {"adaptation": ("X", "U", "hand", "plan_hand"),
+                         "reaching": ("analytic_hand", "learned_hand")}
+#: adaptation trajectories with one row per trial (per record)
+PER_TRIAL_TRAJECTORIES = ("X", "U", "plan_U", "hand", "plan_hand")
+
+
+def _check_trajectories(where: str, kind: str, records, arrays: Mapping) -> None:
+    """Refuse trajectories a results file of ``kind`` cannot hold (ValueError)."""
+    missing = [k for k in REQUIRED_TRAJECTORIES[kind] if k not in arrays]
+    if missing:
+        raise ValueError(f"{where}: corrupt results file: a {kind} result needs trajectories "
+                         f"{', '.join(map(repr, missing))}, which are missing")
+    if kind == "adaptation":
+        for key in PER_TRIAL_TRAJECTORIES:
+            if key in arrays and (arrays[key].ndim < 1 or arrays[key].shape[0] != len(records)):
+                raise ValueError(f"{where}: corrupt results file: trajectories[{key!r}] has "
+                                 f"shape {arrays[key].shape}, expected one row per record "
+                                 f"({len(records)})")
 
 
 def _column(values: list) -> np.ndarray:
@@ -544,6 +573,20 @@ def _load_trajectories(results_path: Path, doc: dict) -> dict[str, np.ndarray]:
         )
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (ValueError, OSError) as exc:
+            arrays = {k: z[k] for k in z.files}
+    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
         raise ValueError(f"{os.fspath(npz_path)}: corrupt trajectories file ({exc})") from None
+    shapes = info.get("shapes")
+    if not isinstance(shapes, dict):
+        raise ValueError(f"{os.fspath(results_path)}: corrupt results file: 'trajectories' "
+                         "holds no 'shapes' table")
+    if set(shapes) != set(arrays):
+        extra = sorted(set(arrays) ^ set(shapes))
+        raise ValueError(f"{os.fspath(results_path)}: corrupt results file: the stored shapes "
+                         f"and {npz_path.name} name different arrays ({', '.join(extra)})")
+    for key, arr in arrays.items():
+        if shapes[key] != list(arr.shape):
+            raise ValueError(f"{os.fspath(results_path)}: corrupt results file: stored shape "
+                             f"of {key!r} is {shapes[key]!r}, but {npz_path.name} holds "
+                             f"{list(arr.shape)}")
+    return arrays

@@ -626,7 +626,12 @@ def _replot(args) -> int:
         raise CLIError(str(exc)) from None
     out = args.out if args.out is not None else args.dir
     _check_out_dir(out)
-    written = save_study_figures(res, out, formats=tuple(args.formats or ("png",)), dpi=args.dpi)
+    try:
+        written = save_study_figures(res, out, formats=tuple(args.formats or ("png",)),
+                                     dpi=args.dpi)
+    except (KeyError, ValueError, TypeError, IndexError) as exc:  # a file load() let through
+        raise CLIError(f"{os.fspath(args.dir)}: cannot draw the figures of this results "
+                       f"file ({type(exc).__name__}: {exc})") from None
     print(f"wrote {os.fspath(out)}/: {', '.join(sorted(p.name for p in written.values()))}")
     return 0
 

@@ -215,6 +215,22 @@ def test_failing_figure_is_reported_and_leaves_no_results(tmp_path, capsys, monk
     assert not (tmp_path / "results.json").exists()
 
 
+@pytest.mark.parametrize("edit, match", [
+    (lambda d: d.__setitem__("kind", "banana"), "kind 'banana' is not one of"),
+    (lambda d: d.__setitem__("kind", "reaching"), "a reaching result needs trajectories"),
+    (lambda d: d["records"][0].__setitem__("phase", "banana"), "TrialRecord.phase must be"),
+    (lambda d: d["trajectories"]["shapes"].__setitem__("U", [2]), "stored shape of 'U'"),
+])
+def test_plot_of_an_edited_results_file_exits_2(tmp_path, capsys, edit, match):
+    fake_adaptation().save(tmp_path, figures=False)
+    doc = json.loads((tmp_path / "results.json").read_text())
+    edit(doc)
+    (tmp_path / "results.json").write_text(json.dumps(doc))
+    status, _, err = run(["plot", str(tmp_path)], capsys)
+    assert status == 2 and match in err and "Traceback" not in err
+    assert not list(tmp_path.glob("*.png"))
+
+
 def test_version(capsys):
     status, out, _ = run(["--version"], capsys)
     assert status == 0 and out.startswith("ilqg-ld ")

@@ -161,6 +161,42 @@ def test_load_detects_mismatched_trajectories(tmp_path, fake):
         StudyResult.load(tmp_path)
 
 
+def _edit(doc, path, value):
+    """Set (value not None) or delete (None) the nested key ``path`` of ``doc``."""
+    *parents, last = path
+    for key in parents:
+        doc = doc[key]
+    if value is None:
+        del doc[last]
+    else:
+        doc[last] = value
+
+
+@pytest.mark.parametrize("path, value, match", [
+    (("kind",), "banana", "kind 'banana' is not one of"),
+    (("kind",), "reaching", "a reaching result needs trajectories 'analytic_hand'"),
+    (("records", 0), 5, r"records\[0\]: a record must be a table, got int"),
+    (("records", 0), ["trial", 1], r"records\[0\]: a record must be a table, got list"),
+    (("records", 0, "phase"), "banana", r"records\[0\]: TrialRecord.phase must be one of"),
+    (("records", 0, "planner"), "oracle", r"records\[0\]: TrialRecord.planner must be one of"),
+    (("records", 0, "trial"), 0, r"records\[0\]: TrialRecord.trial must be >= 1"),
+    (("reference", "null", "phase"), "lunch", r"reference.null: TrialRecord.phase"),
+    (("trajectories", "shapes", "hand"), [1, 2, 3], "stored shape of 'hand' is \\[1, 2, 3\\]"),
+    (("trajectories", "shapes", "extra"), [3], "name different arrays \\(extra\\)"),
+    (("trajectories", "shapes"), None, "holds no 'shapes' table"),
+    (("records", -1), None, r"trajectories\['X'\] has shape \(9, 21, 4\), expected one row "
+                            r"per record \(8\)"),
+])
+def test_load_validates_every_field(tmp_path, fake, path, value, match):
+    fake.save(tmp_path, figures=False)
+    doc = json.loads((tmp_path / "results.json").read_text())
+    StudyResult.load(tmp_path)  # the unedited file loads
+    _edit(doc, path, value)
+    (tmp_path / "results.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=match):
+        StudyResult.load(tmp_path)
+
+
 def test_out_dir_must_be_a_folder(tmp_path, fake):
     f = tmp_path / "file"
     f.write_text("x")
