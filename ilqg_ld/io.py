@@ -4,7 +4,11 @@ A save never leaves a half-written file where a reader could find it: the data
 go to a temporary file in the destination folder, are flushed to disk, and then
 replace the destination in one ``os.replace`` (atomic on POSIX and Windows). On
 any exception, ``KeyboardInterrupt`` included, the temporary file is removed
-and the destination is left as it was.
+and the destination is left as it was. A written file gets the permissions of
+a file the user creates with ``open`` (``0o666`` less the process umask), not the
+``0o600`` of a temporary file, so a lab group can read it on a shared file system.
+A process killed outright (SIGKILL, power loss) can leave a ``.<name>.*.tmp``
+file beside the destination, never a partial destination.
 
 Model files are NumPy ``.npz`` archives holding a JSON ``header`` member (with
 ``format`` and ``version``) beside plain arrays, read with
@@ -44,6 +48,8 @@ def atomic_write(path, write: Callable[[BinaryIO], object]) -> Path:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
+            if os.name == "posix":  # mkstemp creates 0o600; give the mode open() would
+                os.fchmod(fh.fileno(), 0o666 & ~_umask())
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
@@ -55,6 +61,14 @@ def atomic_write(path, write: Callable[[BinaryIO], object]) -> Path:
             pass
         raise
     return path
+
+
+def _umask() -> int:
+    """The process umask, read by setting it and setting it back (for that instant a
+    concurrent thread creates files with the stricter mask 0o077, never a looser one)."""
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write_bytes(path, data: bytes) -> Path:
