@@ -17,7 +17,10 @@ Model files are NumPy ``.npz`` archives holding a JSON ``header`` member (with
 from __future__ import annotations
 
 import json
+import logging
 import os
+import socket
+import time
 import tempfile
 import zipfile
 from pathlib import Path
@@ -26,7 +29,12 @@ from typing import BinaryIO, Callable, Mapping
 import numpy as np
 
 __all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "write_npz", "read_npz",
-           "check_format"]
+           "check_format", "FolderLock", "FolderLocked", "LOCK_NAME"]
+
+log = logging.getLogger("ilqg_ld.io")
+
+#: File name of a :class:`FolderLock` inside the locked folder.
+LOCK_NAME = ".ilqg-ld.lock"
 
 
 def atomic_write(path, write: Callable[[BinaryIO], object]) -> Path:
@@ -47,9 +55,9 @@ def atomic_write(path, write: Callable[[BinaryIO], object]) -> Path:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        if os.name == "posix":  # mkstemp creates 0o600; give the mode open() would
+            os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as fh:
-            if os.name == "posix":  # mkstemp creates 0o600; give the mode open() would
-                os.fchmod(fh.fileno(), 0o666 & ~_umask())
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
@@ -201,3 +209,119 @@ def check_format(path, header: Mapping, fmt: str, version, what: str, kind: str)
         reads = " or ".join(str(v) for v in versions)
         raise ValueError(f"{path!r} has {kind} file version {header.get('version')!r}; this "
                          f"ilqg_ld reads version {reads}")
+
+
+class FolderLocked(RuntimeError):
+    """The folder is locked by another live process (:class:`FolderLock`)."""
+
+
+class FolderLock:
+    """Exclusive lock of an output folder while one process writes it.
+
+    :meth:`acquire` creates ``folder/.ilqg-ld.lock`` (:data:`LOCK_NAME`) with
+    ``O_CREAT | O_EXCL`` (atomic: of two processes, one wins) holding the owner's
+    pid, host and start time as JSON; :meth:`release` removes it. Use it as a
+    context manager or call the two methods (release in a ``finally``).
+
+    Stale locks: a lock whose owner ran on this host and no longer exists (the run
+    was killed) is removed with a warning and taken over; so is a lock file that
+    cannot be parsed and is older than ``stale_after_s``. A lock of another host
+    cannot be checked: the :class:`FolderLocked` message names the file to delete
+    once that run is known to be gone.
+
+    Parameters
+    ----------
+    folder : str or path-like
+        The folder (created if needed).
+    stale_after_s : float, default=30.0
+        Age [s] beyond which an unreadable lock file counts as stale.
+    """
+
+    def __init__(self, folder, *, stale_after_s: float = 30.0):
+        self.folder = Path(folder)
+        self.path = self.folder / LOCK_NAME
+        self.stale_after_s = float(stale_after_s)
+        self._held = False
+
+    def _holder(self) -> dict | None:
+        try:
+            info = json.loads(self.path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+        return info if isinstance(info, dict) else None
+
+    def _is_stale(self, holder: dict | None) -> bool:
+        if holder is None:
+            try:
+                return time.time() - self.path.stat().st_mtime > self.stale_after_s
+            except FileNotFoundError:
+                return True
+        pid = holder.get("pid")
+        if holder.get("host") != socket.gethostname() or not isinstance(pid, int):
+            return False
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:  # alive, another user's
+            return False
+        return False
+
+    def acquire(self) -> "FolderLock":
+        """Take the lock.
+
+        Returns
+        -------
+        FolderLock
+            ``self``.
+
+        Raises
+        ------
+        FolderLocked
+            If another live process holds it (the message names the process, the
+            host, since when, and the lock file).
+        """
+        self.folder.mkdir(parents=True, exist_ok=True)
+        info = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
+        for attempt in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+            except FileExistsError:
+                holder = self._holder()
+                if attempt == 0 and self._is_stale(holder):
+                    log.warning("removing the stale lock %s (%s)", self.path,
+                                "unreadable" if holder is None else
+                                f"pid {holder.get('pid')} is gone")
+                    try:
+                        os.unlink(self.path)
+                    except FileNotFoundError:
+                        pass
+                    continue
+                who = ("another process" if holder is None else
+                       f"pid {holder.get('pid')} on {holder.get('host')} since "
+                       + time.strftime("%Y-%m-%d %H:%M:%S",
+                                       time.localtime(float(holder.get("started", 0)))))
+                raise FolderLocked(
+                    f"{os.fspath(self.folder)!r} is being written by another ilqg-ld run "
+                    f"({who}); wait for it, choose another folder, or, if that run is gone, "
+                    f"delete {os.fspath(self.path)!r}") from None
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                json.dump(info, fh)
+            self._held = True
+            return self
+        raise FolderLocked(f"could not take the lock {os.fspath(self.path)!r}")  # raced twice
+
+    def release(self) -> None:
+        """Remove the lock file if this object holds it (idempotent)."""
+        if self._held:
+            self._held = False
+            try:
+                os.unlink(self.path)
+            except FileNotFoundError:
+                pass
+
+    def __enter__(self) -> "FolderLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import _measures as M
 from . import _setup as S
+from ._limits import check_study_limits
 from ._records import TrialRecord
 
 RF_OUTPUT_NAMES = ["qddot1", "qddot2"]
@@ -70,6 +71,9 @@ class Experiment:
     ------
     TypeError
         If ``study`` is not a Study.
+    ValueError
+        If the plant cannot reach the study's postures or the study's memory estimate
+        exceeds the limit (:func:`scenarios._limits.check_study_limits`).
     """
 
     kind = ""
@@ -83,6 +87,7 @@ class Experiment:
         self.study = study
         self.loop = study.loop
         self.plant = S.make_plant(study)
+        check_study_limits(study, self.plant)  # reachable targets, memory within the limit
         self.options = S.solver_options(study)
         #: trial 1 (and each target's first plan) cold from u_init, or warm from the analytic plan
         self.cold = study.loop.first_warm_start == "u_init"

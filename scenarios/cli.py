@@ -13,7 +13,11 @@ Usage (see ``ilqg-ld <command> --help`` and the user guide, "Studies and the com
 Options given together with ``--study`` override the file's keys; keys that
 neither sets take the defaults of ``scenarios.Study.default(kind, plant)``.
 Bad options or study files exit with status 2 and a message naming the
-field; an interrupted run (Ctrl-C, status 130) leaves no results file.
+field; an interrupted run (Ctrl-C, status 130) leaves no results file. While
+``adapt`` or ``reach`` runs, its output folder holds the lock file
+``.ilqg-ld.lock`` (``ilqg_ld.io.FolderLock``): a second study started into the same
+``--out`` exits 2 instead of interleaving its files; the lock is removed on exit,
+and one left by a killed run (its process gone) is taken over with a warning.
 """
 from __future__ import annotations
 
@@ -474,7 +478,12 @@ def study_from_args(args: argparse.Namespace, kind: str):
         put("--centre-out", centre_out_targets(centre, args.centre_out, args.radius))
     elif args.target:
         put("--target", [list(t) for t in args.target])
+    set_by = {OPTION_KEYS[o]: o for o in given}
     for key, value in args.assignments:
+        if key in set_by:
+            what = "is given twice" if set_by[key].startswith("--set") else f"repeats {set_by[key]}"
+            raise CLIError(f"--set {key} {what}: give each study key once")
+        set_by[key] = f"--set {key}=..."
         _set_dotted(data, key, value)
     try:
         return Study.from_dict(data)
@@ -497,6 +506,17 @@ def _check_out_dir(out: Path) -> None:
         os.unlink(probe)
     except OSError as exc:
         raise CLIError(f"--out {os.fspath(out)!r} is not writable ({exc.strerror or exc})") from None
+
+
+def _check_limits(study) -> None:
+    """Refuse a study the arm cannot reach or the machine cannot hold (exit 2, before a run)."""
+    from scenarios import _setup
+    from scenarios._limits import check_study_limits
+
+    try:
+        check_study_limits(study, _setup.make_plant(study))
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
 
 
 def _check_plant_options(study) -> None:
@@ -576,6 +596,22 @@ def _run_study(study, args) -> int:
     out = args.out if args.out is not None else Path(DEFAULT_OUT[study.kind])
     _check_out_dir(out)
     _check_plant_options(study)
+    _check_limits(study)
+    from ilqg_ld.io import FolderLock, FolderLocked
+
+    lock = FolderLock(out)
+    try:
+        lock.acquire()
+    except FolderLocked as exc:
+        raise CLIError(str(exc)) from None
+    try:
+        return _run_locked(study, args, runner, out)
+    finally:
+        lock.release()
+
+
+def _run_locked(study, args, runner, out: Path) -> int:
+    """Run ``study`` and write its outputs to ``out`` (locked by the caller)."""
     if not args.quiet:
         print(f"study: {study}", file=sys.stderr)
     adapt = study.kind == "adaptation"

@@ -98,6 +98,99 @@ def test_bad_options_exit_2_with_message(argv, match, capsys, monkeypatch):
     assert "Traceback" not in err
 
 
+@pytest.mark.parametrize("argv, match", [
+    (["--target", "45,70"], "targets_deg[0] = (45, 70) deg puts the hand 0 mm from the start"),
+    (["--start", "60,60", "--target", "60,60.01"], "a reach needs at least 1 mm"),
+    (["--target", "1000,1000"], "targets_deg[0] = (1000, 1000) deg is outside the kawato arm's "
+                                "joint limits [-90, 90] x [-90, 90] deg"),
+    (["--start", "45,100"], "start_deg = (45, 100) deg is outside"),
+    (["--plant", "todorov-li", "--target", "80,-5"], "outside the todorov-li arm's joint limits"),
+    (["--babble", "10000000000"], "the largest term is babbling"),
+    (["--dt", "1e-9"], "the largest term is solver"),
+    (["--horizon", "1e6"], "limit 4 GiB"),
+    (["--set", "dt=0.01", "--set", "dt=0.02"], "--set dt is given twice"),
+    (["--dt", "0.01", "--set", "dt=0.02"], "--set dt repeats --dt"),
+])
+def test_unrunnable_studies_exit_2_before_running(argv, match, tmp_path, capsys, monkeypatch):
+    calls = []
+    monkeypatch.setitem(vars(scenarios), "run_adaptation", _fake_runner(fake_adaptation(), calls))
+    status, _, err = run(["adapt", "--quiet", "--out", str(tmp_path), *argv], capsys)
+    assert status == 2 and match in err and "Traceback" not in err, err
+    assert calls == [] and not (tmp_path / "results.json").exists()
+
+
+def test_memory_limit_comes_from_the_environment(tmp_path, capsys, monkeypatch):
+    from scenarios._limits import study_memory_estimate
+
+    need = study_memory_estimate(scenarios.Study.default())["total"]
+    monkeypatch.setitem(vars(scenarios), "run_adaptation", _fake_runner(fake_adaptation(), []))
+    monkeypatch.setenv("ILQG_LD_MAX_MEMORY_GB", str(0.5 * need / 2**30))
+    status, _, err = run(["adapt", "--quiet", "--out", str(tmp_path)], capsys)
+    assert status == 2 and "needs an estimated" in err
+    monkeypatch.setenv("ILQG_LD_MAX_MEMORY_GB", str(2.0 * need / 2**30))
+    status, _, err = run(["adapt", "--quiet", "--no-figures", "--out", str(tmp_path)], capsys)
+    assert status == 0, err
+    monkeypatch.setenv("ILQG_LD_MAX_MEMORY_GB", "lots")
+    status, _, err = run(["adapt", "--quiet", "--out", str(tmp_path)], capsys)
+    assert status == 2 and "ILQG_LD_MAX_MEMORY_GB must be a positive number" in err
+
+
+def test_the_runner_refuses_unrunnable_studies_too():
+    with pytest.raises(ValueError, match="outside the kawato arm's joint limits"):
+        scenarios.run_adaptation(scenarios.Study.default().replace(targets_deg=((200.0, 0.0),)))
+
+
+def _dead_pid() -> int:
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_an_output_folder_is_locked_while_a_study_writes_it(tmp_path, capsys, monkeypatch,
+                                                            caplog):
+    import os
+    import socket
+
+    from ilqg_ld.io import LOCK_NAME
+
+    seen = []
+
+    def runner(study, *, progress=None):
+        seen.append((tmp_path / LOCK_NAME).exists())
+        return fake_adaptation()
+    monkeypatch.setitem(vars(scenarios), "run_adaptation", runner)
+    status, _, err = run(["adapt", "--quiet", "--no-figures", "--out", str(tmp_path)], capsys)
+    assert status == 0 and seen == [True] and not (tmp_path / LOCK_NAME).exists()
+    # a live holder (this very process, as if another run): the second study fails clearly
+    lock = {"pid": os.getpid(), "host": socket.gethostname(), "started": 0.0}
+    (tmp_path / LOCK_NAME).write_text(json.dumps(lock))
+    (tmp_path / "results.json").unlink()
+    status, _, err = run(["adapt", "--quiet", "--out", str(tmp_path)], capsys)
+    assert status == 2 and "is being written by another ilqg-ld run" in err
+    assert f"pid {os.getpid()}" in err and LOCK_NAME in err
+    assert len(seen) == 1 and not (tmp_path / "results.json").exists()
+    assert (tmp_path / LOCK_NAME).exists()  # not ours: left alone
+    # a stale lock (its process is gone) is taken over, then removed
+    (tmp_path / LOCK_NAME).write_text(json.dumps({**lock, "pid": _dead_pid()}))
+    status, _, err = run(["adapt", "--quiet", "--no-figures", "--out", str(tmp_path)], capsys)
+    assert status == 0 and "removing the stale lock" in caplog.text
+    assert not (tmp_path / LOCK_NAME).exists()
+
+
+@pytest.mark.parametrize("failure", [KeyboardInterrupt, RuntimeError])
+def test_the_lock_is_removed_when_a_run_fails(tmp_path, capsys, monkeypatch, failure):
+    from ilqg_ld.io import LOCK_NAME
+
+    def runner(study, *, progress=None):
+        raise failure("stop")
+    monkeypatch.setitem(vars(scenarios), "run_adaptation", runner)
+    status, _, _ = run(["adapt", "--quiet", "--out", str(tmp_path)], capsys)
+    assert status in (1, 130) and not (tmp_path / LOCK_NAME).exists()
+
+
 def test_bad_plant_option_is_a_usage_error(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(vars(scenarios), "run_adaptation", lambda s, progress=None: fake_adaptation())
     status, _, err = run(["adapt", "--set", "plant_options.bogus=1", "--out", str(tmp_path)], capsys)
