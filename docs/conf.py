@@ -113,6 +113,7 @@ API_PACKAGES = {
 API_MODULES = {
     "ilqg_ld.validation": "Boundary validation helpers shared by the packages.",
     "ilqg_ld.lazy": "Lazy re-exports used by the package ``__init__`` modules.",
+    "ilqg_ld.io": "Atomic, versioned files and the output-folder lock.",
 }
 
 
