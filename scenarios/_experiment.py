@@ -16,6 +16,7 @@ import numpy as np
 
 from . import _measures as M
 from . import _setup as S
+from ._limits import check_study_limits
 from ._phases import announce_compilation, say
 from ._records import TrialRecord
 
@@ -85,6 +86,9 @@ class Experiment:
     ------
     TypeError
         If ``study`` is not a Study.
+    ValueError
+        If the plant cannot reach the study's postures or the study's memory estimate
+        exceeds the limit (:func:`scenarios._limits.check_study_limits`).
     """
 
     kind = ""
@@ -98,6 +102,7 @@ class Experiment:
         self.study = study
         self.loop = study.loop
         self.plant = S.make_plant(study)
+        check_study_limits(study, self.plant)  # reachable targets, memory within the limit
         self.options = S.solver_options(study)
         #: trial 1 (and each target's first plan) cold from u_init, or warm from the analytic plan
         self.cold = study.loop.first_warm_start == "u_init"
@@ -373,6 +378,7 @@ class AdaptationExperiment(Experiment):
         trajectories = {
             "X": _stack([o.X for o in outcomes], (n, T + 1, plant.n_x)),
             "U": _stack([o.U for o in outcomes], (n, T, plant.n_u)),
+            "plan_U": _stack([np.asarray(o.result.U) for o in outcomes], (n, T, plant.n_u)),
             "hand": _stack(hands, (n, T + 1, 2)),
             "plan_hand": _stack([task.hand(np.asarray(o.result.X)) for o in outcomes],
                                 (n, T + 1, 2)),
