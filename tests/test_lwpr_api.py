@@ -529,6 +529,20 @@ def test_overflow_of_the_normalised_sample_is_refused_before_learning():
     with pytest.raises(ValueError, match="overflows once divided by norm_in / norm_out"):
         m.update(np.array([1e10, 0.0]), np.array([0.0]))
     assert_unchanged(before, m)
+    # a copy's store is trimmed to its RFs: the refused sample first grows it, and the
+    # refusal takes the growth back (same capacity, same bytes)
+    rng = np.random.default_rng(0)
+    m.partial_fit(rng.uniform(-1e-300, 1e-300, (60, 2)), rng.uniform(-1, 1, (60, 1)))
+    for bad in ("update", "partial_fit"):
+        c = fresh(m)
+        before = snapshot(c)
+        assert before["F"].shape[1] == c.num_rfs[0]
+        with pytest.raises(ValueError, match="overflows"):
+            if bad == "update":
+                c.update(np.array([1e10, 0.0]), np.array([0.0]))
+            else:
+                c.partial_fit(np.array([[1e10, 0.0]]), np.array([[0.0]]))
+        assert_unchanged(before, c)
 
 
 def test_refused_fit_leaves_the_previous_model(trained, data):

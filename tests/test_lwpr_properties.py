@@ -98,7 +98,11 @@ def test_finite_updates_keep_the_state_finite_and_refusals_change_nothing(data):
     model = data.draw(models())
     _warm(model, data.draw(st.integers(0, 3)))
     queries = np.linspace(-1.0, 1.0, 7)[:, None].repeat(model.n_in, 1) * model.norm_in
-    for call in data.draw(calls(model.n_in, model.n_out)):
+    for i, call in enumerate(data.draw(calls(model.n_in, model.n_out))):
+        if i % 2:
+            # a copy: its store is trimmed to its RFs (the call may first grow it) and
+            # its journal is empty (a rollback replays nothing)
+            model = pickle.loads(pickle.dumps(model))
         before, y_before = _state(model), model.predict(queries)
         twin = pickle.loads(pickle.dumps(model))
         try:

@@ -435,6 +435,7 @@ class LWPR:
             y = self._sample(y, "y", (nout,))
         yp = np.empty(nout)
         K = _KERNELS_MODULE
+        grown = False
         while True:
             code = K.update_one(x, y, st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"],
                                 st["mstat"], p["par"], p["init"], p["norm_in"],
@@ -444,6 +445,7 @@ class LWPR:
                 return yp
             if code == K.FULL:
                 _grow(st)
+                grown = True
                 logger.debug("LWPR store grown to %d RFs per output", st["F"].shape[1])
                 continue
             if code == K.WS_SMALL:
@@ -455,8 +457,9 @@ class LWPR:
                 object.__setattr__(self, "_journal", jr)
                 continue
             if code == K.NONFINITE or code == K.BAD_SCALE:
+                # a store grown for the refused sample is rolled back too
                 self._refuse(st, jr, p, code, "x, y: learning this sample",
-                             code == K.NONFINITE)
+                             code == K.NONFINITE or grown)
             name = "x" if code == K.BAD_X else "y"
             raise ValueError(f"{name} contains non-finite value(s) (NaN or inf)")
 
@@ -502,15 +505,17 @@ class LWPR:
         Yp = np.empty((X.shape[0], p["nout"]))
         K = _k()
         t = 0
+        grown = False
         while t < X.shape[0]:
             t, code = K.update_stream(X, Y, t, st["F"], st["V"], st["S"], st["I"], st["Q"],
                                       st["cnt"], st["mstat"], p["par"], p["init"],
                                       p["norm_in"], p["norm_out"], Yp)
             if code == K.FULL:
                 _grow(st)
+                grown = True
             elif code != K.OK:
                 self._refuse(st, jr, p, code, f"X, Y: learning row {t}",
-                             code == K.NONFINITE or t > 0)
+                             code == K.NONFINITE or t > 0 or grown)
         if not _lwpr_guard.append(jr, X, Y):
             object.__setattr__(self, "_journal", _lwpr_guard.new_journal(st))
         return Yp
