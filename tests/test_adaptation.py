@@ -275,36 +275,27 @@ CLAIM_FIGURE = {"r1_cost": "r1_cost_ratio", "r1_endpoint": "r1_endpoint_m",
 
 
 def _measured_fails(study_id: str) -> dict:
-    """(study id, field, seed) -> {claim: reason} from the stored claims benchmark output
-    ``tests/data/claims/<study id>.json`` (``benchmarks/adaptation_claims.py --jobs 2``,
-    one BLAS and numba thread per study; other thread counts can round the GP fit
-    differently and move the figures)."""
-    path = Path(__file__).parent / "data" / "claims" / f"{study_id}.json"
-    if not path.exists():
-        return {}
+    """(study id, field, seed) -> {claim: reason} from the stored claims benchmark outputs
+    ``tests/data/claims/<study id>*.json`` (``benchmarks/adaptation_claims.py``; a
+    study's results do not depend on the thread counts)."""
     import json
 
     out = {}
-    data = json.loads(path.read_text())
-    date = data.get("date", "2026-12-21")
-    for run in data["runs"]:
-        fails = {c: f"measured {date} (claims benchmark): {CLAIM_FIGURE[c]} = "
-                    f"{run[CLAIM_FIGURE[c]]:.4g}" for c, ok in run["holds"].items() if not ok}
-        if fails:
-            out[(study_id, run["field"], run["seed"])] = fails
+    for path in sorted((Path(__file__).parent / "data" / "claims").glob(f"{study_id}*.json")):
+        data = json.loads(path.read_text())
+        date = data.get("date", "2026-12-21")
+        for run in data["runs"]:
+            fails = {c: f"measured {date} ({path.name}): {CLAIM_FIGURE[c]} = "
+                        f"{run[CLAIM_FIGURE[c]]:.4g}" for c, ok in run["holds"].items() if not ok}
+            if fails:
+                out[(study_id, run["field"], run["seed"])] = fails
     return out
 
 
-#: (study id, field, seed) -> {claim: measured reason}; every entry a measured run. The
-#: default-suite runs were measured in the test's own setting (default thread counts).
+#: (study id, field, seed) -> {claim: measured reason}; every entry a measured run,
+#: including the default suite's (``default_suite.json``)
 MEASURED_FAILS: dict[tuple[str, str, int], dict[str, str]] = {
     **_measured_fails("default"), **_measured_fails("lwpr"),
-    ("default", "curl:0.25", 0): {
-        "r3_last_cost": "measured 2026-12-21: last field block costs 1.46 x the oracle's "
-                        "(gap 18 %, endpoint 1.2 mm)",
-        "r4_sign": "measured 2026-12-21: washout trial 1 deviates -16 mm, the same side as "
-                   "field trial 1's -69 mm (the curl oracle's own path bends that way)",
-    },
 }
 
 _RUNS: dict = {}
