@@ -610,8 +610,41 @@ def _run_study(study, args) -> int:
         lock.release()
 
 
+class _SigintRecorder:
+    """While active (main thread only), SIGINT is recorded and raises KeyboardInterrupt as
+    usual: a library that swallows the KeyboardInterrupt cannot make an interrupted run
+    write its results."""
+
+    def __init__(self):
+        self.count = 0
+        self._previous = None
+
+    def _handler(self, signum, frame):
+        self.count += 1
+        raise KeyboardInterrupt
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            import signal
+
+            signal.signal(signal.SIGINT, self._previous)
+
+
 def _run_locked(study, args, runner, out: Path) -> int:
     """Run ``study`` and write its outputs to ``out`` (locked by the caller)."""
+    with _SigintRecorder() as sigint:
+        return _run_recorded(study, args, runner, out, sigint)
+
+
+def _run_recorded(study, args, runner, out: Path, sigint: _SigintRecorder) -> int:
     if not args.quiet:
         print(f"study: {study}", file=sys.stderr)
     adapt = study.kind == "adaptation"
@@ -622,10 +655,15 @@ def _run_locked(study, args, runner, out: Path) -> int:
             result = runner(study, progress=progress)
         finally:
             progress.close()
+        if sigint.count:  # interrupted, but something swallowed the KeyboardInterrupt
+            raise KeyboardInterrupt
     except KeyboardInterrupt:
         print("ilqg-ld: interrupted; nothing was written", file=sys.stderr)
         return 130
     except Exception as exc:  # report, don't dump a traceback on a user (unless asked)
+        if sigint.count:
+            print("ilqg-ld: interrupted; nothing was written", file=sys.stderr)
+            return 130
         if args.traceback:
             raise
         print(f"ilqg-ld: error: the run failed: {type(exc).__name__}: {exc}\n"

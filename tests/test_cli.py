@@ -285,6 +285,28 @@ def test_ctrl_c_during_run_writes_nothing(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "results.json").exists()
 
 
+@pytest.mark.parametrize("then", ["returns", "raises"])
+def test_a_swallowed_ctrl_c_still_writes_nothing(tmp_path, capsys, monkeypatch, then):
+    import os
+    import signal
+
+    def runner(study, *, progress=None):
+        try:  # a library that catches the KeyboardInterrupt of a real SIGINT
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10**6):
+                pass
+        except KeyboardInterrupt:
+            pass
+        if then == "raises":
+            raise RuntimeError("confused by the interrupt")
+        return fake_adaptation()
+    monkeypatch.setitem(vars(scenarios), "run_adaptation", runner)
+    status, _, err = run(["adapt", "--quiet", "--out", str(tmp_path)], capsys)
+    assert status == 130 and "interrupted; nothing was written" in err
+    assert not (tmp_path / "results.json").exists()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
 def test_run_failure_is_reported_without_traceback(tmp_path, capsys, monkeypatch):
     def runner(study, *, progress=None):
         raise RuntimeError("solver blew up")
