@@ -11,7 +11,8 @@ import hashlib
 import importlib.util
 import os
 import sys
-import tempfile
+
+from .io import atomic_write_text
 
 __all__ = ["load_generated"]
 
@@ -34,10 +35,9 @@ def load_generated(src: str, prefix: str) -> dict:
         os.makedirs(folder, exist_ok=True)
         path = os.path.join(folder, f"{prefix}_{key}.py")
         if not os.path.exists(path):
-            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(_HEADER.format(cache=True) + src)
-            os.replace(tmp, path)          # atomic: concurrent processes see whole files
+            # the package's one atomic writer: concurrent processes see whole files, and no
+            # temporary file is left behind on a failure
+            atomic_write_text(path, _HEADER.format(cache=True) + src)
         spec = importlib.util.spec_from_file_location(name, path)
         mod = importlib.util.module_from_spec(spec)
         sys.modules[name] = mod            # numba's disk cache re-imports it by name
