@@ -26,6 +26,7 @@ import arm_models
 import ilqg_ld
 from ilqg_ld._boxqp import box_qp
 from scenarios import _measures as M
+from _riccati import riccati
 
 BUDGET = settings(max_examples=40, deadline=None, derandomize=True,
                   suppress_health_check=[HealthCheck.too_slow])
@@ -34,16 +35,6 @@ seeds = st.integers(0, 2**32 - 1)
 
 
 # ----------------------------------------------------------------- LQ vs Riccati
-def _riccati(A, B, Q, R, Qf, N):
-    P = Qf.copy()
-    Ks, Ps = [None] * N, [None] * (N + 1)
-    Ps[N] = P
-    for t in range(N - 1, -1, -1):
-        K = -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-        P = Q + A.T @ P @ (A + B @ K)
-        P = 0.5 * (P + P.T)
-        Ks[t], Ps[t] = K, P
-    return np.array(Ks), np.array(Ps)
 
 
 def _spd(rng, n, cond):
@@ -72,7 +63,7 @@ def test_random_convex_lq_matches_the_riccati_solution(seed, n, m, N, cond, spre
     x0 = rng.standard_normal(n)
     res = ilqg_ld.solve(problem, x0, np.zeros((N, m)),
                         options=ilqg_ld.SolverOptions(lambda_init=0.0, warn=False))
-    K, P = _riccati(A, B, Q, R, Qf, N)
+    K, P = riccati(A, B, Q, R, Qf, N)
     J = 0.5 * x0 @ P[0] @ x0
     assert res.trace[0].accepted and res.trace[0].alpha == 1.0  # one exact Newton step
     assert res.cost == pytest.approx(J, rel=1e-8, abs=1e-12)

@@ -6,6 +6,7 @@ import pytest
 
 import ilqg_ld
 from ilqg_ld._reference_problems import X0, ipopt_multiple_shooting, reference_problem
+from _riccati import riccati
 
 T = 100
 
@@ -253,16 +254,6 @@ def _lq_problem(A, B, Q, R, Qf, N):
                                  Qf @ X[N], Qf))
 
 
-def _riccati(A, B, Q, R, Qf, N):
-    P = Qf.copy()
-    Ks, Ps = [None] * N, [None] * (N + 1)
-    Ps[N] = P
-    for t in range(N - 1, -1, -1):
-        K = -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-        P = Q + A.T @ P @ (A + B @ K)
-        P = 0.5 * (P + P.T)
-        Ks[t], Ps[t] = K, P
-    return np.array(Ks), np.array(Ps)
 
 
 def test_lq_solved_in_one_iteration_with_exact_riccati_gains():
@@ -271,7 +262,7 @@ def test_lq_solved_in_one_iteration_with_exact_riccati_gains():
     x0 = np.array([1.0, -0.5, 0.3])
     newton = ilqg_ld.SolverOptions(lambda_init=0.0)
     res = ilqg_ld.solve(prob, x0, np.zeros((N, 2)), options=newton)
-    Kr, Pr = _riccati(A, B, Q, R, Qf, N)
+    Kr, Pr = riccati(A, B, Q, R, Qf, N)
     J_opt = 0.5 * x0 @ Pr[0] @ x0
     # one Newton step is exact: the first accepted iterate is the optimum (alpha = 1)
     assert res.trace[0].accepted and res.trace[0].alpha == 1.0
