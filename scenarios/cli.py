@@ -646,7 +646,7 @@ def _run_study(study, args) -> int:
 class _SigintRecorder:
     """While active (main thread only), SIGINT is recorded and raises KeyboardInterrupt as
     usual: a library that swallows the KeyboardInterrupt cannot make an interrupted run
-    write its results."""
+    write its results. An ignored SIGINT stays ignored."""
 
     def __init__(self):
         self.count = 0
@@ -660,7 +660,9 @@ class _SigintRecorder:
         import signal
         import threading
 
-        if threading.current_thread() is threading.main_thread():
+        # a process started with SIGINT ignored (nohup, background jobs) keeps ignoring it
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN):
             self._previous = signal.signal(signal.SIGINT, self._handler)
         return self
 

@@ -285,8 +285,19 @@ def test_ctrl_c_during_run_writes_nothing(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "results.json").exists()
 
 
+@pytest.fixture
+def default_sigint():
+    """SIGINT at Python's default handler for the test (CI may start us with it ignored)."""
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 @pytest.mark.parametrize("then", ["returns", "raises"])
-def test_a_swallowed_ctrl_c_still_writes_nothing(tmp_path, capsys, monkeypatch, then):
+def test_a_swallowed_ctrl_c_still_writes_nothing(tmp_path, capsys, monkeypatch, then,
+                                                 default_sigint):
     import os
     import signal
 
@@ -305,6 +316,24 @@ def test_a_swallowed_ctrl_c_still_writes_nothing(tmp_path, capsys, monkeypatch, 
     assert status == 130 and "interrupted; nothing was written" in err
     assert not (tmp_path / "results.json").exists()
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+def test_an_ignored_sigint_stays_ignored_during_a_run(tmp_path, capsys, monkeypatch):
+    import signal
+
+    seen = []
+
+    def runner(study, *, progress=None):
+        seen.append(signal.getsignal(signal.SIGINT))
+        return fake_adaptation()
+    monkeypatch.setitem(vars(scenarios), "run_adaptation", runner)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        status, _, _ = run(["adapt", "--quiet", "--out", str(tmp_path)], capsys)
+        assert status == 0 and seen == [signal.SIG_IGN]
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_run_failure_is_reported_without_traceback(tmp_path, capsys, monkeypatch):

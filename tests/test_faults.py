@@ -31,7 +31,15 @@ def _start(out: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
     return subprocess.Popen([sys.executable, "-m", "scenarios.cli", "adapt", *TINY,
                              "--out", str(out)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
+
+
+def _default_sigint() -> None:
+    """The child starts with SIGINT at its default even if this test runs with it
+    ignored (nohup, CI): an ignored SIGINT stays ignored by design."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _wait_for_lock(proc: subprocess.Popen, out: Path, timeout: float = 300.0) -> None:
