@@ -210,3 +210,19 @@ def test_a_far_field_ignoring_level_does_not_set_the_scale(fake):
     assert marks and all(m.startswith("field-ignoring 2000 mm") for m in marks)
     labels = fig.legends[0].get_texts()
     assert any("null-field plan executed in the field" in t.get_text() for t in labels)
+
+
+@pytest.mark.parametrize("plant, field, text", [
+    ("kawato", {"kind": "constant", "magnitude": 2.0}, "(kawato, constant 2 N field)"),
+    ("todorov-li", {"kind": "curl", "magnitude": 0.25},
+     "(todorov-li, curl field 0.25 x Shadmehr)"),
+])
+def test_every_study_figure_title_names_the_plant_and_the_field(fake, plant, field, text):
+    # the study's name stays as given (``--print-study`` of one study is the same for every
+    # field apart from the field); the titles say which arm and which field were run
+    res = dataclasses.replace(fake, config={**fake.config, "name": "default-adaptation",
+                                            "plant": plant, "field": field})
+    for draw in (plotting.plot_hand_paths, plotting.plot_learning_curves,
+                 plotting.plot_activations, plotting.plot_receptive_fields):
+        title = draw(res)._suptitle.get_text()
+        assert f"default-adaptation {text}" in title, (draw.__name__, title)
