@@ -252,6 +252,15 @@ def _jacobian_diag_rows(X, C, Dg, MX, G, B0, T, cnt, kern, norm_in, norm_out, cu
                             dd = dg * (xn[a, p] - c)
                             sdw[k, a, p] += two[p] * dd
                             sydw[k, a, p] += y[p] * two[p] * dd + w[p] * g
+    _weighted_rows(sw, sy, sdw, sydw, norm_in, norm_out, Y, J)
+
+
+@njit(cache=True, error_model="numpy")
+def _weighted_rows(sw, sy, sdw, sydw, norm_in, norm_out, Y, J):
+    """Y, J of the row-innermost kernels from their weighted sums: per output k and row p,
+    y = sum w y_i / sum w and dy/dx_a = (sum (y_i dw + w g) - y sum dw)_a / sum w, in the
+    input and output normalisation of the model (zero where no RF is active)."""
+    nout, n, npt = sdw.shape
     for k in range(nout):
         for p in range(npt):
             if sw[k, p] > 0.0:
@@ -336,18 +345,7 @@ def _jacobian_full_rows(X, F, C, MX, G, B0, T, cnt, kern, norm_in, norm_out, cut
                     if on[p]:
                         sdw[k, a, p] += two[p] * Dd[a, p]
                         sydw[k, a, p] += y[p] * two[p] * Dd[a, p] + w[p] * g
-    for k in range(nout):
-        for p in range(npt):
-            if sw[k, p] > 0.0:
-                yk = sy[k, p] / sw[k, p]
-                Y[p, k] = yk * norm_out[k]
-                for a in range(n):
-                    J[p, k, a] = ((sydw[k, a, p] - yk * sdw[k, a, p]) / sw[k, p]) \
-                        * norm_out[k] / norm_in[a]
-            else:
-                Y[p, k] = 0.0
-                for a in range(n):
-                    J[p, k, a] = 0.0
+    _weighted_rows(sw, sy, sdw, sydw, norm_in, norm_out, Y, J)
 
 
 @njit(cache=True, error_model="numpy")
