@@ -20,8 +20,9 @@ import json
 import logging
 import os
 import socket
-import time
 import tempfile
+import threading
+import time
 import zipfile
 from pathlib import Path
 from typing import BinaryIO, Callable, Mapping
@@ -35,6 +36,11 @@ log = logging.getLogger("ilqg_ld.io")
 
 #: File name of a :class:`FolderLock` inside the locked folder.
 LOCK_NAME = ".ilqg-ld.lock"
+
+#: the locks this process holds: real path of the lock file -> [pid, thread id, depth]
+#: (the pid tells a forked child that the entries are its parent's, not its own)
+_HELD: dict[str, list] = {}
+_HELD_GUARD = threading.Lock()
 
 
 def atomic_write(path, write: Callable[[BinaryIO], object]) -> Path:
@@ -229,6 +235,13 @@ class FolderLock:
     cannot be checked: the :class:`FolderLocked` message names the file to delete
     once that run is known to be gone.
 
+    Re-entrant per thread: while a thread holds the lock of a folder, acquiring it
+    again in the same thread (through another ``FolderLock`` object, e.g.
+    :meth:`scenarios.StudyResult.save` inside the CLI's run, or a resumed sweep's
+    report inside :func:`scenarios.run_sweep`'s lock) succeeds without touching
+    the file, and the file is removed when the outermost holder releases it. Another
+    thread of the same process is refused like another process.
+
     Parameters
     ----------
     folder : str or path-like
@@ -242,6 +255,8 @@ class FolderLock:
         self.path = self.folder / LOCK_NAME
         self.stale_after_s = float(stale_after_s)
         self._held = False
+        self._depth = 0  # acquires of this object not yet released
+        self._key: str | None = None
 
     def _holder(self) -> dict | None:
         try:
@@ -278,10 +293,33 @@ class FolderLock:
         Raises
         ------
         FolderLocked
-            If another live process holds it (the message names the process, the
-            host, since when, and the lock file).
+            If another live process, or another thread of this one, holds it (the
+            message names the folder, the holder's pid and host, since when, and the
+            lock file).
         """
         self.folder.mkdir(parents=True, exist_ok=True)
+        key = os.path.realpath(self.path)
+        me = (os.getpid(), threading.get_ident())
+        with _HELD_GUARD:
+            entry = _HELD.get(key)
+            if entry is not None and entry[0] != me[0]:
+                del _HELD[key]  # inherited through fork: the parent's lock, not ours
+                entry = None
+            if entry is not None:
+                if entry[1] != me[1]:
+                    raise FolderLocked(
+                        f"{os.fspath(self.folder)!r} is being written by another thread of "
+                        f"this process (pid {me[0]}); wait for it or choose another folder")
+                entry[2] += 1  # re-entered by the holding thread
+                self._key, self._depth, self._held = key, self._depth + 1, True
+                return self
+            self._take()
+            _HELD[key] = [me[0], me[1], 1]
+            self._key, self._depth, self._held = key, self._depth + 1, True
+        return self
+
+    def _take(self) -> None:
+        """Create the lock file (or take over a stale one); FolderLocked if held."""
         info = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
         for attempt in range(2):
             try:
@@ -305,16 +343,35 @@ class FolderLock:
                     f"{os.fspath(self.folder)!r} is being written by another ilqg-ld run "
                     f"({who}); wait for it, choose another folder, or, if that run is gone, "
                     f"delete {os.fspath(self.path)!r}") from None
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump(info, fh)
-            self._held = True
-            return self
+            try:  # a lock file without its holder would block the folder until it is stale
+                try:
+                    os.write(fd, json.dumps(info).encode("utf-8"))
+                finally:
+                    os.close(fd)
+            except BaseException:
+                try:
+                    os.unlink(self.path)
+                except OSError:
+                    pass
+                raise
+            return
         raise FolderLocked(f"could not take the lock {os.fspath(self.path)!r}")  # raced twice
 
     def release(self) -> None:
-        """Remove the lock file if this object holds it (idempotent)."""
-        if self._held:
-            self._held = False
+        """Release one :meth:`acquire` of this object (a no-op if it holds none); the
+        lock file is removed when the outermost holder of the folder releases it."""
+        if self._depth == 0:
+            return
+        self._depth -= 1
+        self._held = self._depth > 0
+        with _HELD_GUARD:
+            entry = _HELD.get(self._key)
+            if entry is None or entry[0] != os.getpid():
+                return
+            entry[2] -= 1
+            if entry[2] > 0:
+                return
+            del _HELD[self._key]
             try:
                 os.unlink(self.path)
             except FileNotFoundError:

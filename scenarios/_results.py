@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from ilqg_ld.io import atomic_write_bytes, atomic_write_text
+from ilqg_ld.io import FolderLock, atomic_write_bytes, atomic_write_text
 
 from ._records import TrialRecord
 
@@ -371,11 +371,21 @@ class StudyResult:
             ``"study"`` (unless the study cannot be written as TOML) and one
             entry per figure.
 
+        Raises
+        ------
+        ilqg_ld.io.FolderLocked
+            (a ``RuntimeError``) if another process, or another thread, is writing
+            ``out_dir`` (it holds its lock file ``.ilqg-ld.lock``); the message
+            names the folder and the holder's pid, and no file is touched.
+
         Notes
         -----
         ``results.json`` is written last and atomically, after the old one has
         been removed, so an interrupted call never leaves a results file that is
-        corrupt or that disagrees with the ``trajectories.npz`` beside it.
+        corrupt or that disagrees with the ``trajectories.npz`` beside it. The
+        folder is locked (:class:`ilqg_ld.io.FolderLock`) while the call writes
+        it, so two saves into one folder never interleave their files: the second
+        fails. A lock left by a killed process of this host is taken over.
         """
         out = Path(out_dir)
         if out.exists() and not out.is_dir():
@@ -395,7 +405,12 @@ class StudyResult:
             doc["command"] = list(command)
         npz, shapes = _npz_bytes(self.trajectories)
         study_text = self._study_toml()
-        out.mkdir(parents=True, exist_ok=True)
+        with FolderLock(out):  # creates the folder; re-entered inside the CLI's own lock
+            return self._write(out, doc, npz, shapes, study_text, figures, figure_formats, dpi)
+
+    def _write(self, out: Path, doc: dict, npz: bytes, shapes: dict, study_text, figures: bool,
+               figure_formats: tuple, dpi: int) -> dict[str, Path]:
+        """The writes of :meth:`save` (validated arguments, ``out`` locked)."""
         _silent_unlink(out / RESULTS_NAME)
         for name in FIGURE_NAMES:  # figures of an earlier run would not match the new results
             for ext in FIGURE_FORMATS:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ilqg_ld.io import atomic_write_bytes, atomic_write_text
+from ilqg_ld.io import FolderLock, atomic_write_bytes, atomic_write_text
 
 from ._results import RESULTS_NAME, StudyResult
 from ._sweep_run import ERROR_NAME, SWEEP_FORMAT, SWEEP_NAME, SWEEP_VERSION
@@ -250,10 +250,21 @@ def write_sweep_report(out, *, figures: bool = True, formats=("png",), dpi: int 
         Name -> written path: ``table`` (``sweep.parquet``, with the format and
         version in its schema metadata under ``ilqg-ld``), ``csv`` (``sweep.csv``),
         ``claims`` (``claims.json``) and the figures.
+
+    Raises
+    ------
+    ilqg_ld.io.FolderLocked
+        (a ``RuntimeError``) if another process is writing ``out`` (a sweep still
+        running there); the message names the folder and the holder's pid.
     """
     out = Path(out)
     df = sweep_table(out)
     claims = sweep_claims(out)
+    with FolderLock(out):  # re-entered inside run_sweep's caller's lock (the CLI)
+        return _write_report(out, df, claims, figures, formats, dpi)
+
+
+def _write_report(out: Path, df, claims: dict, figures: bool, formats, dpi: int) -> dict:
     written = {
         "table": atomic_write_bytes(out / TABLE_NAME, _parquet_bytes(df)),
         "csv": atomic_write_text(out / CSV_NAME, df.to_csv(index=False)),

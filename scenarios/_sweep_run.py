@@ -25,7 +25,7 @@ import time
 import traceback
 from pathlib import Path
 
-from ilqg_ld.io import atomic_write_text
+from ilqg_ld.io import FolderLock, FolderLocked, atomic_write_text
 
 from ._results import RESULTS_NAME
 from ._study_toml import dump_study
@@ -92,14 +92,29 @@ def run_point(folder, study_dict: dict, *, figures: bool = False) -> dict:
         (failed points: exception type and message).
 
     A failure of the study (any exception) is written to ``error.json`` with its
-    traceback and returned, not raised; ``KeyboardInterrupt`` propagates.
+    traceback and returned, not raised; ``KeyboardInterrupt`` propagates. The folder
+    is locked (:class:`ilqg_ld.io.FolderLock`) for the whole call; a folder another
+    live process holds is reported as a failure (``error`` names the holder) without
+    writing anything into it.
     """
+    t0 = time.perf_counter()
+    folder = Path(folder)
+    lock = FolderLock(folder)  # creates the folder
+    try:
+        lock.acquire()
+    except FolderLocked as exc:
+        return {"status": "failed", "error": f"FolderLocked: {exc}",
+                "wall_s": time.perf_counter() - t0}
+    try:
+        return _run_point_locked(folder, study_dict, figures, t0)
+    finally:
+        lock.release()
+
+
+def _run_point_locked(folder: Path, study_dict: dict, figures: bool, t0: float) -> dict:
     import scenarios
     from scenarios import Study
 
-    t0 = time.perf_counter()
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     _log(folder, "start")
     try:
         with single_threaded():
@@ -239,6 +254,14 @@ def run_sweep(sweep, out, *, workers: int | None = None, scheduler: str | None =
     A point whose folder holds a ``results.json`` is skipped (so re-running a sweep
     resumes it); a failed point is recorded in its ``error.json`` and the others run
     on. ``KeyboardInterrupt`` stops the sweep; the finished points stay done.
+
+    ``out`` is locked (:class:`ilqg_ld.io.FolderLock`, the lock file
+    ``out/.ilqg-ld.lock``) for the whole call and every point folder while its
+    point runs: a second sweep into the same folder raises
+    :class:`ilqg_ld.io.FolderLocked` (a ``RuntimeError`` naming the folder and the
+    running sweep's pid) before it writes anything. The lock of a killed sweep
+    (its process gone from this host) is taken over with a warning, so re-running
+    the same sweep after a crash resumes it.
     """
     if workers is not None and scheduler is not None:
         raise ValueError("give workers or scheduler, not both")
@@ -248,6 +271,12 @@ def run_sweep(sweep, out, *, workers: int | None = None, scheduler: str | None =
     say = say or (lambda text: print(text, file=sys.stderr))
     t0 = time.perf_counter()
     out = Path(out)
+    with FolderLock(out):  # re-entered when the caller (the CLI) already holds it
+        return _run_sweep_locked(sweep, out, workers, scheduler, figures, progress, say, t0)
+
+
+def _run_sweep_locked(sweep, out: Path, workers, scheduler, figures, progress, say,
+                      t0: float) -> dict:
     write_manifest(sweep, out)
     todo, skipped = [], []
     for p in sweep.points:

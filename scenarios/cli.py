@@ -14,9 +14,9 @@ Options given together with ``--study`` override the file's keys; keys that
 neither sets take the defaults of ``scenarios.Study.default(kind, plant)``.
 Bad options or study files exit with status 2 and a message naming the
 field; an interrupted run (Ctrl-C, status 130) leaves no results file. While
-``adapt`` or ``reach`` runs, its output folder holds the lock file
-``.ilqg-ld.lock`` (``ilqg_ld.io.FolderLock``): a second study started into the same
-``--out`` exits 2 instead of interleaving its files; the lock is removed on exit,
+``adapt``, ``reach`` or ``sweep`` runs, its output folder holds the lock file
+``.ilqg-ld.lock`` (``ilqg_ld.io.FolderLock``): a second study or sweep started into the
+same ``--out`` exits 2 instead of interleaving its files; the lock is removed on exit,
 and one left by a killed run (its process gone) is taken over with a warning.
 """
 from __future__ import annotations
@@ -278,12 +278,13 @@ def _add_sweep_parsers(sub) -> None:
 
 
 def _sweep_report(out: Path, args) -> int:
+    from ilqg_ld.io import FolderLocked
     from scenarios import write_sweep_report
 
     try:
         written = write_sweep_report(out, figures=not args.no_figures,
                                      formats=tuple(args.formats or ("png",)), dpi=args.dpi)
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError, FolderLocked) as exc:
         raise CLIError(str(exc)) from None
     print(f"wrote {os.fspath(out)}/: {', '.join(sorted(p.name for p in written.values()))}")
     return 0
@@ -297,7 +298,7 @@ def _missing_sweep_modules(local: bool) -> list[str]:
 
 
 def _sweep(args) -> int:
-    from scenarios import load_sweep, run_sweep
+    from scenarios import load_sweep
     from scenarios._sweep import shipped_sweeps
 
     path = args.sweep_file
@@ -318,6 +319,22 @@ def _sweep(args) -> int:
         print(f"ilqg-ld: error: 'ilqg-ld sweep' needs {', '.join(missing)}: "
               f"pip install 'ilqg-ld[sweep]'", file=sys.stderr)
         return 1
+    from ilqg_ld.io import FolderLock, FolderLocked
+
+    lock = FolderLock(out)  # held over the run and the report: no other writer in between
+    try:
+        lock.acquire()
+    except FolderLocked as exc:
+        raise CLIError(str(exc)) from None
+    try:
+        return _sweep_locked(sweep, out, args)
+    finally:
+        lock.release()
+
+
+def _sweep_locked(sweep, out: Path, args) -> int:
+    from scenarios import run_sweep
+
     say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr))
     try:
         report = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler,

@@ -102,3 +102,71 @@ def test_save_killed_at_random_points_leaves_the_previous_file_loadable(tmp_path
     # a killed writer may leave its temporary file; the next save still works beside it
     io.write_npz(dest, {"format": "kill-test", "version": 1, "n": -1}, {"a": np.ones(3)})
     assert io.read_npz(dest, "kill-test")[0]["n"] == -1
+
+
+# --------------------------------------------------------------------------- FolderLock
+def _dead_pid() -> int:
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_folder_lock_is_reentrant_in_its_thread_and_removed_by_the_outermost(tmp_path):
+    path = tmp_path / io.LOCK_NAME
+    outer = io.FolderLock(tmp_path).acquire()
+    held = path.read_bytes()
+    with io.FolderLock(tmp_path):  # e.g. StudyResult.save inside the CLI's lock
+        with io.FolderLock(tmp_path / "." / ""):  # the same folder, spelled otherwise
+            assert path.read_bytes() == held  # re-entering leaves the holder's file alone
+        assert path.exists()
+    assert path.exists()  # the outer holder still holds it
+    outer.release()
+    assert not path.exists()
+    outer.release()  # idempotent
+    # one object acquired twice is released twice
+    lock = io.FolderLock(tmp_path)
+    lock.acquire(), lock.acquire()
+    lock.release()
+    assert path.exists()
+    lock.release()
+    assert not path.exists()
+
+
+def test_another_thread_of_the_process_is_refused(tmp_path):
+    import threading
+
+    errors = []
+
+    def other():
+        try:
+            io.FolderLock(tmp_path).acquire()
+        except io.FolderLocked as exc:
+            errors.append(str(exc))
+
+    with io.FolderLock(tmp_path):
+        t = threading.Thread(target=other)
+        t.start()
+        t.join()
+    assert len(errors) == 1 and "another thread of this process" in errors[0]
+    assert f"pid {os.getpid()}" in errors[0] and os.fspath(tmp_path) in errors[0]
+    assert not (tmp_path / io.LOCK_NAME).exists()
+
+
+def test_a_live_holders_lock_is_refused_and_a_dead_ones_taken_over(tmp_path, caplog):
+    import json
+    import socket
+
+    path = tmp_path / io.LOCK_NAME
+    live = {"pid": os.getppid(), "host": socket.gethostname(), "started": 0.0}
+    path.write_text(json.dumps(live))
+    with pytest.raises(io.FolderLocked) as info:
+        io.FolderLock(tmp_path).acquire()
+    assert os.fspath(tmp_path) in str(info.value) and f"pid {os.getppid()}" in str(info.value)
+    assert json.loads(path.read_text()) == live  # not ours: left alone
+    path.write_text(json.dumps({**live, "pid": _dead_pid()}))
+    with io.FolderLock(tmp_path):
+        assert json.loads(path.read_text())["pid"] == os.getpid()
+    assert "removing the stale lock" in caplog.text and not path.exists()

@@ -296,3 +296,89 @@ def test_fits_are_stored_in_results_json(tmp_path):
     assert fits["field"]["accepted"] and fits["field"]["tau_trials"] == pytest.approx(1.5, rel=1e-6)
     assert fits["washout"]["tau_trials"] == pytest.approx(1.2, rel=1e-6)
     assert StudyResult.load(tmp_path).learning_fits() == fits
+
+
+# --------------------------------------------------------------------------- the folder lock
+#: a save that stops inside the folder's lock, before its first file, until ``go`` exists
+_HELD_SAVE = r"""
+import sys, time
+from pathlib import Path
+from _fake_results import fake_adaptation
+from scenarios import _results
+out, go = Path(sys.argv[1]), Path(sys.argv[2])
+real = _results.atomic_write_bytes
+def held(path, data):
+    print("writing", flush=True)
+    while not go.exists():
+        time.sleep(0.02)
+    return real(path, data)
+_results.atomic_write_bytes = held
+fake_adaptation(seed=1).save(out, figures=False)
+"""
+
+
+def test_two_saves_into_one_folder_the_second_fails_the_first_loads(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from ilqg_ld.io import LOCK_NAME, FolderLocked
+
+    here = Path(__file__).resolve().parent
+    paths = [str(here.parent), str(here)] + [p for p in os.environ.get("PYTHONPATH", "")
+                                             .split(os.pathsep) if p]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
+    out, go = tmp_path / "out", tmp_path / "go"
+    first = subprocess.Popen([sys.executable, "-c", _HELD_SAVE, str(out), str(go)], env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert first.stdout.readline() == "writing\n", first.stderr.read()
+        before = sorted(p.name for p in out.iterdir())
+        assert before == [LOCK_NAME]
+        with pytest.raises(FolderLocked) as info:  # a RuntimeError
+            fake_adaptation(seed=2).save(out, figures=False)
+        msg = str(info.value)
+        assert os.fspath(out) in msg and f"pid {first.pid}" in msg and LOCK_NAME in msg
+        assert sorted(p.name for p in out.iterdir()) == before  # the second wrote nothing
+        go.touch()
+        assert first.wait(timeout=60) == 0, first.stderr.read()
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+        first.stdout.close()
+        first.stderr.close()
+    assert not (out / LOCK_NAME).exists()
+    loaded = StudyResult.load(out)
+    assert loaded.records == fake_adaptation(seed=1).records
+    assert loaded.records != fake_adaptation(seed=2).records
+    # the folder is free again: the second save now succeeds
+    fake_adaptation(seed=2).save(out, figures=False)
+    assert StudyResult.load(out).records == fake_adaptation(seed=2).records
+
+
+def test_save_takes_over_the_stale_lock_of_a_dead_process(tmp_path, caplog):
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    from ilqg_ld.io import LOCK_NAME
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / LOCK_NAME).write_text(json.dumps(
+        {"pid": dead.pid, "host": socket.gethostname(), "started": 0.0}))
+    fake_adaptation().save(tmp_path, figures=False)
+    assert "removing the stale lock" in caplog.text and f"pid {dead.pid} is gone" in caplog.text
+    assert not (tmp_path / LOCK_NAME).exists()
+    assert StudyResult.load(tmp_path).records == fake_adaptation().records
+    # a live holder (here: this process's parent, as if another run): refused, untouched
+    lock = {"pid": os.getppid(), "host": socket.gethostname(), "started": 0.0}
+    (tmp_path / LOCK_NAME).write_text(json.dumps(lock))
+    before = (tmp_path / "results.json").read_bytes()
+    with pytest.raises(RuntimeError, match=f"pid {os.getppid()}"):
+        fake_adaptation(seed=3).save(tmp_path, figures=False)
+    assert (tmp_path / "results.json").read_bytes() == before
+    assert json.loads((tmp_path / LOCK_NAME).read_text()) == lock

@@ -138,6 +138,116 @@ def test_cli_errors_exit_2_naming_the_key(tmp_path, capsys):
     assert status == 2 and "sweep.json" in err
 
 
+# --------------------------------------------------------------------------- the folder lock
+#: a sweep (workers=0) whose points wait for ``go``, then write a made-up result each
+_HELD_SWEEP = r"""
+import sys, time
+from pathlib import Path
+from _fake_results import fake_adaptation
+import scenarios
+from scenarios import _sweep_run
+sweep_file, out, go = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
+def point(folder, study_dict, *, figures=False):
+    print("running", flush=True)
+    while not go.exists():
+        time.sleep(0.02)
+    fake_adaptation().save(folder, figures=False)
+    return {"status": "done", "wall_s": 0.0, "study_s": 0.0}
+_sweep_run.run_point = point
+report = scenarios.run_sweep(scenarios.load_sweep(sweep_file), out, workers=0, progress=False,
+                             say=lambda text: None)
+assert len(report["done"]) == 2, report
+"""
+
+
+def _no_points(calls):
+    def point(folder, study_dict, *, figures=False):
+        calls.append(Path(folder).name)
+        raise AssertionError("no point should run")
+    return point
+
+
+def test_a_sweep_started_twice_into_one_folder_fails_clearly_and_resumes(tmp_path, capsys,
+                                                                         monkeypatch):
+    from ilqg_ld.io import LOCK_NAME, FolderLocked
+    from scenarios import _sweep_run
+
+    sweep_file = _write(tmp_path / "two.toml", TINY + "seed = [0, 1]\n")
+    sweep = load_sweep(sweep_file)
+    out, go = tmp_path / "out", tmp_path / "go"
+    env = _env()
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "tests"), env["PYTHONPATH"]])
+    first = subprocess.Popen([sys.executable, "-c", _HELD_SWEEP, str(sweep_file), str(out),
+                              str(go)], env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    calls = []
+    monkeypatch.setattr(_sweep_run, "run_point", _no_points(calls))
+    try:
+        assert first.stdout.readline() == "running\n", first.stderr.read()
+        manifest = (out / "sweep.json").read_bytes()
+        with pytest.raises(FolderLocked) as info:  # a RuntimeError
+            scenarios.run_sweep(sweep, out, workers=0, progress=False, say=lambda text: None)
+        msg = str(info.value)
+        assert os.fspath(out) in msg and f"pid {first.pid}" in msg and LOCK_NAME in msg
+        status, _, err = _cli(["sweep", str(sweep_file), "--out", str(out), "--workers", "0",
+                               "--quiet"], capsys)
+        assert status == 2 and f"pid {first.pid}" in err and "Traceback" not in err
+        status, _, err = _cli(["sweep-report", str(out), "--no-figures"], capsys)
+        assert status == 2 and f"pid {first.pid}" in err
+        assert (out / "sweep.json").read_bytes() == manifest and not calls
+        assert not (out / "sweep.parquet").exists()
+        go.touch()
+        assert first.wait(timeout=120) == 0, first.stderr.read()
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+        first.stdout.close()
+        first.stderr.close()
+    assert not (out / LOCK_NAME).exists()
+    assert not list((out / "points").glob(f"*/{LOCK_NAME}"))
+    # the same sweep again resumes: both points are done, none runs, the report is written
+    report = scenarios.run_sweep(sweep, out, workers=0, progress=False, say=lambda text: None)
+    assert sorted(report["skipped"]) == sorted(p.id for p in sweep.points) and not calls
+    scenarios.write_sweep_report(out, figures=False)
+    assert (out / "sweep.parquet").exists() and not (out / LOCK_NAME).exists()
+
+
+def test_a_killed_sweeps_lock_is_taken_over_and_a_locked_point_is_not_written(
+        tmp_path, monkeypatch, caplog):
+    import socket
+
+    from ilqg_ld.io import LOCK_NAME
+    from scenarios import _sweep_run
+
+    sweep = load_sweep(_write(tmp_path / "one.toml", TINY + "seed = [0]\n"))
+    out = tmp_path / "out"
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    holder = {"pid": dead.pid, "host": socket.gethostname(), "started": 0.0}
+    out.mkdir()
+    (out / LOCK_NAME).write_text(json.dumps(holder))
+    ran = []
+
+    def point(folder, study_dict, *, figures=False):
+        ran.append(Path(folder).name)
+        assert (out / LOCK_NAME).exists()  # the sweep holds its folder while points run
+        return {"status": "failed", "error": "made up", "wall_s": 0.0}
+    monkeypatch.setattr(_sweep_run, "run_point", point)
+    report = scenarios.run_sweep(sweep, out, workers=0, progress=False, say=lambda text: None)
+    assert ran == [sweep.points[0].id] and report["failed"] == ran
+    assert f"pid {dead.pid} is gone" in caplog.text and not (out / LOCK_NAME).exists()
+    # a point folder another live process holds: reported failed, nothing written into it
+    monkeypatch.undo()
+    folder = out / "points" / sweep.points[0].id
+    live = {**holder, "pid": os.getppid()}
+    (folder / LOCK_NAME).write_text(json.dumps(live))
+    before = sorted(p.name for p in folder.iterdir())
+    res = _sweep_run.run_point(folder, sweep.points[0].study.to_dict())
+    assert res["status"] == "failed" and f"pid {os.getppid()}" in res["error"]
+    assert sorted(p.name for p in folder.iterdir()) == before
+
+
 # --------------------------------------------------------------------------- on a LocalCluster
 def _env():
     paths = [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
