@@ -295,7 +295,7 @@ def _measured_fails(study_id: str) -> dict:
 #: (study id, field, seed) -> {claim: measured reason}; every entry a measured run,
 #: including the default suite's (``default_suite.json``)
 MEASURED_FAILS: dict[tuple[str, str, int], dict[str, str]] = {
-    **_measured_fails("default"), **_measured_fails("lwpr"),
+    **_measured_fails("default"), **_measured_fails("lwpr"), **_measured_fails("ablation"),
 }
 
 _RUNS: dict = {}
@@ -372,11 +372,25 @@ def test_lwpr_only_study_claims(study_id, field, seed, claim):
     _assert_claim(study_id, field, seed, claim)
 
 
+#: every measured run of the derivative ablation (``tests/data/claims/ablation*.json``)
+ABLATION_RUNS = ([(f, s) for f in ("constant:2", "constant:1.5", "constant:3") for s in range(3)]
+                 + [("curl:0.25", 0)])
+
+
+def test_every_stored_ablation_run_is_parametrised():
+    import json
+
+    stored = set()
+    for path in (Path(__file__).parent / "data" / "claims").glob("ablation*.json"):
+        stored |= {(r["field"], r["seed"]) for r in json.loads(path.read_text())["runs"]}
+    assert stored == set(ABLATION_RUNS)
+    assert {k[1:] for k in MEASURED_FAILS if k[0] == "ablation"} <= stored
+
+
 @pytest.mark.parametrize("study_id, field, seed, claim",
                          _claim_params("prior", [("constant:2", 0), ("curl:0.25", 0)],
                                        slow=True)
-                         + _claim_params("ablation", [("constant:2", 0), ("curl:0.25", 0)],
-                                         slow=True))
+                         + _claim_params("ablation", ABLATION_RUNS, slow=True))
 def test_known_arm_and_derivative_ablation_claims(study_id, field, seed, claim):
     _assert_claim(study_id, field, seed, claim)
 
