@@ -26,9 +26,12 @@ non-finite guard and the small-model work; ``none`` skips it) in the same proces
 on copies of the same trained models and the same samples, interleaved: time per
 ``update`` call, per ``partial_fit`` sample and per point of a 100-point
 ``predict_jacobian`` batch [us], fastest and median of ``6 * repeats`` runs (1000
-samples each), the ratio old / new (> 1: the current code is faster) of the fastest
-runs and the median and quartiles of the ratios of runs adjacent in time, and
-whether both give bit-identical states and Jacobians. Each timing is the fastest of
+samples each; the cross data have 500), the ratio old / new (> 1: the current code is
+faster) of the fastest runs and the median and quartiles of the ratios of runs adjacent
+in time, and whether both give bit-identical states and Jacobians;
+``cross_partial_fit_chunks`` does the same for ``partial_fit`` on the cross model fed 1,
+10 and 100 rows per call (the per-call cost of a small model: validation, the guard's
+journal, dispatch). Each timing is the fastest of
 ``--repeats`` runs (the machine is shared; the fastest run is the one least
 disturbed by other jobs). The speed reference is the official LWPR C library v1.2.6
 called once per sample from Python (ctypes); its rates depend on the machine, so
@@ -324,6 +327,47 @@ def compare_baseline(model, X, Y, Xq, entries, repeats, n_chunk=1000):
     return out
 
 
+def compare_chunks(model, X, Y, entries, repeats, chunks=(1, 10, 100)):
+    """``partial_fit`` fed in chunks of ``chunks`` rows, current vs baseline entry point
+    (the per-call cost of a small model: validation, the guard's journal, dispatch).
+
+    Both learn the same samples (every row of X, shuffled with seed 4321) on copies of
+    ``model``, interleaved, ``6 * repeats`` runs each; returns per chunk size the time
+    per sample [us] of the fastest runs, old / new of the fastest runs and the median of
+    the ratios of runs adjacent in time, and whether both end in bit-identical states.
+    """
+    old_partial_fit = entries[1]
+    order = np.random.default_rng(4321).permutation(len(X))
+    Xs, Ys = np.ascontiguousarray(X[order]), np.ascontiguousarray(Y[order])
+    out = {"samples": len(Xs)}
+    for chunk in chunks:
+        parts = [(Xs[a:a + chunk], Ys[a:a + chunk]) for a in range(0, len(Xs), chunk)]
+        times = {"new": [], "old": []}
+        identical = True
+        for rep in range(6 * repeats):
+            for which in (("new", "old") if rep % 2 == 0 else ("old", "new")):
+                m = copy.deepcopy(model)
+                m.update(Xs[0], Ys[0])  # grows the compact copied store outside the timing
+                fit = m.partial_fit if which == "new" else (
+                    lambda x, y, m=m: old_partial_fit(m, x, y))
+                t0 = time.perf_counter()
+                for x, y in parts:
+                    fit(x, y)
+                times[which].append(time.perf_counter() - t0)
+                if rep == 0:
+                    if which == "new":
+                        first = m
+                    else:
+                        identical &= _same_state(m, first)
+        new, old = np.array(times["new"]), np.array(times["old"])
+        out[f"rows_{chunk}"] = {"new_us_per_sample": float(new.min() * 1e6 / len(Xs)),
+                                "old_us_per_sample": float(old.min() * 1e6 / len(Xs)),
+                                "old_over_new": float(old.min() / new.min()),
+                                "old_over_new_paired_median": float(np.median(old / new)),
+                                "identical": bool(identical)}
+    return out
+
+
 _COMPILE_SNIPPET = """
 import time, numpy as np
 t0 = time.perf_counter()
@@ -384,7 +428,9 @@ def main(argv=None):
         arm_m = make_arm().fit(Xa, Ya, n_epochs=1 if args.quick else 3)
         baseline = {"commit": args.baseline,
                     "cross": compare_baseline(cross_m, X, Y, Xt, entries, args.repeats),
-                    "arm10": compare_baseline(arm_m, Xa, Ya, Xat, entries, args.repeats)}
+                    "arm10": compare_baseline(arm_m, Xa, Ya, Xat, entries, args.repeats),
+                    "cross_partial_fit_chunks": compare_chunks(cross_m, X, Y, entries,
+                                                               args.repeats)}
         if args.only_baseline:
             json.dump({"benchmark": "lwpr", "baseline": baseline}, sys.stdout, indent=2)
             sys.stdout.write("\n")

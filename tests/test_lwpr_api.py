@@ -274,6 +274,48 @@ def test_readonly_and_strided_inputs(trained, data):
     np.testing.assert_array_equal(a.predict(data[2]), b.predict(data[2]))
 
 
+def test_partial_fit_of_every_array_type_learns_the_same(trained, data):
+    # the kernels' own array type takes the fast path, the others the general conversion;
+    # both learn the same rows to the bit, and the journal records them alike
+    X, Y = np.ascontiguousarray(data[0][:40]), np.ascontiguousarray(data[1][:40])
+    ro = X.copy()
+    ro.flags.writeable = False
+    wide = np.zeros((40, 3))
+    wide[:, 1] = Y[:, 0]
+    variants = [(X, Y), (X, Y[:, 0]), (np.asfortranarray(X), Y), (ro, Y), (X, wide[:, 1:2]),
+                (X.astype(">f8"), Y), (X.tolist(), Y[:, 0].tolist())]
+    ref = fresh(trained).partial_fit(X, Y)
+    want = snapshot(ref)
+    jr = ref.__dict__["_journal"]
+    for Xv, Yv in variants:
+        m = fresh(trained).partial_fit(Xv, Yv)
+        assert_unchanged(want, m)
+        mj = m.__dict__["_journal"]
+        assert mj["n"] == jr["n"] == 40
+        np.testing.assert_array_equal(mj["J"][:40], np.hstack([X, Y]))
+
+
+def test_fast_path_kernels_against_numpy():
+    from ilqg_ld.learners import _lwpr_kernels as K
+
+    rng = np.random.default_rng(5)
+    X, Y = rng.normal(size=(7, 3)), rng.normal(size=(7, 2))
+    assert K.all_finite(X, Y)
+    for bad in (np.nan, np.inf, -np.inf):
+        for A in (X, Y):
+            B = A.copy()
+            B[4, 1] = bad
+            args = (B, Y) if A is X else (X, B)
+            assert not K.all_finite(*args)
+    J = np.full((10, 5), -1.0)
+    assert K.journal_append(J, 2, X, Y)
+    np.testing.assert_array_equal(J[2:9], np.hstack([X, Y]))
+    assert (J[:2] == -1.0).all() and (J[9:] == -1.0).all()
+    before = J.copy()
+    assert not K.journal_append(J, 4, X, Y)  # 4 + 7 > 10 rows: nothing written
+    np.testing.assert_array_equal(J, before)
+
+
 def test_untrained_model():
     m = ilqg_ld.LWPR(2, 3)
     assert m.num_rfs.tolist() == [0, 0, 0]

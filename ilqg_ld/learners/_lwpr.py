@@ -516,12 +516,23 @@ class LWPR:
             elif code != K.OK:
                 self._refuse(st, jr, p, code, f"X, Y: learning row {t}",
                              code == K.NONFINITE or t > 0 or grown)
-        if not _lwpr_guard.append(jr, X, Y):
+        if not _lwpr_guard.append(jr, X, Y, K):
             object.__setattr__(self, "_journal", _lwpr_guard.new_journal(st))
         return Yp
 
     def _check_XY(self, X, Y, p):
         n, nout = p["n"], p["nout"]
+        # fast path: exactly the array types the compiled kernels were built for, every
+        # value finite (checked in one compiled pass); anything else takes the general
+        # conversion and checks below, which also raise the messages
+        if (type(X) is np.ndarray and type(Y) is np.ndarray and X.dtype is _F64
+                and Y.dtype is _F64 and X.ndim == 2 and X.shape[1] == n):
+            Y2 = Y[:, None] if Y.ndim == 1 and nout == 1 else Y
+            if (Y2.ndim == 2 and Y2.shape[1] == nout and Y2.shape[0] == X.shape[0]
+                    and X.flags.c_contiguous and X.flags.writeable
+                    and Y2.flags.c_contiguous and Y2.flags.writeable
+                    and _k().all_finite(X, Y2)):
+                return X, Y2
         X = as_float_array(X, "X", ndim=2)
         if X.shape[1] != n:
             raise ValueError(f"X has {X.shape[1]} features, but LWPR is expecting {n} "

@@ -47,17 +47,13 @@ def new_journal(st):
             "J": np.empty((journal_rows(st), n + nout)), "n": 0}
 
 
-def append(jr, X, Y):
-    """Record rows (X, Y) learned after the journal's last row; False if they do not fit
-    (the caller then takes a new checkpoint instead)."""
-    m = X.shape[0]
-    j0 = jr["n"]
-    if j0 + m > jr["J"].shape[0]:
+def append(jr, X, Y, kernels):
+    """Record rows (X, Y) (C-contiguous float64, 2-D) learned after the journal's last
+    row; False if they do not fit (the caller then takes a new checkpoint instead).
+    ``kernels`` is the kernel module (its compiled copy: no temporary views)."""
+    if not kernels.journal_append(jr["J"], jr["n"], X, Y):
         return False
-    n = X.shape[1]
-    jr["J"][j0:j0 + m, :n] = X
-    jr["J"][j0:j0 + m, n:] = Y
-    jr["n"] = j0 + m
+    jr["n"] += X.shape[0]
     return True
 
 

@@ -825,6 +825,36 @@ def _update_sample(x, y, F, V, S, I, Q, cnt, mstat, par, init, norm_in, norm_out
 
 
 @njit(cache=True, error_model="numpy")
+def all_finite(X, Y):
+    """Whether every entry of the 2-D arrays X and Y is finite (one pass, no temporaries)."""
+    ok = True
+    for t in range(X.shape[0]):
+        for j in range(X.shape[1]):
+            v = X[t, j]
+            ok &= (v - v) == 0.0
+        for j in range(Y.shape[1]):
+            v = Y[t, j]
+            ok &= (v - v) == 0.0
+    return ok
+
+
+@njit(cache=True, error_model="numpy")
+def journal_append(J, j0, X, Y):
+    """Copy rows (X, Y) into rows j0.. of the journal J (x then y per row, see
+    ``_lwpr_guard``); False, and nothing written, if they do not fit."""
+    m = X.shape[0]
+    if j0 + m > J.shape[0]:
+        return False
+    n = X.shape[1]
+    for t in range(m):
+        for j in range(n):
+            J[j0 + t, j] = X[t, j]
+        for j in range(Y.shape[1]):
+            J[j0 + t, n + j] = Y[t, j]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
 def _workspace(n):
     """Scratch rows of one update; every entry is written before it is read."""
     return np.zeros((5 * n + 12, n))
