@@ -31,7 +31,9 @@ faster) of the fastest runs and the median and quartiles of the ratios of runs a
 in time, and whether both give bit-identical states and Jacobians;
 ``cross_partial_fit_chunks`` does the same for ``partial_fit`` on the cross model fed 1,
 10 and 100 rows per call (the per-call cost of a small model: validation, the guard's
-journal, dispatch). Each timing is the fastest of
+journal, dispatch), and ``kernel_update_stream`` times the compiled update alone
+(current against baseline kernels on identical states: the guard's checks inside the
+update). Each timing is the fastest of
 ``--repeats`` runs (the machine is shared; the fastest run is the one least
 disturbed by other jobs). The speed reference is the official LWPR C library v1.2.6
 called once per sample from Python (ctypes); its rates depend on the machine, so
@@ -368,6 +370,63 @@ def compare_chunks(model, X, Y, entries, repeats, chunks=(1, 10, 100)):
     return out
 
 
+def compare_kernels(model, X, Y, commit, repeats):
+    """The compiled update alone: the current ``update_stream`` against the baseline
+    commit's on identical copies of ``model``'s state (grown once, so that no store
+    growth falls inside the timing), the same rows (every row of X, shuffled with seed
+    4321), interleaved, ``12 * repeats`` runs each. Without the Python call path this is
+    the cost of the non-finite guard's checks inside the update (the baseline has none).
+    Returns the time per sample [us] of the fastest runs, old / new of the fastest runs,
+    the median and quartiles of the ratios of runs adjacent in time, and whether both end
+    in bit-identical states."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _baseline
+    from ilqg_ld.learners import _lwpr_kernels as K
+    from ilqg_ld.learners._lwpr_state import _grow
+
+    K0 = _baseline.load(commit)[0]
+    order = np.random.default_rng(4321).permutation(len(X))
+    Xs, Ys = np.ascontiguousarray(X[order]), np.ascontiguousarray(Y[order])
+
+    def run(kern):
+        m = copy.deepcopy(model)
+        m.update(Xs[0], Ys[0])
+        p, st = m._require_state()
+        _grow(st)
+        Yp = np.empty((len(Xs), Ys.shape[1]))
+        t0 = time.perf_counter()
+        r = kern.update_stream(Xs, Ys, 0, st["F"], st["V"], st["S"], st["I"], st["Q"],
+                               st["cnt"], st["mstat"], p["par"], p["init"], p["norm_in"],
+                               p["norm_out"], Yp)
+        dt = time.perf_counter() - t0
+        if (r[0] if isinstance(r, tuple) else r) != len(Xs):
+            raise RuntimeError("the store filled up inside the timing")
+        return dt, st
+
+    run(K), run(K0)  # compiled before the timing
+    times = {"new": [], "old": []}
+    identical = True
+    for rep in range(12 * repeats):
+        for which in (("new", "old") if rep % 2 == 0 else ("old", "new")):
+            dt, st = run(K if which == "new" else K0)
+            times[which].append(dt)
+            if rep == 0:
+                if which == "new":
+                    first = st
+                else:
+                    identical &= all(np.array_equal(st[k], first[k]) for k in
+                                     ("F", "V", "S", "I", "Q", "cnt", "mstat"))
+    new, old = np.array(times["new"]), np.array(times["old"])
+    paired = old / new
+    return {"new_us_per_sample": float(new.min() * 1e6 / len(Xs)),
+            "old_us_per_sample": float(old.min() * 1e6 / len(Xs)),
+            "old_over_new": float(old.min() / new.min()),
+            "old_over_new_paired_median": float(np.median(paired)),
+            "old_over_new_paired_quartiles": [float(np.quantile(paired, 0.25)),
+                                              float(np.quantile(paired, 0.75))],
+            "identical": bool(identical)}
+
+
 _COMPILE_SNIPPET = """
 import time, numpy as np
 t0 = time.perf_counter()
@@ -430,7 +489,11 @@ def main(argv=None):
                     "cross": compare_baseline(cross_m, X, Y, Xt, entries, args.repeats),
                     "arm10": compare_baseline(arm_m, Xa, Ya, Xat, entries, args.repeats),
                     "cross_partial_fit_chunks": compare_chunks(cross_m, X, Y, entries,
-                                                               args.repeats)}
+                                                               args.repeats),
+                    "kernel_update_stream": {
+                        "cross": compare_kernels(cross_m, X, Y, args.baseline, args.repeats),
+                        "arm10": compare_kernels(arm_m, Xa[:2000], Ya[:2000], args.baseline,
+                                                 args.repeats)}}
         if args.only_baseline:
             json.dump({"benchmark": "lwpr", "baseline": baseline}, sys.stdout, indent=2)
             sys.stdout.write("\n")
