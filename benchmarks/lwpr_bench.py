@@ -31,9 +31,9 @@ faster) of the fastest runs and the median and quartiles of the ratios of runs a
 in time, and whether both give bit-identical states and Jacobians;
 ``cross_partial_fit_chunks`` does the same for ``partial_fit`` on the cross model fed 1,
 10 and 100 rows per call (the per-call cost of a small model: validation, the guard's
-journal, dispatch), and ``kernel_update_stream`` times the compiled update alone
-(current against baseline kernels on identical states: the guard's checks inside the
-update). Each timing is the fastest of
+journal, dispatch), and ``kernel_update_stream`` times the compiled update alone in
+process CPU time (current against baseline kernels on identical states: the guard's
+checks inside the update). Each timing is the fastest of
 ``--repeats`` runs (the machine is shared; the fastest run is the one least
 disturbed by other jobs). The speed reference is the official LWPR C library v1.2.6
 called once per sample from Python (ctypes); its rates depend on the machine, so
@@ -376,7 +376,9 @@ def compare_kernels(model, X, Y, commit, repeats):
     growth falls inside the timing), the same rows (every row of X, shuffled with seed
     4321), interleaved, ``12 * repeats`` runs each. Without the Python call path this is
     the cost of the non-finite guard's checks inside the update (the baseline has none).
-    Returns the time per sample [us] of the fastest runs, old / new of the fastest runs,
+    Timed in process CPU time (``time.process_time``: a run preempted by other jobs on a
+    shared machine is not charged for the wait; the compiled update runs on one thread).
+    Returns the CPU time per sample [us] of the fastest runs, old / new of the fastest runs,
     the median and quartiles of the ratios of runs adjacent in time, and whether both end
     in bit-identical states."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -394,11 +396,11 @@ def compare_kernels(model, X, Y, commit, repeats):
         p, st = m._require_state()
         _grow(st)
         Yp = np.empty((len(Xs), Ys.shape[1]))
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         r = kern.update_stream(Xs, Ys, 0, st["F"], st["V"], st["S"], st["I"], st["Q"],
                                st["cnt"], st["mstat"], p["par"], p["init"], p["norm_in"],
                                p["norm_out"], Yp)
-        dt = time.perf_counter() - t0
+        dt = time.process_time() - t0
         if (r[0] if isinstance(r, tuple) else r) != len(Xs):
             raise RuntimeError("the store filled up inside the timing")
         return dt, st

@@ -235,12 +235,16 @@ def test_partial_fit_equals_update_stream(cross):
     X, Y, Xt, _ = cross
     a = ilqg_ld.LWPR(2, 1, **REF)
     b = ilqg_ld.LWPR(2, 1, **REF)
+    c = ilqg_ld.LWPR(2, 1, **REF)  # one row per partial_fit call (the single-sample kernel)
     for e in range(2):
         order = np.random.default_rng(e).permutation(len(X))
         for i in order:
             a.update(X[i], Y[i])
+            yc = c.partial_fit(X[i:i + 1], Y[i:i + 1])
+            assert yc is c
         b.partial_fit(X[order], Y[order])
     assert_same_state(a, b)
+    assert_same_state(a, c)
     np.testing.assert_array_equal(a.predict(Xt), b.predict(Xt))
 
 

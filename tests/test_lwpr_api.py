@@ -507,7 +507,7 @@ OVERFLOWS = [("y=1e300", None, 1e300), ("x=1e300", [1e300, 0.0], 0.0),
 
 
 @pytest.mark.parametrize("label, x, y", OVERFLOWS, ids=[o[0] for o in OVERFLOWS])
-@pytest.mark.parametrize("api", ["update", "partial_fit"])
+@pytest.mark.parametrize("api", ["update", "partial_fit", "partial_fit_one_row"])
 def test_overflowing_sample_is_refused_and_model_bitwise_unchanged(trained, data, tmp_path,
                                                                    label, x, y, api):
     m = fresh(trained)
@@ -520,6 +520,8 @@ def test_overflowing_sample_is_refused_and_model_bitwise_unchanged(trained, data
                                          r"unchanged"):
         if api == "update":
             m.update(x, np.array([y]))
+        elif api == "partial_fit_one_row":
+            m.partial_fit(x[None, :], np.array([[y]]))
         else:
             m.partial_fit(np.vstack([data[0][:7], x]), np.vstack([data[1][:7], [[y]]]))
     assert_unchanged(before, m)

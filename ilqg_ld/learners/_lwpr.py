@@ -433,8 +433,14 @@ class LWPR:
         if not (type(y) is np.ndarray and y.dtype is _F64 and y.shape == (nout,)
                 and y.flags.c_contiguous and y.flags.writeable):
             y = self._sample(y, "y", (nout,))
-        yp = np.empty(nout)
-        K = _KERNELS_MODULE
+        return self._update_one(x, y, p, st, jr, "x, y: learning this sample")
+
+    def _update_one(self, x, y, p, st, jr, what):
+        """Learn one validated sample (the kernels' array type) through ``update_one``,
+        with the model's own scratch and journal; returns the training prediction.
+        ``what`` names the sample in the refusal message."""
+        yp = np.empty(p["nout"])
+        K = _k()
         grown = False
         while True:
             code = K.update_one(x, y, st["F"], st["V"], st["S"], st["I"], st["Q"], st["cnt"],
@@ -458,8 +464,7 @@ class LWPR:
                 continue
             if code == K.NONFINITE or code == K.BAD_SCALE:
                 # a store grown for the refused sample is rolled back too
-                self._refuse(st, jr, p, code, "x, y: learning this sample",
-                             code == K.NONFINITE or grown)
+                self._refuse(st, jr, p, code, what, code == K.NONFINITE or grown)
             name = "x" if code == K.BAD_X else "y"
             raise ValueError(f"{name} contains non-finite value(s) (NaN or inf)")
 
@@ -502,6 +507,9 @@ class LWPR:
         self.__dict__.pop("_table_cache", None)
         X, Y = self._check_XY(X, Y, p)
         jr = self._journal_of(st)
+        if X.shape[0] == 1:  # one row: the single-sample kernel (no scratch allocations,
+            # the journal row written in the kernel: one compiled call instead of three)
+            return self._update_one(X[0], Y[0], p, st, jr, "X, Y: learning row 0")[None, :]
         Yp = np.empty((X.shape[0], p["nout"]))
         K = _k()
         t = 0
