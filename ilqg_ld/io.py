@@ -236,11 +236,11 @@ class FolderLock:
     once that run is known to be gone.
 
     Re-entrant per thread: while a thread holds the lock of a folder, acquiring it
-    again in the same thread (through another ``FolderLock`` object, e.g.
-    :meth:`scenarios.StudyResult.save` inside the CLI's run, or a resumed sweep's
-    report inside :func:`scenarios.run_sweep`'s lock) succeeds without touching
-    the file, and the file is removed when the outermost holder releases it. Another
-    thread of the same process is refused like another process.
+    again in the same thread (through another ``FolderLock`` object, e.g. a save
+    that locks its folder, called inside a command that already holds that folder's
+    lock) succeeds without touching the file, and the file is removed when the
+    outermost holder releases it. Another thread of the same process is refused like
+    another process.
 
     Parameters
     ----------
