@@ -22,7 +22,10 @@ from ._fields import as_field
 from ._params import ParamsBase
 from ._plant import CONTROL_BOUNDS
 
-__all__ = ["MjcfArmParams", "MjcfArmMixin"]
+__all__ = ["MjcfArmParams", "MjcfArmMixin", "INITIAL_CONTROLS"]
+
+#: choices of ``MjcfArm(initial_controls=...)``
+INITIAL_CONTROLS = ("auto", "hold", "constant")
 
 
 @dataclass(frozen=True)
@@ -121,6 +124,12 @@ class MjcfArmMixin:
     jacobian : {"chained", "frozen"}, default="chained"
         Planning derivatives without a field (:class:`ilqg_ld.MujocoDynamics`):
         ``mjd_transitionFD`` at every substep, or once per control step (faster, approximate).
+    initial_controls : {"auto", "hold", "constant"}, default="auto"
+        The controls a cold plan starts from (:meth:`initial_controls`): ``"hold"`` the
+        minimum-effort static-equilibrium controls of the start posture
+        (:meth:`hold_controls`) at every step, ``"constant"`` the study's ``u_init`` for
+        every muscle (the behaviour before the hold), ``"auto"`` ``"hold"`` with gravity
+        and ``"constant"`` without.
 
     Attributes
     ----------
@@ -161,7 +170,7 @@ class MjcfArmMixin:
 
     def __init__(self, params=None, *, xml=None, hand_site=None, joints=None, gravity=True,
                  q0=None, motor_noise=0.0, control_bounds: str = "clip", n_threads: int = 1,
-                 jacobian: str = "chained"):
+                 jacobian: str = "chained", initial_controls: str = "auto"):
         if params is not None:
             raise TypeError("MujocoArm(xml=...) takes no params; pass hand_site, joints, "
                             "gravity, q0, motor_noise as keywords")
@@ -176,6 +185,7 @@ class MjcfArmMixin:
         self.control_bounds = check_choice(control_bounds, "control_bounds", CONTROL_BOUNDS)
         self._n_threads = check_int(n_threads, "n_threads", low=1)
         self._jacobian = check_choice(jacobian, "jacobian", ("chained", "frozen"))
+        self._initial = check_choice(initial_controls, "initial_controls", INITIAL_CONTROLS)
         self._options = {"xml": os.fspath(xml), "hand_site": hand_site,
                          "joints": None if joints is None else tuple(joints),
                          "gravity": gravity, "q0": q0, "motor_noise": motor_noise}
@@ -293,12 +303,14 @@ class MjcfArmMixin:
 
     def __getstate__(self):
         return {"options": self._options, "control_bounds": self.control_bounds,
-                "n_threads": self._n_threads, "jacobian": self._jacobian}
+                "n_threads": self._n_threads, "jacobian": self._jacobian,
+                "initial_controls": self._initial}
 
     def __setstate__(self, state):
         self.control_bounds = state["control_bounds"]
         self._n_threads = state["n_threads"]
         self._jacobian = state["jacobian"]
+        self._initial = state.get("initial_controls", "auto")
         self._options = state["options"]
         self._build_from(**self._options)
 
@@ -319,6 +331,62 @@ class MjcfArmMixin:
                                  jacobian=self._jacobian, n_threads=self._n_threads)
             self._dyns[key] = dyn
         return dyn
+
+    # ------------------------------------------------------------ equilibrium
+    def hold_controls(self, q):
+        """Minimum-effort muscle commands that hold posture ``q`` at rest.
+
+        :meth:`ilqg_ld.MujocoDynamics.hold_controls` of the model (gravity switch
+        applied): the steady-state commands within ``ctrlrange`` whose muscle torques
+        cancel gravity, joint limits and the passive muscle forces at q, or, where the
+        muscles cannot (``feasible`` False), come closest in the least-squares sense.
+
+        Parameters
+        ----------
+        q : array_like, shape (2,)
+            Joint angles [rad].
+
+        Returns
+        -------
+        ilqg_ld.HoldControls
+            ``u`` (n_u,) commands, ``act`` (n_u,) steady-state activations,
+            ``residual`` (2,) joint torque the muscles cannot supply [N m], ``feasible``.
+        """
+        q = as_float_array(q, "q", shape=(2,))
+        return self.mujoco_dynamics(self._default_dt()).hold_controls(q)
+
+    def initial_controls(self, x0, n_steps, u_init):
+        """The controls (n_steps, n_u) a cold plan from ``x0`` starts from.
+
+        ``initial_controls="hold"`` (the default with gravity, ``"auto"``):
+        :meth:`hold_controls` of the start posture x0[:2] at every step, so that the
+        first rollout stays near the start instead of dropping under gravity (the
+        start activations x0[4:] are the task's, not changed); ``"constant"`` (the
+        default without gravity): ``u_init`` for every muscle, clipped to ``ctrlrange``.
+
+        Parameters
+        ----------
+        x0 : array_like, shape (n_x,)
+            Start state.
+        n_steps : int
+            Horizon T (>= 1).
+        u_init : float
+            The constant command of ``"constant"``.
+
+        Returns
+        -------
+        ndarray, shape (n_steps, n_u)
+        """
+        x0 = self._check_state(as_float_array(x0, "x0", shape=(self.n_x,)), "x0")
+        n_steps = check_int(n_steps, "n_steps", low=1)
+        mode = self._initial
+        if mode == "auto":
+            mode = "hold" if self.params.gravity else "constant"
+        if mode == "hold":
+            u = self.hold_controls(x0[:2]).u
+        else:
+            u = np.clip(np.full(self.n_u, check_real(u_init, "u_init")), self.u_min, self.u_max)
+        return np.tile(u, (n_steps, 1))
 
     # ------------------------------------------------------------- kinematics
     def _site_kin(self, d):

@@ -61,7 +61,7 @@ class MujocoArm(PlantBase):
     **options
         With ``xml``: the keywords of :class:`MjcfArm` (``hand_site``, ``joints``,
         ``gravity``, ``q0``, ``motor_noise``, ``control_bounds``, ``n_threads``,
-        ``jacobian``).
+        ``jacobian``, ``initial_controls``).
     control_bounds : {"clip", "raise"}, default="clip"
         Commands outside [0, 1]: clipped (as MuJoCo's ``ctrlrange`` does) or rejected
         with ValueError. NaN/inf is always rejected.

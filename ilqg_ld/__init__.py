@@ -55,6 +55,7 @@ _EXPORTS = {
     "uncached_kernels": "._kernel_cache",
     # any MuJoCo model as an iLQG problem
     "MujocoDynamics": "._mujoco_dynamics",
+    "HoldControls": "._mujoco_dynamics",
     "mujoco_problem": "._mujoco_dynamics",
     "load_mjcf": "._mujoco_dynamics",
     "SiteReachCost": "._site_costs",

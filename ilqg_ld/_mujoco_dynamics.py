@@ -19,15 +19,46 @@ import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from ._problem import Problem
 from .validation import as_float_array, check_int, check_real
 
-__all__ = ["MujocoDynamics", "mujoco_problem", "load_mjcf"]
+__all__ = ["MujocoDynamics", "HoldControls", "mujoco_problem", "load_mjcf"]
 
 _JOINT_TYPES = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
+#: actuator dynamics whose steady state under a held control is act = ctrl (mjtDyn:
+#: none 0 has no state; filter 2, filterexact 3 and muscle 4 relax to ctrl)
+_STEADY_DYN = {0: "none", 2: "filter", 3: "filterexact", 4: "muscle"}
+_DYN_NAMES = {0: "none", 1: "integrator", 2: "filter", 3: "filterexact", 4: "muscle", 5: "user"}
+
+
+class HoldControls(NamedTuple):
+    """Static-equilibrium controls of a posture (:meth:`MujocoDynamics.hold_controls`).
+
+    Attributes
+    ----------
+    u : ndarray, shape (n_u,)
+        Controls within ``ctrlrange``: the minimum-norm ones among those whose steady-state
+        actuator forces come closest (least squares) to cancelling gravity and the passive
+        forces at the posture.
+    act : ndarray, shape (na,)
+        The steady-state actuator activations under ``u`` (act = u for the actuators with
+        a state).
+    residual : ndarray, shape (nv,)
+        Generalized force the actuators cannot supply [N or N m]: (needed) - (supplied).
+        Zero (to rounding) when the posture can be held.
+    feasible : bool
+        Whether ``max |residual|`` is within 1e-6 of the needed force's scale (the
+        posture can be held within ``ctrlrange``).
+    """
+
+    u: np.ndarray
+    act: np.ndarray
+    residual: np.ndarray
+    feasible: bool
 
 
 def load_mjcf(source):
@@ -426,6 +457,111 @@ class MujocoDynamics:
             alive &= np.all(np.isfinite(nxt), axis=1)
             X[:, t + 1] = nxt
         return X, U
+
+    # ------------------------------------------------------------ equilibrium
+    def hold_controls(self, qpos) -> HoldControls:
+        """Minimum-effort controls that hold a posture at rest against gravity.
+
+        At q = ``qpos``, qdot = 0, MuJoCo's inverse dynamics (``mj_inverse`` with
+        qacc = 0) give the generalized force f needed to hold the posture (gravity,
+        joint springs and limits, passive forces). The actuator force at rest is affine in
+        the actuators' input w (the activation of an actuator with a state, else its
+        control): tau(w) = b + G w, with b and the columns of G from ``mj_forward``
+        (MuJoCo's muscle force is gain(L, 0) act + bias(L)). The controls solve
+
+            min ||u||^2  subject to  G u = G u*,  u in ctrlrange,
+
+        where u* minimises ||G u - (f - b)|| over ``ctrlrange`` (bounded least squares):
+        the exact minimum-effort hold when the posture can be held, else the minimum-effort
+        controls of the closest achievable generalized force. In steady state the
+        activation equals the held control (MuJoCo's filter and muscle dynamics,
+        Millard et al. 2013), so (qpos, 0, act = u) with ctrl = u has qacc = 0 when
+        ``feasible``.
+
+        Parameters
+        ----------
+        qpos : array_like, shape (nq,)
+            The posture (hinge angles [rad], slide positions [m]).
+
+        Returns
+        -------
+        HoldControls
+            ``u`` (n_u,), ``act`` (na,), ``residual`` (nv,) and ``feasible``.
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or non-finite ``qpos``; if an actuator has integrator or
+            user dynamics (no steady state act = ctrl) or a force range (``forcelimited``:
+            the force would not be affine in the input).
+
+        Notes
+        -----
+        Contacts and equality constraints at the posture enter through ``mj_inverse``
+        like the joint limits. The two quadratic programs are solved by SciPy
+        (``scipy.optimize.lsq_linear``, then SLSQP from u*).
+        """
+        from scipy.optimize import lsq_linear, minimize
+
+        mj, m = self._mj, self.model
+        q = as_float_array(qpos, "qpos", shape=(self.nq,))
+        bad = []
+        for i in range(self.n_u):
+            dyn = int(m.actuator_dyntype[i])
+            name = m.actuator(i).name or f"#{i}"
+            if dyn not in _STEADY_DYN:
+                bad.append(f"{name!r} has {_DYN_NAMES.get(dyn, dyn)} dynamics")
+            elif bool(m.actuator_forcelimited[i]):
+                bad.append(f"{name!r} has a forcerange")
+        if bad:
+            raise ValueError("model: hold_controls needs actuators whose steady-state "
+                             "activation is the control and whose force is not clamped: "
+                             + "; ".join(bad))
+        d = mj.MjData(m)
+        d.qpos[:] = q
+        d.qvel[:] = 0.0
+        adr = np.asarray(m.actuator_actadr, dtype=int)
+
+        def supplied(w):
+            d.ctrl[:] = w
+            for i in np.flatnonzero(adr >= 0):
+                d.act[adr[i]] = w[i]
+            mj.mj_forward(m, d)
+            return np.array(d.qfrc_actuator, dtype=np.float64)
+
+        w = np.zeros(self.n_u)
+        b = supplied(w)
+        G = np.empty((self.nv, self.n_u))
+        for i in range(self.n_u):
+            w[:] = 0.0
+            w[i] = 1.0
+            G[:, i] = supplied(w) - b
+        d.qacc[:] = 0.0
+        mj.mj_inverse(m, d)
+        need = np.array(d.qfrc_inverse, dtype=np.float64)
+        lo, hi = np.array(self.u_min), np.array(self.u_max)
+        y = need - b
+        if np.any(G != 0.0):
+            u_ls = lsq_linear(G, y, bounds=(lo, hi), method="bvls", tol=1e-12).x
+        else:
+            u_ls = np.clip(np.zeros(self.n_u), lo, hi)
+        target = G @ u_ls
+        res = minimize(lambda u: 0.5 * float(u @ u), u_ls, jac=lambda u: u, method="SLSQP",
+                       bounds=list(zip(np.where(np.isfinite(lo), lo, None),
+                                       np.where(np.isfinite(hi), hi, None))),
+                       constraints=[{"type": "eq", "fun": lambda u: G @ u - target,
+                                     "jac": lambda u: G}],
+                       options={"ftol": 1e-15, "maxiter": 500})
+        u = np.clip(res.x, lo, hi)
+        if not (res.success and np.allclose(G @ u, target, rtol=0.0,
+                                             atol=1e-9 * (1.0 + np.abs(y).max()))):
+            u = np.clip(u_ls, lo, hi)  # SLSQP failed: keep the least-squares hold
+        act = np.zeros(self.na)
+        for i in np.flatnonzero(adr >= 0):
+            act[adr[i]] = u[i]
+        residual = need - supplied(u)
+        feasible = bool(np.abs(residual).max() <= 1e-6 * (1.0 + np.abs(need).max()))
+        return HoldControls(u=u, act=act, residual=residual, feasible=feasible)
 
     # ------------------------------------------------------------ derivatives
     def _linearize_range(self, d, X, U, A, B, lo, hi):

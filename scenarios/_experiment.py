@@ -108,7 +108,9 @@ class Experiment:
         self.cold = study.loop.first_warm_start == "u_init"
         n_tasks = len(study.targets_deg) if all_targets else 1
         self.tasks = [S.make_task(study, self.plant, i) for i in range(n_tasks)]
-        self.U_init = np.full((study.n_steps, self.plant.n_u), float(study.u_init))
+        #: cold-start controls (study.u_init, or the plant's own: a user's MJCF arm holds
+        #: the start posture against gravity); every task shares the start posture
+        self.U_init = S.initial_controls(study, self.plant, self.tasks[0])
         self.model = None
         self.babble_info: dict = {}
         #: kernels compile during the set-up (announced; its end is reported by _set_up)

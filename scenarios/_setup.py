@@ -83,6 +83,19 @@ def make_field(spec, task: Task):
     return spec.custom
 
 
+def initial_controls(study, plant, task: Task) -> np.ndarray:
+    """The controls (T, n_u) every cold plan of ``task`` starts from.
+
+    ``plant.initial_controls(x0, T, u_init)`` for plants that define it (a user's
+    MJCF arm: by default the controls that hold the start posture against gravity),
+    else ``study.u_init`` for every muscle.
+    """
+    hook = getattr(plant, "initial_controls", None)
+    if callable(hook):
+        return np.asarray(hook(task.x0, task.n_steps, float(study.u_init)), dtype=np.float64)
+    return np.full((task.n_steps, plant.n_u), float(study.u_init))
+
+
 def solver_options(study):
     import ilqg_ld
 

@@ -221,6 +221,24 @@ def test_myosuite_arm26_port_loads_as_a_plant():
 
 
 @needs_myo
+def test_myosuite_arm26_hold_controls():
+    """The arm26 port's shoulder muscles cannot hold the issue's start posture (20, 90) deg
+    against gravity (the closest hold is returned, residual at the shoulder), but hold a
+    hanging posture; a direct check with mj_forward."""
+    arm = arm_models.MujocoArm(xml=MYO, hand_site="wrist",
+                               joints=["r_shoulder_elev", "r_elbow_flex"])
+    start = arm.hold_controls(np.radians([20.0, 90.0]))
+    assert not start.feasible and start.residual[0] > 5.0 and abs(start.residual[1]) < 1e-6
+    q = np.radians([-20.0, 60.0])
+    h = arm.hold_controls(q)
+    assert h.feasible and np.all(h.u >= arm.u_min) and np.all(h.u <= arm.u_max)
+    d = mujoco.MjData(arm.model)
+    d.qpos[:], d.act[:], d.ctrl[:] = q, h.act, h.u
+    mujoco.mj_forward(arm.model, d)
+    assert np.abs(d.qacc).max() < 1e-6
+
+
+@needs_myo
 @pytest.mark.slow
 def test_myosuite_reach_analytic_planner():
     """The issue's reach (20, 90) -> (55, 60) deg from the default initial controls."""
@@ -233,8 +251,58 @@ def test_myosuite_reach_analytic_planner():
     cost = arm_models.ReachCost.from_weights(study.weights, qt, DT, arm.n_x, arm.n_u)
     prob = arm_models.plant_problem(arm, cost, study.n_steps, DT)
     x0 = arm.default_state(np.radians([20.0, 90.0]))
-    r = ilqg_ld.solve(prob, x0, np.full((study.n_steps, 6), study.u_init),
+    r = ilqg_ld.solve(prob, x0, arm.initial_controls(x0, study.n_steps, study.u_init),
                       options=ilqg_ld.SolverOptions(warn=False, line_search="serial"))
     assert np.all(r.U >= arm.u_min) and np.all(r.U <= arm.u_max)
     err = np.linalg.norm(arm.hand_position(r.X[-1, :2]) - arm.hand_position(qt))
     assert err < 0.01  # measured figure in docs/design_notes/arms.rst
+
+
+def test_initial_controls_hold_the_start_against_gravity(arm):
+    """Default ("auto" with gravity): every step holds the start posture; the first step of
+    a rollout from the held state does not move the arm."""
+    x0 = arm.default_state(np.radians([30.0, 80.0]))
+    U = arm.initial_controls(x0, 7, 0.1)
+    h = arm.hold_controls(x0[:2])
+    assert U.shape == (7, arm.n_u) and h.feasible
+    np.testing.assert_array_equal(U, np.tile(h.u, (7, 1)))
+    xh = x0.copy()
+    xh[4:] = h.act
+    x1 = arm.step(xh, U[0], DT)
+    np.testing.assert_allclose(x1[:4], xh[:4], atol=1e-9)
+    # against the old constant start the arm would fall
+    x1c = arm.step(x0, np.full(arm.n_u, 0.1), DT)
+    assert abs(x1c[2]) > 1e-3
+
+
+def test_initial_controls_constant_and_without_gravity():
+    flat = arm_models.MujocoArm(xml=TOY, hand_site="hand", gravity=False)
+    x0 = flat.default_state(np.radians([30.0, 80.0]))
+    # "auto" without gravity: u_init, clipped to ctrlrange (0.01..1)
+    np.testing.assert_array_equal(flat.initial_controls(x0, 3, 0.0), np.full((3, 4), 0.01))
+    const = arm_models.MujocoArm(xml=TOY, hand_site="hand", initial_controls="constant")
+    np.testing.assert_array_equal(const.initial_controls(x0, 2, 0.2), np.full((2, 4), 0.2))
+    hold = arm_models.MujocoArm(xml=TOY, hand_site="hand", gravity=False,
+                                initial_controls="hold")
+    assert hold.hold_controls(x0[:2]).feasible
+    assert pickle.loads(pickle.dumps(hold))._initial == "hold"
+    with pytest.raises(ValueError, match="initial_controls"):
+        arm_models.MujocoArm(xml=TOY, hand_site="hand", initial_controls="zero")
+
+
+def test_scenarios_cold_start_uses_the_plant_initial_controls(arm):
+    import scenarios
+    from scenarios import _setup as S
+
+    study = scenarios.Study.default("reaching", "mujoco").replace(
+        plant_options={"xml": TOY, "hand_site": "hand"}, start_deg=(30.0, 80.0),
+        targets_deg=((50.0, 60.0),))
+    plant = S.make_plant(study)
+    task = S.make_task(study, plant)
+    U = S.initial_controls(study, plant, task)
+    np.testing.assert_array_equal(U, np.tile(plant.hold_controls(task.x0[:2]).u,
+                                             (study.n_steps, 1)))
+    kawato = scenarios.Study.default("reaching", "kawato")
+    kp = S.make_plant(kawato)
+    np.testing.assert_array_equal(S.initial_controls(kawato, kp, S.make_task(kawato, kp)),
+                                  np.full((kawato.n_steps, kp.n_u), kawato.u_init))

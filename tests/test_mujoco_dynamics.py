@@ -255,3 +255,84 @@ def test_pickling_is_refused_clearly(dyn):
 
     with pytest.raises(TypeError, match="cannot be pickled"):
         pickle.dumps(dyn)
+
+
+# ------------------------------------------------------------ hold controls
+def _rest_forces(model, q, w):
+    """(qacc, act_dot, qfrc_actuator) at (q, 0) with activations = controls = w."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = q
+    d.act[:] = w
+    d.ctrl[:] = w
+    mujoco.mj_forward(model, d)
+    return np.array(d.qacc), np.array(d.act_dot), np.array(d.qfrc_actuator)
+
+
+@pytest.mark.parametrize("q_deg", [(20.0, 90.0), (60.0, 30.0), (-30.0, 20.0), (100.0, 140.0)])
+def test_hold_controls_hold_the_posture(dyn, q_deg):
+    q = np.radians(q_deg)
+    h = dyn.hold_controls(q)
+    assert h.feasible and h.u.shape == (dyn.n_u,) and h.act.shape == (dyn.na,)
+    assert np.all(h.u >= dyn.u_min) and np.all(h.u <= dyn.u_max)
+    np.testing.assert_array_equal(h.act, h.u)  # steady state of the muscle dynamics
+    qacc, adot, _ = _rest_forces(dyn.model, q, h.u)
+    # the direct check: at rest with these activations and commands nothing moves
+    assert np.abs(qacc).max() < 1e-8 and np.abs(adot).max() == 0.0
+    assert np.abs(h.residual).max() < 1e-9
+    # gravity needs work: not the zero (lower-bound) command
+    assert np.any(h.u > dyn.u_min + 1e-3)
+
+
+def test_hold_controls_are_the_minimum_effort_ones(dyn):
+    """KKT of min |u|^2 s.t. G u = f, u in box: u = clip(G^T lam, lo, hi) for some lam, with
+    G, f computed here from mj_forward / mj_inverse (an independent reference)."""
+    q = np.radians([30.0, 70.0])
+    h = dyn.hold_controls(q)
+    m = dyn.model
+    _, _, b = _rest_forces(m, q, np.zeros(dyn.n_u))
+    G = np.stack([_rest_forces(m, q, np.eye(dyn.n_u)[i])[2] - b for i in range(dyn.n_u)], 1)
+    free = (h.u > dyn.u_min + 1e-7) & (h.u < dyn.u_max - 1e-7)
+    assert free.any()
+    lam = np.linalg.lstsq(G[:, free].T, h.u[free], rcond=None)[0]
+    np.testing.assert_allclose(np.clip(G.T @ lam, dyn.u_min, dyn.u_max), h.u, atol=1e-6)
+    # and no random point of the feasible set is cheaper
+    rng = np.random.default_rng(0)
+    N = np.linalg.svd(G)[2][G.shape[0]:].T  # null space of G
+    for _ in range(200):
+        v = h.u + N @ rng.normal(0.0, 0.05, N.shape[1])
+        if np.all(v >= dyn.u_min) and np.all(v <= dyn.u_max):
+            assert v @ v >= h.u @ h.u - 1e-12
+
+
+WEAK = open(TOY).read().replace('force="500"', 'force="20"')
+
+
+def test_hold_controls_of_an_unholdable_posture_come_closest():
+    dyn = ilqg_ld.MujocoDynamics(WEAK, DT)
+    q = np.radians([0.0, 10.0])  # arm horizontal: the weak shoulder cannot hold it
+    h = dyn.hold_controls(q)
+    assert not h.feasible and abs(h.residual[0]) > 1.0
+    assert np.all(h.u >= dyn.u_min) and np.all(h.u <= dyn.u_max)
+    m = dyn.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = q
+    mujoco.mj_inverse(m, d)
+    need = np.array(d.qfrc_inverse)
+    _, _, tau = _rest_forces(m, q, h.u)
+    np.testing.assert_allclose(h.residual, need - tau, atol=1e-9)
+    rng = np.random.default_rng(1)
+    for _ in range(300):  # no command in the box comes closer
+        v = rng.uniform(dyn.u_min, dyn.u_max)
+        assert np.linalg.norm(need - _rest_forces(m, q, v)[2]) >= np.linalg.norm(h.residual) - 1e-9
+
+
+def test_hold_controls_refuse_integrator_actuators_and_bad_input(dyn):
+    xml = open(TOY).read().replace(
+        "</actuator>", '<general name="int" joint="elbow" dyntype="integrator" '
+                       'ctrllimited="true" ctrlrange="-1 1"/></actuator>')
+    with pytest.raises(ValueError, match="'int' has integrator dynamics"):
+        ilqg_ld.MujocoDynamics(xml, DT).hold_controls([0.0, 0.5])
+    with pytest.raises(ValueError, match="qpos"):
+        dyn.hold_controls([0.0, 0.5, 1.0])
+    with pytest.raises(ValueError, match="qpos"):
+        dyn.hold_controls([np.nan, 0.5])
