@@ -173,8 +173,10 @@ class Experiment:
                             "probe": S.NOISE_PROBE},
                 "seed": self.study.seed}
 
-    def _build_model(self) -> None:
-        self.model, self.babble_info = S.build_model(self.study, self.plant)
+    def _build_model(self, plans=()) -> None:
+        """Babble and learn; ``plans`` (state trajectories of the analytic null-field
+        plans) for ``learner.babble.region = "plan"``."""
+        self.model, self.babble_info = S.build_model(self.study, self.plant, plans)
 
     def _warm_start(self, analytic: Execution) -> np.ndarray:
         return self.U_init if self.cold else np.asarray(analytic.result.U)
@@ -245,7 +247,7 @@ class AdaptationExperiment(Experiment):
                                                 oracle=self.oracle)
         else:
             self.oracle = self.field_ignoring = null
-        self._build_model()
+        self._build_model((null.result.X,))
         # value and Jacobian accuracy of the babbled model along the optimal reach: the
         # planner's fixed point depends on the Jacobian, which LWPR learns far less well
         self.babble_info["model_quality_null_plan"] = self._null_quality()
@@ -432,12 +434,13 @@ class ReachingExperiment(Experiment):
 
     def __init__(self, study):
         super().__init__(study, all_targets=True)
-        self._build_model()
         n_u = self.plant.n_u
         self.analytic = [self._execute(task, self._analytic(task), planner="analytic",
                                        target_index=i, cost_ratio=1.0,
                                        draws=S.noise_draws(study, n_u, S.NOISE_REACH, i))
                          for i, task in enumerate(self.tasks)]
+        # the analytic plans first: learner.babble.region = "plan" babbles where they go
+        self._build_model(tuple(a.result.X for a in self.analytic))
         self.linearizers = [S.planning_linearizer(task, self.loop, None) for task in self.tasks]
         self.explore_info: list[dict] = []
         self._set_up()

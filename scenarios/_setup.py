@@ -120,11 +120,24 @@ def analytic_problem(task: Task, field=None):
     return arm_models.plant_problem(task.plant, task.cost, task.n_steps, task.dt, field)
 
 
-def babble_box(study, plant):
+def babble_box(study, plant, plans=()):
     """Joint box [rad] spanning start and targets with ``learner.babble.margin_deg``,
-    clipped to the plant's joint limits unless ``learner.babble.clip_to_limits`` is False."""
+    clipped to the plant's joint limits unless ``learner.babble.clip_to_limits`` is False.
+
+    With ``learner.babble.region = "plan"`` the box also spans every knot of ``plans``
+    (state trajectories (T+1, n_x), the analytic null-field plans; q = columns 0, 1),
+    and the clip never cuts into their joint range.
+    """
     bs = study.learner.babble
     pts = np.radians(np.vstack([study.start_deg, *study.targets_deg]))
+    plan_lo = np.full(2, np.inf)
+    plan_hi = np.full(2, -np.inf)
+    if bs.region == "plan":
+        for X in plans:
+            q = np.asarray(X, dtype=np.float64)[:, :2]
+            plan_lo = np.minimum(plan_lo, q.min(axis=0))
+            plan_hi = np.maximum(plan_hi, q.max(axis=0))
+        pts = np.vstack([pts, plan_lo[None], plan_hi[None]]) if len(plans) else pts
     lo = pts.min(axis=0) - np.radians(bs.margin_deg)
     hi = pts.max(axis=0) + np.radians(bs.margin_deg)
     if not bs.clip_to_limits:
@@ -132,7 +145,7 @@ def babble_box(study, plant):
     params = plant.params
     qmin = np.asarray(getattr(params, "q_min", (-np.inf, -np.inf)), dtype=np.float64)
     qmax = np.asarray(getattr(params, "q_max", (np.inf, np.inf)), dtype=np.float64)
-    return np.maximum(lo, qmin), np.minimum(hi, qmax)
+    return np.maximum(lo, np.minimum(qmin, plan_lo)), np.minimum(hi, np.maximum(qmax, plan_hi))
 
 
 def make_learner(learner, plant, seed: int = 0):
@@ -274,8 +287,11 @@ def rf_center_trajectories(learner, n_in: int) -> dict:
     return out
 
 
-def build_model(study, plant):
+def build_model(study, plant, plans=()):
     """Babble on the unperturbed plant and learn the initial LearnedDynamics.
+
+    ``plans``: the analytic null-field plans' state trajectories, which the babbling box
+    spans with ``learner.babble.region = "plan"`` (:func:`babble_box`).
 
     Babbling follows ``study.learner`` (``n_babble``, ``babble_hold_s``, ``babble``).
     For the two-rate kinds (``"gp-lwpr"``, ``"two-rate-lwpr"``) the babbling data
@@ -299,7 +315,7 @@ def build_model(study, plant):
     model = LearnedDynamics(plant, study.dt, learner, target=ls.target,
                             sensor_noise=ls.sensor_noise, seed=study.seed)
     bs = ls.babble
-    lo, hi = babble_box(study, plant)
+    lo, hi = babble_box(study, plant, plans)
     kw = dict(dt=study.dt, q_low=lo, q_high=hi, hold_s=ls.babble_hold_s,
               episode_s=bs.episode_s, u_exponent=bs.u_exponent, p_silent=bs.p_silent,
               n_parallel=bs.n_parallel)

@@ -32,6 +32,8 @@ FAST_INPUTS = ("auto", "all", "q", "q_qdot")
 UPDATE_MODES = ("after_trial", "online")
 TRAINING_TARGETS = ("finite_difference", "exact")
 FIRST_WARM_STARTS = ("null_plan", "u_init")
+#: what the babbling box spans (``learner.babble.region``)
+BABBLE_REGIONS = ("postures", "plan")
 PLANNING_DERIVATIVES = ("learned", "plant")
 LEARNER_SEES = ("executed", "command")
 LINE_SEARCHES = ("parallel", "serial")
@@ -322,6 +324,13 @@ class BabbleSettings:
         time order (``scenarios._babble.babble``); 1 records one episode after
         another. Interleaving keeps LWPR (with forgetting) from fitting each
         episode's narrow burst of data. Must be >= 1.
+    region : {"postures", "plan"}, default="postures"
+        What the box spans before the margin: ``"postures"`` the start posture and
+        the targets; ``"plan"`` also every knot of the analytic null-field plan of
+        each target (its joint range), so that babbling covers where the planner
+        goes even when that leaves the start-target box (a sagittal arm under
+        gravity). With ``clip_to_limits`` the box is clipped to the joint limits
+        but never inside the plan's own range (a plan may press into a soft limit).
     """
 
     margin_deg: float = 25.0
@@ -330,6 +339,7 @@ class BabbleSettings:
     p_silent: float = 0.5
     clip_to_limits: bool = True
     n_parallel: int = 50
+    region: str = "postures"
 
     def __post_init__(self):
         p = "learner.babble."
@@ -342,12 +352,15 @@ class BabbleSettings:
                                           high_open=True))
         _check_bool(self.clip_to_limits, p + "clip_to_limits")
         _set(self, "n_parallel", check_int(self.n_parallel, p + "n_parallel", low=1))
+        check_choice(self.region, p + "region", BABBLE_REGIONS)
 
     def to_dict(self) -> dict:
-        """``{"margin_deg", "episode_s", "u_exponent", "p_silent", "clip_to_limits", "n_parallel"}``."""
+        """``{"margin_deg", "episode_s", "u_exponent", "p_silent", "clip_to_limits",
+        "n_parallel", "region"}``."""
         return {"margin_deg": self.margin_deg, "episode_s": self.episode_s,
                 "u_exponent": self.u_exponent, "p_silent": self.p_silent,
-                "clip_to_limits": self.clip_to_limits, "n_parallel": self.n_parallel}
+                "clip_to_limits": self.clip_to_limits, "n_parallel": self.n_parallel,
+                "region": self.region}
 
     @classmethod
     def from_dict(cls, d, prefix: str = "learner.babble.") -> "BabbleSettings":

@@ -107,7 +107,7 @@ def test_toml_round_trip(tmp_path):
 
 def test_babble_and_loop_tables_round_trip(tmp_path):
     bs = BabbleSettings(margin_deg=10, episode_s=0.5, u_exponent=2, p_silent=0.6,
-                        clip_to_limits=False, n_parallel=7)
+                        clip_to_limits=False, n_parallel=7, region="plan")
     for loop in (LoopSettings(passes=3, warm_max_iter=5, trust_weight=0, first_warm_start="u_init",
                               warm_alphas=[1, 0.5], warm_line_search="parallel", warm_tol_fun=0,
                               explore_trials=0, explore_noise=0.0, explore_hold_s=0.05,
@@ -117,7 +117,7 @@ def test_babble_and_loop_tables_round_trip(tmp_path):
         d = json.loads(json.dumps(s.to_dict()))
         assert d["learner"]["babble"] == {"margin_deg": 10.0, "episode_s": 0.5, "u_exponent": 2.0,
                                           "p_silent": 0.6, "clip_to_limits": False,
-                                          "n_parallel": 7}
+                                          "n_parallel": 7, "region": "plan"}
         assert Study.from_dict(d) == s
         path = tmp_path / "s.toml"
         scenarios.dump_study(s, path)
@@ -170,6 +170,29 @@ def test_babble_box_honours_clip_to_limits():
     np.testing.assert_allclose(np.degrees(hi), [105.0, 95.0])  # beyond the +-90 deg limits
     lo, hi = babble_box(s.replace(learner={"babble": {"margin_deg": 0.0}}), plant)
     np.testing.assert_allclose(np.degrees([lo, hi]), [[45.0, 40.0], [80.0, 70.0]])
+
+
+def test_babble_box_follows_the_plan():
+    """region = "plan": the box spans the plan's knots too (+- margin), clipped to the joint
+    limits but never inside the plan; "postures" ignores the plan."""
+    import arm_models
+    from scenarios._setup import babble_box
+
+    plant = arm_models.KawatoArm()  # elbow limit 90 deg
+    s = Study.default().replace(learner={"babble": {"clip_to_limits": True, "margin_deg": 5.0}})
+    X = np.zeros((4, 4))
+    X[:, :2] = np.radians([[45, 70], [-30, 95], [60, 50], [80, 40]])  # dips to -30, passes 90
+    lo, hi = babble_box(s, plant, (X,))
+    np.testing.assert_allclose(np.degrees([lo, hi]), [[40.0, 35.0], [85.0, 75.0]])  # postures
+    sp = s.replace(learner={"babble": {"region": "plan"}})
+    lo, hi = babble_box(sp, plant, (X,))
+    # shoulder -30 - 5 (limit -90 lower), elbow: 95 + 5 clipped to the limit, but not below 95
+    np.testing.assert_allclose(np.degrees([lo, hi]), [[-35.0, 35.0], [85.0, 95.0]])
+    np.testing.assert_allclose(babble_box(sp, plant, ()), babble_box(s, plant, ()))
+    assert Study.default("adaptation", "mujoco").learner.babble.region == "plan"
+    assert Study.default("adaptation", "todorov-li").learner.babble.region == "postures"
+    with pytest.raises(ValueError, match="learner.babble.region"):
+        s.replace(learner={"babble": {"region": "everywhere"}})
 
 
 @pytest.mark.parametrize("name", ["default_adaptation", "curl_adaptation", "centre_out_reaching",
