@@ -1,13 +1,16 @@
 """Speed of "bring your own MuJoCo model": MyoSuite's arm26 port as an iLQG reach.
 
 Plans the reach (20, 90) -> (55, 60) deg of ``ilqg-ld reach`` (the mujoco plant's
-default study: dt = 10 ms, 0.5 s, weights (1e3, 1, 1), u_init = 0.1) twice in the same
-process: through ``arm_models.MujocoArm(xml=...)`` / ``ilqg_ld.mujoco_problem`` and
-through a hand-wired ``ilqg_ld.Problem`` (a Python loop over ``mj_step`` for the
-dynamics and ``mjd_transitionFD`` per substep for the derivatives, the solver's own
-line search), and prints one JSON object: per-iteration and per-solve times [ms],
-their ratio, components (batched step, linearize, line-search rollouts) and the
-endpoint error. Without myo-sim it uses the package's toy arm (``"model"`` says which).
+default study: dt = 10 ms, 0.5 s, weights (1e3, 1, 1), from the plant's default initial
+controls, ``MjcfArm.initial_controls``: the start-posture hold) in the same process
+through ``arm_models.MujocoArm(xml=...)`` / ``ilqg_ld.mujoco_problem`` (the default, and
+the variants: forward differences ``centered=False``, 5 instead of the solver's 11
+line-search step sizes, the frozen Jacobian) and through a hand-wired
+``ilqg_ld.Problem`` (a Python loop over ``mj_step`` for the dynamics and
+``mjd_transitionFD`` per substep for the derivatives, the solver's own line search), and
+prints one JSON object: per-iteration and per-solve times [ms], their ratio, components
+(linearize, line-search rollouts), stop status and the endpoint error. Without myo-sim it
+uses the package's toy arm (``"model"`` says which).
 
     python benchmarks/byo_mujoco_bench.py [--repeat 3] [--line-search serial]
 """
@@ -118,12 +121,15 @@ def main(argv=None):
     x0 = arm.default_state(np.radians([20.0, 90.0]))
     cost = arm_models.ReachCost.from_weights(study.weights, qt, dt, arm.n_x, arm.n_u)
     byo = arm_models.plant_problem(arm, cost, T, dt)
+    forward = ilqg_ld.mujoco_problem(arm.mujoco_dynamics(dt, centered=False), cost, T)
     frozen_arm = arm_models.MujocoArm(xml=xml, hand_site=site, joints=joints,
                                       n_threads=args.threads, jacobian="frozen")
     frozen = arm_models.plant_problem(frozen_arm, cost, T, dt)
     hand = hand_wired_problem(xml, cost, T, dt)
     opts = ilqg_ld.SolverOptions(warn=False, line_search=args.line_search)
-    U0 = np.full((T, arm.n_u), study.u_init)
+    # 5 step sizes spanning the same range (1 .. 1e-3) as the solver's 11
+    opts5 = dataclasses.replace(opts, alphas=tuple(float(a) for a in np.logspace(0, -3, 5)))
+    U0 = arm.initial_controls(x0, T, study.u_init)
     r = args.repeat
 
     out = {"benchmark": "byo_mujoco", "model": label, "mujoco": mujoco.__version__,
@@ -131,7 +137,10 @@ def main(argv=None):
            "threads": args.threads, "horizon": T, "dt": dt, "substeps": arm.mujoco_dynamics(dt)
            .n_substeps, "repeat": r}
     results = {}
-    for name, prob in (("byo", byo), ("byo_frozen_jacobian", frozen), ("hand_wired", hand)):
+    variants = (("byo", byo, opts), ("byo_forward_differences", forward, opts),
+                ("byo_5_alphas", byo, opts5), ("byo_frozen_jacobian", frozen, opts),
+                ("hand_wired", hand, opts))
+    for name, prob, opts in variants:
         t0 = time.perf_counter()
         res = ilqg_ld.solve(prob, x0, U0, options=opts)
         cold = time.perf_counter() - t0
@@ -162,8 +171,12 @@ def main(argv=None):
                                      / out["byo"]["ms_per_iteration"])
     out["ratio_linearize"] = out["hand_wired"]["linearize_ms"] / out["byo"]["linearize_ms"]
     out["ratio_warm_solve"] = out["hand_wired"]["warm_solve_ms"] / out["byo"]["warm_solve_ms"]
-    out["ratio_ms_per_iteration_frozen"] = (out["hand_wired"]["ms_per_iteration"]
-                                            / out["byo_frozen_jacobian"]["ms_per_iteration"])
+    for v in ("byo_forward_differences", "byo_5_alphas", "byo_frozen_jacobian"):
+        short = v[len("byo_"):]
+        out[f"ratio_ms_per_iteration_{short}"] = (out["byo"]["ms_per_iteration"]
+                                                  / out[v]["ms_per_iteration"])
+        out[f"ratio_warm_solve_{short}"] = out["byo"]["warm_solve_ms"] / out[v]["warm_solve_ms"]
+        out[f"ratio_cold_solve_{short}"] = out["byo"]["cold_solve_ms"] / out[v]["cold_solve_ms"]
     out["targets"] = {"ms_per_iteration": 5.0, "warm_solve_ms": 500.0}
     print(json.dumps(out, indent=1))
 

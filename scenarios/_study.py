@@ -97,9 +97,10 @@ PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
     # box is start/targets +- margin_deg.
     "kawato": {"weights": _LD_WEIGHTS, "learner": {"babble": {"clip_to_limits": False}}},
     "todorov-li": {"weights": _LD_WEIGHTS},
-    # MuJoCo (the package's arm and a user's MJCF): the babbling box also spans the analytic
-    # null plan, which on a sagittal arm under gravity drops far outside start/targets +- margin.
-    "mujoco": {"weights": _LD_WEIGHTS, "learner": {"babble": {"region": "plan"}}},
+    # learner.babble.region = "plan" (the box spans the analytic null plan too) is not the
+    # default of any plant: on MyoSuite's arm26 port it made the learned plans worse (design
+    # notes, arms).
+    "mujoco": {"weights": _LD_WEIGHTS},
 }
 
 # Per-kind adjustments applied by Study.default() before PLANT_DEFAULTS: reaching

@@ -189,8 +189,7 @@ def test_babble_box_follows_the_plan():
     # shoulder -30 - 5 (limit -90 lower), elbow: 95 + 5 clipped to the limit, but not below 95
     np.testing.assert_allclose(np.degrees([lo, hi]), [[-35.0, 35.0], [85.0, 95.0]])
     np.testing.assert_allclose(babble_box(sp, plant, ()), babble_box(s, plant, ()))
-    assert Study.default("adaptation", "mujoco").learner.babble.region == "plan"
-    assert Study.default("adaptation", "todorov-li").learner.babble.region == "postures"
+    assert Study.default("adaptation", "mujoco").learner.babble.region == "postures"
     with pytest.raises(ValueError, match="learner.babble.region"):
         s.replace(learner={"babble": {"region": "everywhere"}})
 
