@@ -54,7 +54,10 @@ if XML is not None:
 # The study defaults of the ``mujoco`` plant: 0.5 s at dt = 10 ms (5 MuJoCo substeps
 # of 2 ms per control step), final joint error and velocity plus effort. The
 # problem steps the model through :class:`ilqg_ld.MujocoDynamics` (derivatives by
-# ``mjd_transitionFD``, the ``ctrlrange`` 0.001..1 as box bounds).
+# ``mjd_transitionFD``, the ``ctrlrange`` 0.001..1 as box bounds). The plan starts
+# from the plant's default initial controls: the minimum-effort hold of the start
+# posture against gravity (``arm.hold_controls``). This model's muscles cannot quite
+# hold the arm at (20°, 90°) (``feasible`` is False), so the arm still falls first.
 if XML is not None:
     study = scenarios.Study.default("reaching", "mujoco")
     q_start, q_target = np.radians([20.0, 90.0]), np.radians([55.0, 60.0])
@@ -62,7 +65,10 @@ if XML is not None:
                                              arm.n_x, arm.n_u)
     problem = arm_models.plant_problem(arm, cost, study.n_steps, study.dt)
     x0 = arm.default_state(q_start)
-    result = ilqg_ld.solve(problem, x0, np.full((study.n_steps, arm.n_u), study.u_init),
+    hold = arm.hold_controls(q_start)
+    print(f"hold of the start: feasible {hold.feasible}, shoulder shortfall "
+          f"{hold.residual[0]:.1f} N m")
+    result = ilqg_ld.solve(problem, x0, arm.initial_controls(x0, study.n_steps, study.u_init),
                            options=ilqg_ld.SolverOptions(warn=False, line_search="serial"))
     hand = arm.hand_position(result.X[:, :2])
     err = np.linalg.norm(hand[-1] - arm.hand_position(q_target))
