@@ -36,8 +36,9 @@ not available in this version are listed with ``"available": false``.
 
 * ``lwr_query`` (LWR only, on the ``kawato`` data and reach): values + Jacobians of
   the 50-row trajectory query by the current compiled path, by the compiled
-  kernel of ``--baseline-rev`` (a per-query scan of every stored sample; its
-  ``_lwr_kernels.py`` is read from git and compiled in this process) and by the
+  kernels of ``--baseline-rev`` (default: the kernels before the tiled candidate
+  pass and the chunked fits; ``a38ce74``: the per-query scan of every stored
+  sample; its ``_lwr_kernels.py`` is read from git and compiled in this process) and by the
   NumPy path (k-d tree neighbourhoods); the fastest wall-clock and process-CPU
   (all threads) times of ``--repeats`` [ms], the ratios baseline / current, and the largest
   differences of the current values and Jacobians from both (relative to the
@@ -182,7 +183,7 @@ def bench_cross(kind, data, repeats, options=None):
             "num_rfs": [int(v) for v in learner.num_rfs]}
 
 
-BASELINE_REV = "a38ce74"  # the last commit whose LWR kernel scans every sample per query
+BASELINE_REV = "4197c2a"  # the last commit before the tiled candidates and chunked fits
 
 
 def _best_cpu(fn, repeats):
@@ -237,10 +238,20 @@ def bench_lwr_query(data, repeats, options=None, baseline_rev=BASELINE_REV):
 
     def baseline():
         F, J, info = np.empty((B, K)), np.empty((B, K, N)), np.empty((B, 3))
-        kern = old.local_linear if B * Z.shape[0] >= old.PARALLEL_MIN_WORK \
-            else old.local_linear_serial
-        kern(Xq, tables[0], tables[1], tables[2], lwr.D_, float(r2), gauss, float(lwr.ridge),
-             float(c["min_eff"]), True, lwr.jacobian == "exact", lwr.global_coef_, F, J, info)
+        args = (tables[0], tables[1], tables[2], lwr.D_, float(r2), gauss, float(lwr.ridge),
+                float(c["min_eff"]), True, lwr.jacobian == "exact", lwr.global_coef_)
+        if hasattr(old, "candidates"):  # two steps: the candidates, then the fits
+            find = old.candidates if B * Z.shape[0] >= old.PARALLEL_MIN_WORK \
+                else old.candidates_serial
+            indptr, indices = find(np.ascontiguousarray(Xq * np.sqrt(lwr.D_)), tables[3],
+                                   tables[4], float(r2))
+            kern = old.local_linear if indices.shape[0] >= old.PARALLEL_MIN_WORK \
+                else old.local_linear_serial
+            kern(Xq, *args, indptr, indices, F, J, info)
+        else:  # one scan of every stored sample per query
+            kern = old.local_linear if B * Z.shape[0] >= old.PARALLEL_MIN_WORK \
+                else old.local_linear_serial
+            kern(Xq, *args, F, J, info)
         return F, J / lwr.x_scale_
 
     def numpy_path():

@@ -191,7 +191,7 @@ def test_candidates_keep_every_sample_inside_the_support():
     X = (Q[:, None, :] + r * u).reshape(-1, 3)
     q = ((X[None] - Q[:, None]) ** 2).sum(-1)  # (4, 2000)
     XT = np.ascontiguousarray(X.T)
-    indptr, indices = Kn.candidates(Q, XT, (X * X).sum(1), 1.0)
+    indptr, indices = Kn.candidates(Q, XT, (X * X).sum(1), 1.0, 2)
     serial = Kn.candidates_serial(Q, XT, (X * X).sum(1), 1.0)
     np.testing.assert_array_equal(serial[0], indptr)
     np.testing.assert_array_equal(serial[1], indices)
@@ -200,6 +200,60 @@ def test_candidates_keep_every_sample_inside_the_support():
         assert set(np.flatnonzero(q[t] < 1.0).tolist()) <= got
         assert got <= set(np.flatnonzero(q[t] < 1.0 + 1e-6).tolist())
         assert list(indices[indptr[t]:indptr[t + 1]]) == sorted(got)
+
+
+def test_tiled_candidates_match_brute_force_for_any_batch_size():
+    """The tiled candidate pass (tiles of BLOCK samples, four queries per sweep, groups of
+    eight in parallel) keeps exactly the pairs a direct computation keeps, for batch sizes
+    that leave remainders of the groups and a sample count that leaves a partial tile."""
+    from ilqg_ld.learners import _lwr_kernels as Kn
+
+    rng = np.random.default_rng(8)
+    X = rng.standard_normal((3 * Kn.BLOCK + 17, 5))
+    XT = np.ascontiguousarray(X.T)
+    nx2 = (X * X).sum(1)
+    for B in (1, 3, 5, 13):
+        Q = rng.standard_normal((B, 5))
+        q = ((X[None] - Q[:, None]) ** 2).sum(-1)
+        for find, n_threads in ((Kn.candidates, 1), (Kn.candidates, 2), (Kn.candidates, 3),
+                                (Kn.candidates_serial, 1)):
+            indptr, indices = find(Q, XT, nx2, 4.0, n_threads)
+            for t in range(B):
+                got = indices[indptr[t]:indptr[t + 1]]
+                np.testing.assert_array_equal(got, np.flatnonzero(q[t] < 4.0))
+
+
+def test_fits_drop_candidates_outside_the_support():
+    """Candidates outside the exact support (the chunked gather squeezes them out) change
+    nothing: the fits from every stored sample as candidate equal those from the support."""
+    from ilqg_ld.learners import _lwr_kernels as Kn
+
+    rng = np.random.default_rng(9)
+    X = rng.standard_normal((700, 4))
+    Y = np.c_[np.sin(X[:, 0]) + X[:, 1] * X[:, 2], X[:, 3] ** 2]
+    m = LWR(4, 2, kernel="tricube", bandwidth=2.0, x_scale=1.0).fit(X, Y)
+    Q = X[:6] + 0.1 * rng.standard_normal((6, 4))
+    Xn, Yt, rec, XsT, nx2, XnT, YT = m._kernel_tables()
+    D = np.ascontiguousarray(m.D_)
+    c = m._validated()
+    outs = []
+    for every in (False, True):
+        if every:
+            indptr = np.arange(7, dtype=np.int64) * len(X)
+            indices = np.tile(np.arange(len(X), dtype=np.int64), 6)
+        else:
+            indptr, indices = Kn.candidates_serial(np.ascontiguousarray(Q * np.sqrt(D)), XsT,
+                                                   nx2, 1.0)
+        F, J, info = np.empty((6, 2)), np.empty((6, 2, 4)), np.empty((6, 3))
+        Kn.local_linear_serial(Q, XnT, YT, rec, D, 1.0, False, float(m.ridge),
+                               float(c["min_eff"]), True, True,
+                               np.ascontiguousarray(m.global_coef_), indptr, indices, F, J, info)
+        outs.append((F, J, info))
+    assert indices.size > 6 * Kn.CHUNK  # several chunks, most of them squeezed
+    for a, b in zip(outs[0], outs[1]):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(a).max())
+    ref, _ = direct_fit(X, Y, Q[0], D, "tricube", 1, float(m.ridge))
+    np.testing.assert_allclose(outs[1][0][0], ref, rtol=1e-10)
 
 
 def test_thin_neighbourhood_falls_back_to_the_global_linear_model():

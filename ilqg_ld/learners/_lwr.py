@@ -361,9 +361,11 @@ class LWR(LearnerBase):
 
     def _compiled(self, X, c, jac):
         """The local linear fits by the compiled kernels of ``_lwr_kernels``."""
+        import numba
+
         from . import _lwr_kernels as Kn
 
-        Xn, Y, rec, XsT, nx2 = self._kernel_tables()
+        Xn, Y, rec, XsT, nx2, XnT, YT = self._kernel_tables()
         B, N, K = X.shape[0], c["n_in"], c["n_out"]
         Xq = np.ascontiguousarray(X / self.x_scale_)
         gauss = self.kernel == "gaussian"
@@ -372,7 +374,7 @@ class LWR(LearnerBase):
             find = Kn.candidates if B * Xn.shape[0] >= Kn.PARALLEL_MIN_WORK \
                 else Kn.candidates_serial
             indptr, indices = find(np.ascontiguousarray(Xq * np.sqrt(self.D_)), XsT, nx2,
-                                   float(r2))
+                                   float(r2), numba.get_num_threads())
         else:  # every stored sample is in every neighbourhood
             n = Xn.shape[0]
             indptr, indices = np.arange(B + 1, dtype=np.int64) * n, np.tile(np.arange(n), B)
@@ -381,7 +383,7 @@ class LWR(LearnerBase):
         info = np.empty((B, 3))
         kernel = Kn.local_linear if indices.shape[0] >= Kn.PARALLEL_MIN_WORK \
             else Kn.local_linear_serial
-        kernel(Xq, Xn, Y, rec, np.ascontiguousarray(self.D_, dtype=np.float64), float(r2),
+        kernel(Xq, XnT, YT, rec, np.ascontiguousarray(self.D_, dtype=np.float64), float(r2),
                gauss, float(self.ridge), float(c["min_eff"]), bool(jac),
                self.jacobian == "exact", np.ascontiguousarray(self.global_coef_), indptr,
                indices, F, J, info)
@@ -391,7 +393,8 @@ class LWR(LearnerBase):
         return out
 
     def _kernel_tables(self):
-        """Cached (x~ (n, N), Y, recency weights (n,), (x~ sqrt(D))' (N, n), its squared norms)."""
+        """Cached (x~ (n, N), Y (n, K), recency weights (n,), (x~ sqrt(D))' (N, n), its
+        squared norms (n,), x~' (N, n), Y' (K, n))."""
         tables = self.__dict__.get("_tables")
         if tables is None or not np.array_equal(tables[-1], self.D_):
             Xn = np.ascontiguousarray(self.X_ / self.x_scale_)
@@ -399,7 +402,8 @@ class LWR(LearnerBase):
             tables = (Xn, np.ascontiguousarray(self.Y_),
                       np.ascontiguousarray(self._recency_weights(self.age_batch_,
                                                                  self.n_batches_)),
-                      np.ascontiguousarray(Xs.T), np.einsum("in,in->i", Xs, Xs), self.D_.copy())
+                      np.ascontiguousarray(Xs.T), np.einsum("in,in->i", Xs, Xs),
+                      np.ascontiguousarray(Xn.T), np.ascontiguousarray(self.Y_.T), self.D_.copy())
             self.__dict__["_tables"] = tables
         return tables[:-1]
 
