@@ -264,6 +264,20 @@ STUDIES = {
     "prior": (lambda **kw: _shipped("prior_adaptation", **kw), 0.25),
     "ablation": (lambda **kw: _shipped("plant_derivatives", **kw), 0.25),
 }
+#: the learning family's kinds, each alone as the default study's learner
+#: (``benchmarks/adaptation_claims.py --learner KIND``; gap threshold 0.25)
+FAMILY_CLAIM_KINDS = ("lwr", "rfwr", "blwr", "rbf", "knn", "cmac")
+#: learner.options of the measured runs (``--set learner.options.KEY=VALUE``): CMAC's class
+#: defaults need a direct table of 8.4e6 cells in ten inputs, which it refuses; these are
+#: the settings of ``benchmarks/lwl_family_bench.py`` (hashed, 2^18 cells)
+FAMILY_OPTIONS = {"cmac": {"n_tilings": 8, "quantum": 0.25, "table_size": 2 ** 18,
+                           "norm_in": [1.0, 1.0, 4.0, 4.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+                           "norm_out": [30.0, 30.0], "low": [0, 0, -2, -2, 0, 0, 0, 0, 0, 0],
+                           "high": [2, 2, 2, 2, 1, 1, 1, 1, 1, 1]}}
+for _kind in FAMILY_CLAIM_KINDS:
+    STUDIES[f"family_{_kind}"] = (
+        lambda _k=_kind, **kw: Study.default("adaptation", "kawato").replace(
+            learner={"kind": _k, "options": FAMILY_OPTIONS.get(_k, {})}, **kw), 0.25)
 
 #: the figure each claim is judged on (for the reasons of measured failures)
 CLAIM_FIGURE = {"r1_cost": "r1_cost_ratio", "r1_endpoint": "r1_endpoint_m",
@@ -296,7 +310,18 @@ def _measured_fails(study_id: str) -> dict:
 #: including the default suite's (``default_suite.json``)
 MEASURED_FAILS: dict[tuple[str, str, int], dict[str, str]] = {
     **_measured_fails("default"), **_measured_fails("lwpr"),
+    **{k: v for kind in FAMILY_CLAIM_KINDS for k, v in _measured_fails(f"family_{kind}").items()},
 }
+
+
+def _stored_runs(study_id: str) -> list[tuple[str, int]]:
+    """(field, seed) of the runs stored in ``tests/data/claims/<study id>*.json``."""
+    import json
+
+    out = []
+    for path in sorted((Path(__file__).parent / "data" / "claims").glob(f"{study_id}*.json")):
+        out += [(r["field"], r["seed"]) for r in json.loads(path.read_text())["runs"]]
+    return sorted(set(out))
 
 _RUNS: dict = {}
 
@@ -370,6 +395,39 @@ def test_default_study_claims_on_more_seeds_and_fields(study_id, field, seed, cl
                                        slow=True))
 def test_lwpr_only_study_claims(study_id, field, seed, claim):
     _assert_claim(study_id, field, seed, claim)
+
+
+#: the family's measured runs: the default field, seeds 0-4 where a study took at most
+#: 10 min on the shared machine, else seed 0 (the design notes, 2026-12-21)
+FAMILY_RUNS = {kind: _stored_runs(f"family_{kind}") for kind in FAMILY_CLAIM_KINDS}
+
+
+@pytest.mark.parametrize("study_id, field, seed, claim",
+                         [p for kind in FAMILY_CLAIM_KINDS
+                          for p in _claim_params(f"family_{kind}", FAMILY_RUNS[kind], slow=True)])
+def test_learning_family_claims(study_id, field, seed, claim):
+    _assert_claim(study_id, field, seed, claim)
+
+
+def test_learning_family_claims_are_measured_on_the_default_field():
+    # every stored kind's benchmark output: its learner alone, the default study's field,
+    # seed 0 at least, and the claims as claim_figures judges them from the stored figures
+    import json
+
+    from scenarios._claims import GAP_RATIO
+
+    field = str(Study.default("adaptation", "kawato").field)
+    stored = [k for k in FAMILY_CLAIM_KINDS if FAMILY_RUNS[k]]
+    assert {"lwr", "rfwr", "rbf"} <= set(stored)  # measured so far (the design notes)
+    for kind in stored:
+        path = Path(__file__).parent / "data" / "claims" / f"family_{kind}.json"
+        data = json.loads(path.read_text())
+        assert data["n_runs"] == len(data["runs"]) >= 1
+        assert (field, 0) in FAMILY_RUNS[kind]
+        for run in data["runs"]:
+            assert run["learner"] == kind and run["field"] == field
+            assert run["holds"]["r3_last_gap"] == (run["r3_last_gap_over_first"] <= GAP_RATIO)
+            assert run["holds"]["r1_endpoint"] == (run["r1_endpoint_m"] <= 0.01)
 
 
 @pytest.mark.parametrize("study_id, field, seed, claim",
