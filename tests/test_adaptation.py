@@ -418,7 +418,7 @@ def test_learning_family_claims_are_measured_on_the_default_field():
 
     field = str(Study.default("adaptation", "kawato").field)
     stored = [k for k in FAMILY_CLAIM_KINDS if FAMILY_RUNS[k]]
-    assert {"lwr", "rfwr", "rbf"} <= set(stored)  # measured so far (the design notes)
+    assert {"lwr", "rfwr", "rbf", "knn", "cmac"} <= set(stored)  # blwr: not measured yet
     for kind in stored:
         path = Path(__file__).parent / "data" / "claims" / f"family_{kind}.json"
         data = json.loads(path.read_text())
