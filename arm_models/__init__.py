@@ -12,6 +12,8 @@ from ilqg_ld.lazy import lazy_exports
 
 _EXPORTS = {
     "Plant": "._plant",
+    "HandForceMap": "._hand_force",
+    "default_hand_force_lwpr_options": "._hand_force",
     "make_plant": "._registry",
     "KawatoArm": "._kawato",
     "KawatoParams": "._kawato",

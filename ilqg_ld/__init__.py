@@ -37,6 +37,7 @@ _EXPORTS = {
     "GaussianProcess": ".learners._gp",
     "TwoRateLearner": ".learners._two_rate",
     "InputSubset": ".learners._subset",
+    "MappedLearner": ".learners._mapped",
     "LWR": ".learners._lwr",
     "KNNRegressor": ".learners._knn",
     "RBFNetwork": ".learners._rbf",

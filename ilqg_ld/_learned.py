@@ -830,7 +830,9 @@ class LearnedDynamics:
         for a :class:`ilqg_ld.TwoRateLearner` of two LWPR models (then
         ``lwpr_options`` are the slow model's and ``fast_lwpr_options`` the fast
         model's hyperparameters, ``fast_inputs`` the inputs the fast model
-        sees), ``"prior-lwpr"`` for one whose slow model is an
+        sees, and for a fast :class:`ilqg_ld.MappedLearner` ``fast_map`` its
+        map's ``config()`` and ``fast_inputs`` the map's ``features`` names),
+        ``"prior-lwpr"`` for one whose slow model is an
         :class:`arm_models.PlantPrior` (``lwpr_options`` None), ``"gp-lwpr"`` for one
         whose slow model is an :class:`ilqg_ld.GaussianProcess` (``gp_options``,
         ``gp_hyperparameters``, ``gp_points`` (centers), ``gp_fitted_rows``), else the
@@ -848,16 +850,24 @@ class LearnedDynamics:
                 options = desc["params"]
         elif desc.get("kind") == "two_rate":
             slow, fast = desc["slow"], desc["fast"]
-            fast_inputs = range(self.n_in)
+            fast_inputs = list(self.input_names)
+            fast_map = None
             if fast.get("kind") == "input_subset":
-                fast_inputs, fast = fast["indices"], fast["learner"]
+                fast_inputs = [self.input_names[i] for i in fast["indices"]]
+                fast = fast["learner"]
+            elif fast.get("kind") == "mapped":
+                fast_map = fast["map"]
+                fast_inputs = list(fast_map.get("features", ()))
+                fast = fast["learner"]
             slow_kind = slow.get("kind")
             if slow_kind in ("lwpr", "prior", "gp") and fast.get("kind") == "lwpr":
                 kind = {"lwpr": "two-rate-lwpr", "prior": "prior-lwpr", "gp": "gp-lwpr"}[slow_kind]
                 options = slow["params"] if slow_kind == "lwpr" else None
                 extra = {"fast_lwpr_options": fast["params"],
-                         "fast_inputs": [self.input_names[i] for i in fast_inputs],
+                         "fast_inputs": fast_inputs,
                          "learn_slow": bool(desc["learn_slow"])}
+                if fast_map is not None:
+                    extra["fast_map"] = fast_map
                 if slow_kind == "gp":
                     extra["gp_options"] = slow["params"]
                     extra["gp_hyperparameters"] = slow["hyperparameters"]

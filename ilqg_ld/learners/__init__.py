@@ -16,6 +16,7 @@ _EXPORTS = {
     "GaussianProcess": "._gp",
     "TwoRateLearner": "._two_rate",
     "InputSubset": "._subset",
+    "MappedLearner": "._mapped",
     "LWR": "._lwr",
     "KNNRegressor": "._knn",
     "RBFNetwork": "._rbf",
