@@ -21,9 +21,11 @@ CLAIM_CRITERIA = {
     "r1_cost": "baseline block: median of the paired ratios of executed cost to the analytic "
                "plan's with the same draws (over the block's probe executions if any) <= 1.05",
     "r1_endpoint": "baseline block: error of the mean endpoint <= 1 cm",
-    "r3_first_trial": "field trial 1: oracle gap >= 1 cm (the field perturbs the reach)",
-    "r3_last_gap": "last field block: gap of the mean path to the oracle's mean path <= "
-                   "0.25 x field trial 1's gap (0.4 x for the LWPR-only learners)",
+    "r3_first_trial": "field trial 1: gap of its (probe-mean if any) path to the oracle's "
+                      ">= 1 cm (the field perturbs the reach)",
+    "r3_last_gap": "last field block: gap of the mean path to the oracle's mean path (over "
+                   "the probe executions if any) <= 0.25 x field trial 1's gap (0.4 x for "
+                   "the LWPR-only learners)",
     "r3_last_endpoint": "last field block: error of the mean endpoint (of the block's probe "
                         "executions if any) <= 5 mm",
     "r3_last_cost": "last field block: median of the paired ratios of executed cost to the "
@@ -32,7 +34,7 @@ CLAIM_CRITERIA = {
                "what its noise draws did to the null plan) opposite to field trial 1's, "
                "|.| >= 1 cm",
     "r4_decay": "last washout block: |deviation of the mean path from the null plan's| <= "
-                "0.3 x |washout trial 1's deviation|",
+                "0.3 x |washout trial 1's deviation| (both over the probe executions if any)",
 }
 
 #: default pass threshold of ``r3_last_gap`` (``claim_figures(..., gap_ratio=...)``)
@@ -60,6 +62,15 @@ def _probe_rows(tr, records):
     if not all(r.trial in rows for r in records):
         return None
     return [rows[r.trial] for r in records]
+
+
+def _probe_paths(tr, rows):
+    """(mean plan path, mean reference path) over the probe executions of ``rows``
+    (rows of the probe arrays), or None without probe paths."""
+    if rows is None or "probe_hand" not in tr:
+        return None
+    return (np.asarray(tr["probe_hand"])[rows].mean(axis=0),
+            np.asarray(tr["probe_reference_hand"])[rows].mean(axis=0))
 
 
 def _median_ratio(records) -> float:
@@ -97,9 +108,13 @@ def claim_figures(result, *, gap_ratio: float | None = None) -> dict:
     arrays), the cost claims and the last field block's endpoint are judged on them:
     each plan of the block executed again with M further draws beside its reference,
     so the median ratio is taken over 5 M pairs and the endpoint is the mean over
-    5 M executions (the mean endpoint of the block's plans, not of five draws). The
-    same figures from the block's own trials are reported as ``*_block`` (and the
-    ratios of the block means as ``*_ratio_of_means``).
+    5 M executions (the mean endpoint of the block's plans, not of five draws). With
+    probe paths (``probe_hand``, ``probe_reference_hand``) the path claims are judged
+    on them too: the gaps of field trial 1 and of the last field block, and the
+    washout deviations of trial 1 and of the last block, compare mean paths over the
+    probe executions, so the ratios compare plans rather than draws. The same figures
+    from the trials' own executions are reported as ``*_block`` and ``*_trial`` (and
+    the ratios of the block means of costs as ``*_ratio_of_means``).
 
     The aftereffect sign (``r4_sign``) compares prediction errors: the signed largest
     perpendicular deviation of a trial's executed hand path from the path its plan
@@ -177,6 +192,17 @@ def claim_figures(result, *, gap_ratio: float | None = None) -> dict:
 
     f1_pe, w1_pe = prediction_error(f1), prediction_error(w1)
     b_rows, f_rows = _probe_rows(tr, base), _probe_rows(tr, fblock)
+    # paths of single trials and of blocks of five carry their draws' scatter; the
+    # probe executions' mean paths are those of the plans
+    first_gap, w1_dev = f1.oracle_gap_m, w1.deviation_m
+    block_gap, block_dev = last_gap, last_dev
+    probe = {key: _probe_paths(tr, _probe_rows(tr, recs))
+             for key, recs in (("f1", [f1]), ("f", fblock), ("w1", [w1]), ("w", wblock))}
+    if all(v is not None for v in probe.values()):
+        first_gap = M.path_gap(*probe["f1"])
+        last_gap = M.path_gap(*probe["f"])
+        w1_dev = M.deviation_from_path(*probe["w1"], ps, pt)
+        last_dev = M.deviation_from_path(*probe["w"], ps, pt)
 
     def probe_ratio(rows, fallback):
         if rows is None:
@@ -199,10 +225,13 @@ def claim_figures(result, *, gap_ratio: float | None = None) -> dict:
         "r1_cost_ratio_block": r1_block,
         "r1_cost_ratio_of_means": mean(base, "cost") / mean(base, "oracle_cost"),
         "r1_endpoint_m": b_end,
-        "r3_first_gap_m": f1.oracle_gap_m,
+        "r3_first_gap_m": first_gap,
+        "r3_first_gap_trial_m": f1.oracle_gap_m,
         "r3_first_endpoint_over_baseline": f1.endpoint_error_m / max(b_end, 1e-12),
         "r3_last_gap_m": last_gap,
-        "r3_last_gap_over_first": last_gap / f1.oracle_gap_m,
+        "r3_last_gap_block_m": block_gap,
+        "r3_last_gap_over_first": last_gap / first_gap,
+        "r3_last_gap_over_first_block": block_gap / f1.oracle_gap_m,
         "r3_last_endpoint_m": probe_end(f_rows, "probe_end", f_end_block),
         "r3_last_endpoint_block_m": f_end_block,
         "r3_last_oracle_endpoint_m": probe_end(f_rows, "probe_reference_end",
@@ -214,11 +243,14 @@ def claim_figures(result, *, gap_ratio: float | None = None) -> dict:
         "r3_last_cost_block": r3_block,
         "r3_last_cost_ratio_of_means": mean(fblock, "cost") / mean(fblock, "oracle_cost"),
         "r4_first_field_deviation_m": f1.deviation_m,
-        "r4_first_washout_deviation_m": w1.deviation_m,
+        "r4_first_washout_deviation_m": w1_dev,
+        "r4_first_washout_deviation_trial_m": w1.deviation_m,
         "r4_first_field_prediction_error_m": f1_pe,
         "r4_first_washout_prediction_error_m": w1_pe,
         "r4_last_washout_deviation_m": last_dev,
-        "r4_last_over_first_washout": abs(last_dev) / max(abs(w1.deviation_m), 1e-12),
+        "r4_last_washout_deviation_block_m": block_dev,
+        "r4_last_over_first_washout": abs(last_dev) / max(abs(w1_dev), 1e-12),
+        "r4_last_over_first_washout_block": abs(block_dev) / max(abs(w1.deviation_m), 1e-12),
     }
     fig["holds"] = {
         "r1_cost": fig["r1_cost_ratio"] <= 1.05,

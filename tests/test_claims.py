@@ -154,3 +154,53 @@ def test_cost_and_endpoint_claims_use_probe_executions_when_present():
     # probes of other trials than the blocks' are not used
     other = dict(tr, probe_trials=trials + 1)
     assert claim_figures(dataclasses.replace(res, trajectories=other))["claims_probe_draws"] == 0
+
+
+def test_path_claims_use_probe_paths_when_present():
+    """Gaps and washout deviations on the probe executions' mean paths, against a direct
+    computation; the trials' own figures stay reported."""
+    from scenarios import _measures as M
+
+    res = fake_adaptation(n_baseline=5, n_field=8, n_washout=7)
+    recs = res.records
+    phase = {p: [r.trial for r in recs if r.phase == p] for p in ("baseline", "field", "washout")}
+    trials = sorted(set(phase["baseline"][-5:] + phase["field"][-5:] + phase["field"][:1]
+                        + phase["washout"][-5:] + phase["washout"][:1]))
+    k, M_draws = len(trials), 4
+    rng = np.random.default_rng(11)
+    tr = res.trajectories
+    T1 = tr["hand"].shape[1]
+    hand = tr["hand"][np.array(trials) - 1] + rng.normal(0, 3e-3, (k, T1, 2))
+    ref = tr["oracle_hand"][None] + rng.normal(0, 3e-3, (k, T1, 2))
+    zeros = np.zeros((k, M_draws))
+    probes = dict(tr, probe_trials=np.array(trials), probe_cost=zeros + 1.0,
+                  probe_reference_cost=zeros + 1.0, probe_end=np.zeros((k, M_draws, 2)),
+                  probe_reference_end=np.zeros((k, M_draws, 2)), probe_hand=hand,
+                  probe_reference_hand=ref)
+    fig = claim_figures(dataclasses.replace(res, trajectories=probes))
+    row = {t: i for i, t in enumerate(trials)}
+
+    def mean(ts, arr):
+        return arr[[row[t] for t in ts]].mean(axis=0)
+
+    f1, fb = phase["field"][:1], phase["field"][-5:]
+    w1, wb = phase["washout"][:1], phase["washout"][-5:]
+    first = M.path_gap(mean(f1, hand), mean(f1, ref))
+    last = M.path_gap(mean(fb, hand), mean(fb, ref))
+    ps, pt = tr["start_hand"], tr["target_hand"]
+    w1_dev = M.deviation_from_path(mean(w1, hand), mean(w1, ref), ps, pt)
+    wb_dev = M.deviation_from_path(mean(wb, hand), mean(wb, ref), ps, pt)
+    assert fig["r3_first_gap_m"] == pytest.approx(first, rel=1e-12)
+    assert fig["r3_last_gap_m"] == pytest.approx(last, rel=1e-12)
+    assert fig["r3_last_gap_over_first"] == pytest.approx(last / first, rel=1e-12)
+    assert fig["r4_first_washout_deviation_m"] == pytest.approx(w1_dev, rel=1e-12)
+    assert fig["r4_last_over_first_washout"] == pytest.approx(abs(wb_dev) / abs(w1_dev), rel=1e-12)
+    assert fig["holds"]["r3_last_gap"] == (last / first <= 0.25)
+    plain = claim_figures(res)
+    assert fig["r3_first_gap_trial_m"] == plain["r3_first_gap_m"]
+    assert fig["r3_last_gap_block_m"] == plain["r3_last_gap_m"]
+    assert fig["r4_first_washout_deviation_trial_m"] == plain["r4_first_washout_deviation_m"]
+    # without the first field trial's probe the trials' own paths are judged
+    missing = dict(probes, probe_trials=np.where(np.array(trials) == f1[0], -1, trials))
+    assert claim_figures(dataclasses.replace(res, trajectories=missing))["r3_first_gap_m"] \
+        == plain["r3_first_gap_m"]
