@@ -60,16 +60,20 @@ def _model_cost(model, cost, x0, U) -> float:
 
 
 def _probe_trials(study) -> frozenset[int]:
-    """0-based trials whose plans are probed: the last claim block of the baseline and
-    of the field phase, when the study has motor noise and ``noise.probe_draws`` > 0."""
+    """0-based trials whose plans are probed, when the study has motor noise and
+    ``noise.probe_draws`` > 0: those the claims judge, i.e. the last claim block of
+    the baseline, the field and the washout phase, and the first trial of the field
+    and of the washout phase."""
     from ._claims import BLOCK
 
     if study.noise.motor_noise() is None or study.noise.probe_draws == 0:
         return frozenset()
     out = []
-    for name in ("baseline", "field"):
+    for name in ("baseline", "field", "washout"):
         idx = [j for j, p in enumerate(study.phases) if p == name]
         out += idx[-BLOCK:]
+        if name != "baseline":
+            out += idx[:1]
     return frozenset(out)
 
 
@@ -274,7 +278,8 @@ class AdaptationExperiment(Experiment):
             self.regression = TrialRegression(self.model.n_in, 2, task.n_steps,
                                               memory=loop.regression_trials,
                                               window=loop.regression_window,
-                                              ridge=loop.regression_ridge)
+                                              ridge=loop.regression_ridge,
+                                              reset_factor=loop.regression_reset_factor)
         self._set_up()
         say("trials: %d baseline, %d in the field, %d washout", study.n_baseline, study.n_field,
             study.n_washout)
@@ -282,13 +287,17 @@ class AdaptationExperiment(Experiment):
     def _probe_arrays(self) -> dict[str, np.ndarray]:
         """The probe executions as arrays (none without probes): ``probe_trials`` (k,)
         1-based trial numbers; ``probe_cost``, ``probe_reference_cost`` (k, M);
-        ``probe_end``, ``probe_reference_end`` (k, M, 2) endpoint offsets [m]."""
+        ``probe_end``, ``probe_reference_end`` (k, M, 2) endpoint offsets [m];
+        ``probe_hand``, ``probe_reference_hand`` (k, T+1, 2) mean hand paths over the
+        M executions [m]."""
         if not self.probes:
             return {}
         js = sorted(self.probes)
         out = {"probe_trials": np.array([j + 1 for j in js], dtype=np.int64)}
         for key, name in (("plan_cost", "probe_cost"), ("reference_cost", "probe_reference_cost"),
-                          ("plan_end", "probe_end"), ("reference_end", "probe_reference_end")):
+                          ("plan_end", "probe_end"), ("reference_end", "probe_reference_end"),
+                          ("plan_hand", "probe_hand"),
+                          ("reference_hand", "probe_reference_hand")):
             out[name] = np.stack([self.probes[j][key] for j in js])
         return out
 
@@ -339,8 +348,8 @@ class AdaptationExperiment(Experiment):
 
     def _probe(self, j: int, plan, reference) -> dict[str, np.ndarray]:
         """Plan and reference of trial ``j`` executed with ``noise.probe_draws`` further
-        draws of the probe stream (evaluation only: nothing is learned): executed costs
-        and endpoint offsets from the target [m]."""
+        draws of the probe stream (evaluation only: nothing is learned): executed costs,
+        endpoint offsets from the target [m] and the mean executed hand path [m]."""
         from ._trial import execute_probes
 
         study, task, field = self.study, self.task, self.trial_fields[j]
@@ -352,6 +361,7 @@ class AdaptationExperiment(Experiment):
             X, U = execute_probes(self.plant, result, task.x0, task.dt, field, noise, draws)
             out[f"{name}_cost"] = np.array([task.cost.total(x, u) for x, u in zip(X, U)])
             out[f"{name}_end"] = task.hand(X[:, -1]) - task.p_target
+            out[f"{name}_hand"] = np.mean([task.hand(x) for x in X], axis=0)
         return out
 
     def references(self, j: int, draws) -> tuple[Execution, Execution, Execution]:

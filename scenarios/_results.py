@@ -190,7 +190,11 @@ class StudyResult:
         ``learned_U`` (n_targets, T, n_u), ``start_hand`` (2,),
         ``target_hand`` (n_targets, 2), ``t``. Both: ``rf_centers_<k>``
         (n_rf_k, n_in) in raw input units (the slow model's for a two-rate
-        learner, whose fast model's are ``fast_rf_centers_<k>``). Empty if
+        learner, whose fast model's are ``fast_rf_centers_<k>`` unless it is a
+        hand-force model, whose centres are in hand coordinates). Adaptation with
+        motor noise: ``probe_trials`` (k,), ``probe_cost``, ``probe_reference_cost``
+        (k, M), ``probe_end``, ``probe_reference_end`` (k, M, 2) [m],
+        ``probe_hand``, ``probe_reference_hand`` (k, T+1, 2) [m]. Empty if
         loaded without trajectories.
     """
 

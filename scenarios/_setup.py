@@ -188,6 +188,13 @@ def make_learner(learner, plant, seed: int = 0):
         slow = LWPR(n_in, 2, **{**default_lwpr_options(plant), **_thaw(learner.lwpr)})
     if learner.kind == "lwpr":
         return slow
+    if resolved_fast_inputs(learner) == "hand_state":
+        from arm_models import HandForceMap, default_hand_force_lwpr_options
+        from ilqg_ld import MappedLearner
+
+        opts = {**default_hand_force_lwpr_options(plant), **_thaw(learner.fast_lwpr)}
+        fast = MappedLearner(LWPR(4, 2, **opts), HandForceMap(plant))
+        return TwoRateLearner(slow, fast, learn_slow=learner.kind != "prior-lwpr")
     fast_opts = {**default_fast_lwpr_options(plant), **_thaw(learner.fast_lwpr)}
     idx = fast_input_indices(learner, n_in)
     if len(idx) == n_in:
@@ -259,21 +266,33 @@ def family_learner(table, plant, seed: int = 0, *, role: str = "slow", inputs=No
     return cls(len(idx), 2, **opts)
 
 
-def fast_input_indices(learner, n_in: int) -> tuple[int, ...]:
-    """Learner-input indices the fast model sees (``learner.fast_inputs`` resolved, the
-    same whatever the field: ``"auto"`` is the limb state (q, qdot) for the kinds whose
-    slow model is smooth, ``"prior-lwpr"`` and ``"gp-lwpr"`` -- a force field is a
-    function of the limb's state -- and every input for ``"two-rate-lwpr"``)."""
+def resolved_fast_inputs(learner) -> str:
+    """``learner.fast_inputs`` resolved, the same whatever the field: ``"auto"`` is
+    ``"hand_state"`` for the kinds whose slow model is smooth, ``"prior-lwpr"`` and
+    ``"gp-lwpr"`` (the fast model learns the hand force as a function of the hand's
+    position and velocity -- the limb's state -- and the arm's kinematics and inertia
+    carry it into the joints: every force field acts so), and ``"all"`` for
+    ``"two-rate-lwpr"`` (the papers' LWPR-only model)."""
     choice = learner.fast_inputs
     if choice == "auto":
-        choice = "q_qdot" if learner.kind in ("prior-lwpr", "gp-lwpr") else "all"
-    return {"all": tuple(range(n_in)), "q": (0, 1), "q_qdot": (0, 1, 2, 3)}[choice]
+        choice = "hand_state" if learner.kind in ("prior-lwpr", "gp-lwpr") else "all"
+    return choice
+
+
+def fast_input_indices(learner, n_in: int) -> tuple[int, ...]:
+    """Learner-input indices the joint-space fast model sees (``learner.fast_inputs``
+    resolved by :func:`resolved_fast_inputs`; ``"hand_state"`` sees (q, qdot))."""
+    choice = resolved_fast_inputs(learner)
+    return {"all": tuple(range(n_in)), "q": (0, 1), "q_qdot": (0, 1, 2, 3),
+            "hand_state": (0, 1, 2, 3)}[choice]
 
 
 def rf_center_trajectories(learner, n_in: int) -> dict:
     """``rf_centers_<k>`` (the learner's ``rf_centers(k)``; for a TwoRateLearner the
-    slow model's) and, for a TwoRateLearner, ``fast_rf_centers_<k>`` (the fast
-    model's, (0, n_in) while it has none), each (n_rf, n_in) in raw input units."""
+    slow model's) and, for a TwoRateLearner whose fast model has ``rf_centers`` in the
+    learner inputs, ``fast_rf_centers_<k>`` (the fast model's, (0, n_in) while it has
+    none), each (n_rf, n_in) in raw input units. A hand-force fast model
+    (``ilqg_ld.MappedLearner``) has its centres in hand coordinates: none stored."""
     out = {}
     if not hasattr(learner, "rf_centers"):
         return out

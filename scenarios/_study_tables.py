@@ -28,7 +28,7 @@ __all__ = ["FieldSpec", "CostWeights", "BabbleSettings", "LearnerSettings", "Lwp
 FIELD_KINDS = ("none", "constant", "curl", "custom")
 LEARNERS = ("lwpr", "two-rate-lwpr", "prior-lwpr", "gp-lwpr")
 GP_KEYS = {"max_points": 2, "n_fit": 2, "n_hyper": 2, "n_restarts": 1, "max_iter": 1}  # key -> lowest value
-FAST_INPUTS = ("auto", "all", "q", "q_qdot")
+FAST_INPUTS = ("auto", "all", "q", "q_qdot", "hand_state")
 UPDATE_MODES = ("after_trial", "online")
 TRAINING_TARGETS = ("finite_difference", "exact")
 FIRST_WARM_STARTS = ("null_plan", "u_init")
@@ -37,6 +37,7 @@ BABBLE_REGIONS = ("postures", "plan")
 PLANNING_DERIVATIVES = ("learned", "plant")
 LEARNER_SEES = ("executed", "command")
 LINE_SEARCHES = ("parallel", "serial")
+RESET = 3.0
 
 
 # --------------------------------------------------------------------------- helpers
@@ -623,11 +624,17 @@ class TwoRateLwprSettings(_TwoRateSettings):
         Overrides of ``ilqg_ld._learned.default_fast_lwpr_options`` for the fast
         model (for a subset of inputs, vectors such as ``init_D`` are given for
         all inputs and sliced).
-    fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
-        Which learner inputs the fast model sees (``ilqg_ld.InputSubset``): all
-        of (q, qdot, u|a), the joint angles only (a constant hand field's torque
-        J(q)^T F depends on q alone) or angles and velocities (also velocity
-        fields such as curl fields). ``"auto"``: ``"all"``.
+    fast_inputs : {"auto", "all", "q", "q_qdot", "hand_state"}, default="auto"
+        What the fast model sees. A joint-space model of the residual
+        acceleration on a subset of the learner inputs (``ilqg_ld.InputSubset``):
+        all of (q, qdot, u|a), the joint angles only (a constant hand field's
+        torque J(q)^T F depends on q alone) or angles and velocities (also
+        velocity fields such as curl fields). Or ``"hand_state"``: a model of the
+        hand force F(p, pdot) of the hand's position and velocity, carried into
+        the joints by the arm's M(q)^-1 J(q)^T (``ilqg_ld.MappedLearner`` with
+        ``arm_models.HandForceMap``; LWPR options from
+        ``arm_models.default_hand_force_lwpr_options``, per-input vectors of
+        ``fast_lwpr`` then given for the four hand features). ``"auto"``: ``"all"``.
     """
 
     kind: ClassVar[str] = "two-rate-lwpr"
@@ -643,8 +650,8 @@ class PriorLwprSettings(_TwoRateSettings):
     ----------
     fast_lwpr, fast_inputs
         The fast model's settings, as for :class:`TwoRateLwprSettings` except that
-        ``fast_inputs = "auto"`` is ``"q_qdot"``, the limb state (whatever the field:
-        a force field is a function of the limb's state).
+        ``fast_inputs = "auto"`` is ``"hand_state"``, whatever the field: a force
+        field is a force on the hand, a function of the limb's state.
     n_babble, babble_hold_s, update_mode, target, sensor_noise, babble
         The settings every kind shares (see :class:`LearnerSettings`).
     """
@@ -794,7 +801,8 @@ class TwoRateSettings(LearnerSettings):
         override ``ilqg_ld.default_fast_lwpr_options``. Per-input vectors are
         given for all inputs and sliced to ``fast_inputs``.
     fast_inputs : {"auto", "all", "q", "q_qdot"}, default="auto"
-        As for :class:`TwoRateLwprSettings` (``"auto"``: ``"all"``).
+        As for :class:`TwoRateLwprSettings` (``"auto"``: ``"all"``; ``"hand_state"``
+        is refused: it is for LWPR fast models).
     n_babble, babble_hold_s, update_mode, target, sensor_noise, babble
         The settings every kind shares (see :class:`LearnerSettings`).
     """
@@ -807,6 +815,11 @@ class TwoRateSettings(LearnerSettings):
 
     def __post_init__(self):
         super().__post_init__()
+        if self.fast_inputs == "hand_state":
+            raise ValueError("learner.fast_inputs = 'hand_state' is available for the LWPR "
+                             "fast models (kinds 'two-rate-lwpr', 'prior-lwpr', 'gp-lwpr'); "
+                             f"for kind {self.kind!r} expected one of 'auto', 'all', 'q', "
+                             "'q_qdot'")
         for key in ("slow", "fast"):
             _set(self, key, _part_table(getattr(self, key), f"learner.{key}"))
 
@@ -871,10 +884,13 @@ class LoopSettings:
         ``"parallel"`` rolls all of them out (in parallel threads) and takes the
         best. Near the loop's fixed point the full step is both accepted and best,
         so on the default study both give the same plans and serial is cheaper.
-    warm_tol_fun : float, default=1e-4
+    warm_tol_fun : float, default=1e-6
         ``tol_fun`` of warm-started replans: stop after an accepted step that
-        lowers the cost by less than this (cost units; small against the
-        default study's cost). Must be >= 0.
+        lowers the cost by less than this (cost units). Near the adapted plan
+        the cost is flat -- plans millimetres apart differ by a fraction of a
+        per cent -- so the tolerance must be far below the cost differences the
+        claims compare, or the plans stop short of the model's optimum. Must
+        be >= 0.
     explore_trials : int, default=40
         Exploratory reaches after babbling, before the first trial (per target
         in reaching studies): plan on the learned model (warm-started and held
@@ -911,6 +927,11 @@ class LoopSettings:
         Time steps on either side pooled into each step's regression (>= 0).
     regression_ridge : float, default=0.1
         Ridge weight towards no correction, in standardised units (>= 0).
+    regression_reset_factor : float, default=RESET
+        The regression forgets its trials before a trial whose RMS prediction error
+        exceeds this multiple of the remembered trials' median (> 1): the dynamics
+        changed (a field switched on or off), and trials of different dynamics must
+        not be regressed together.
     """
 
     passes: int = 8
@@ -919,7 +940,7 @@ class LoopSettings:
     first_warm_start: str = "u_init"
     warm_alphas: tuple[float, ...] | None = (1.0, 0.3, 0.1, 0.01)
     warm_line_search: str = "serial"
-    warm_tol_fun: float = 1e-4
+    warm_tol_fun: float = 1e-6
     explore_trials: int = 40
     explore_noise: float = 0.15
     explore_hold_s: float = 0.1
@@ -928,6 +949,7 @@ class LoopSettings:
     regression_trials: int = 5
     regression_window: int = 2
     regression_ridge: float = 0.1
+    regression_reset_factor: float = RESET
 
     def __post_init__(self):
         _set(self, "passes", check_int(self.passes, "loop.passes", low=1))
@@ -949,6 +971,9 @@ class LoopSettings:
                                                   "loop.regression_window", low=0))
         _set(self, "regression_ridge", check_real(self.regression_ridge,
                                                   "loop.regression_ridge", low=0.0))
+        _set(self, "regression_reset_factor",
+             check_real(self.regression_reset_factor, "loop.regression_reset_factor",
+                        low=1.0, low_open=True))
 
     def to_dict(self) -> dict:
         """JSON/TOML-able form; ``warm_alphas`` None is written as ``"solver"``."""
@@ -961,7 +986,8 @@ class LoopSettings:
                 "trial_regression": self.trial_regression,
                 "regression_trials": self.regression_trials,
                 "regression_window": self.regression_window,
-                "regression_ridge": self.regression_ridge}
+                "regression_ridge": self.regression_ridge,
+                "regression_reset_factor": self.regression_reset_factor}
 
     @classmethod
     def from_dict(cls, d, prefix: str = "loop.") -> "LoopSettings":

@@ -140,19 +140,22 @@ def test_internal_model_learns_the_plant_and_the_field(short_run):
 
 def test_default_learner_is_consolidated_after_babbling(short_run):
     """Default learner: babbling fits the GP only, the exploratory reaches and trials the
-    fast LWPR of the joint angles; config records the GP's and the fast model's settings."""
+    fast LWPR of the hand force; config records the GP's and the fast model's settings."""
     study, res, _ = short_run
     model = res.config["model"]
     assert model["learner"] == "gp-lwpr" and model["learn_slow"] is False
-    assert model["fast_inputs"] == ["q1", "q2", "qdot1", "qdot2"] and model["lwpr_options"] is None
+    assert model["fast_inputs"] == ["p_x", "p_y", "pdot_x", "pdot_y"]
+    assert model["fast_map"]["kind"] == "hand_force" and model["lwpr_options"] is None
     assert model["gp_points"] == 1000 and model["gp_fitted_rows"] == 5000
     assert model["gp_options"] == {"max_points": 1000, "n_fit": 20000, "n_hyper": 400,
                                    "n_screen": 200, "n_restarts": 3, "max_iter": 200,
                                    "tol": 1e-7, "seed": study.seed}
     assert model["fast_lwpr_options"]["init_D"] == [30.0, 30.0, 4.0, 4.0]
     assert res.config["babble"]["num_rfs"] == [0, 0]  # the fast model is empty after babbling
-    fast = [len(res.trajectories[f"fast_rf_centers_{k}"]) for k in range(2)]
-    assert min(fast) > 0 and list(res.records[-1].num_rfs) == fast
+    # the hand-force model's receptive fields live in hand coordinates (p, pdot), not in
+    # the learner inputs: no fast_rf_centers_<k> arrays, its size is in the records
+    assert "fast_rf_centers_0" not in res.trajectories
+    assert min(res.records[-1].num_rfs) > 0
 
 
 @pytest.fixture(scope="module")
@@ -202,10 +205,15 @@ def test_probe_executions_change_no_trial(short_run):
     study, res, _ = short_run
     tr = res.trajectories
     M = study.noise.probe_draws
-    # the last block (here: all) of the baseline and of the field phase are probed
-    np.testing.assert_array_equal(tr["probe_trials"], np.arange(1, 8))
-    assert tr["probe_cost"].shape == tr["probe_reference_cost"].shape == (7, M)
-    assert tr["probe_end"].shape == tr["probe_reference_end"].shape == (7, M, 2)
+    # the last block (here: all) of every phase, and the first field and washout trials,
+    # are probed
+    np.testing.assert_array_equal(tr["probe_trials"], np.arange(1, 11))
+    assert tr["probe_cost"].shape == tr["probe_reference_cost"].shape == (10, M)
+    assert tr["probe_end"].shape == tr["probe_reference_end"].shape == (10, M, 2)
+    T = study.n_steps if hasattr(study, "n_steps") else tr["hand"].shape[1] - 1
+    assert tr["probe_hand"].shape == tr["probe_reference_hand"].shape == (10, T + 1, 2)
+    # a probe path is the mean of executions that start where the trial starts
+    np.testing.assert_allclose(tr["probe_hand"][:, 0], tr["hand"][:, 0], atol=1e-12)
     assert np.all(np.isfinite(tr["probe_cost"])) and np.all(tr["probe_reference_cost"] > 0)
     assert np.std(tr["probe_reference_cost"][0]) > 0  # the draws differ
     assert res.config["motor_noise"]["streams"]["probe"] == 5
@@ -370,8 +378,7 @@ def test_default_study_claims(study_id, field, seed, claim):
 def test_default_study_is_field_agnostic_and_cold():
     res = _run("default", "constant:2", 0)
     model = res.config["model"]
-    assert model["learner"] == "gp-lwpr" and model["fast_inputs"] == ["q1", "q2", "qdot1",
-                                                                       "qdot2"]
+    assert model["learner"] == "gp-lwpr" and model["fast_map"]["kind"] == "hand_force"
     assert res.config["loop"]["first_warm_start"] == "u_init"
     assert res.config["loop"]["trust_weight"] == 0.0 and res.config["motor_noise"]["active"]
     # the babbled GP's derivatives along the optimal reach, against the plant's

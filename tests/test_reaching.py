@@ -59,13 +59,15 @@ def test_practice_trials_use_the_study_loop_settings():
     assert res.config["explore"][0]["n_updates"] == n_explore
     assert learned[0].n_updates == 1500 + n_explore + 2 * study.n_steps
     assert res.config["babble"]["clip_to_limits"] is False  # Kawato PLANT_DEFAULTS
-    # the default learner: a GP fitted to the babbling (no receptive fields), fast RFs of the
-    # joint angles from the exploratory reaches and the practice trial
+    # the default learner: a GP fitted to the babbling (no receptive fields), the fast
+    # hand-force model's RFs (in hand coordinates, not stored as input-space centres) from
+    # the exploratory reaches and the practice trial
     assert res.config["model"]["learner"] == "gp-lwpr"
     assert res.config["model"]["gp_fitted_rows"] == 1500
     assert res.config["babble"]["num_rfs_slow"] == [0, 0]
-    assert res.trajectories["fast_rf_centers_0"].shape[1] == 10
-    assert len(res.trajectories["fast_rf_centers_0"]) > 0
+    assert res.config["model"]["fast_map"]["kind"] == "hand_force"
+    assert "fast_rf_centers_0" not in res.trajectories
+    assert min(learned[-1].num_rfs) > 0
 
 
 def test_derivative_ablation_reaches_the_practice_trials(monkeypatch):

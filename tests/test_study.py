@@ -41,7 +41,7 @@ def test_defaults_match_the_protocol():
     assert Study.default("adaptation", "todorov-li").learner.babble.clip_to_limits is True
     assert s.loop == LoopSettings(passes=8, warm_max_iter=20, trust_weight=0.0,
                                   first_warm_start="u_init", warm_alphas=(1.0, 0.3, 0.1, 0.01),
-                                  warm_line_search="serial", warm_tol_fun=1e-4,
+                                  warm_line_search="serial", warm_tol_fun=1e-6,
                                   explore_trials=40, explore_noise=0.15, explore_hold_s=0.1,
                                   derivatives="learned", trial_regression=True,
                                   regression_trials=5, regression_window=2,
