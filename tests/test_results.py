@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 from _fake_results import fake_adaptation, fake_reaching
+from _processes import stop
 
 import scenarios
 from scenarios import StudyResult, TrialRecord, _results
@@ -344,11 +345,7 @@ def test_two_saves_into_one_folder_the_second_fails_the_first_loads(tmp_path):
         go.touch()
         assert first.wait(timeout=60) == 0, first.stderr.read()
     finally:
-        if first.poll() is None:
-            first.kill()
-            first.wait()
-        first.stdout.close()
-        first.stderr.close()
+        stop(first)
     assert not (out / LOCK_NAME).exists()
     loaded = StudyResult.load(out)
     assert loaded.records == fake_adaptation(seed=1).records

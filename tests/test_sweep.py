@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _processes import stop
 
 import scenarios
 from scenarios import Study, Sweep, TrialRecord, claim_figures, cli, load_sweep
@@ -199,11 +200,7 @@ def test_a_sweep_started_twice_into_one_folder_fails_clearly_and_resumes(tmp_pat
         go.touch()
         assert first.wait(timeout=120) == 0, first.stderr.read()
     finally:
-        if first.poll() is None:
-            first.kill()
-            first.wait()
-        first.stdout.close()
-        first.stderr.close()
+        stop(first)
     assert not (out / LOCK_NAME).exists()
     assert not list((out / "points").glob(f"*/{LOCK_NAME}"))
     # the same sweep again resumes: both points are done, none runs, the report is written
