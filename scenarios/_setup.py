@@ -155,7 +155,9 @@ def make_learner(learner, plant, seed: int = 0):
     ``learner.lwpr``. ``"two-rate-lwpr"``: an ``ilqg_ld.TwoRateLearner`` of
     that LWPR (slow) and one with ``default_fast_lwpr_options`` updated by
     ``learner.fast_lwpr`` (fast; wrapped in ``ilqg_ld.InputSubset`` if
-    ``learner.fast_inputs`` selects a subset). ``"prior-lwpr"``: the same with
+    ``learner.fast_inputs`` selects a subset; for ``"hand_state"`` an LWPR of the
+    hand force in ``ilqg_ld.MappedLearner`` on ``arm_models.HandForceMap``, options
+    from ``arm_models.default_hand_force_lwpr_options``). ``"prior-lwpr"``: the same with
     ``arm_models.PlantPrior(plant)`` as the slow model, already consolidated.
     ``"gp-lwpr"``: the same with an ``ilqg_ld.GaussianProcess`` (seeded by
     ``seed``, settings ``learner.gp``) as the slow model, fitted to babbling.
