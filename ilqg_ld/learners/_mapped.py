@@ -52,7 +52,7 @@ class MappedLearner:
     -----
     Bad input raises before the inner learner is touched, so a refused sample
     leaves it unchanged. The predictive confidence is the inner learner's,
-    mapped through |G| (per output, sqrt(sum_k G_ik^2 c_k^2)). The wrapper has no
+    mapped through the gain (per output, sqrt(sum_k G_ik^2 c_k^2)). The wrapper has no
     compiled rollout form (``kernel_view`` is None): models built on it roll out
     through one learner call per time step.
     """
