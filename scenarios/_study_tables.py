@@ -37,7 +37,6 @@ BABBLE_REGIONS = ("postures", "plan")
 PLANNING_DERIVATIVES = ("learned", "plant")
 LEARNER_SEES = ("executed", "command")
 LINE_SEARCHES = ("parallel", "serial")
-RESET = 3.0
 
 
 # --------------------------------------------------------------------------- helpers
@@ -927,7 +926,7 @@ class LoopSettings:
         Time steps on either side pooled into each step's regression (>= 0).
     regression_ridge : float, default=0.1
         Ridge weight towards no correction, in standardised units (>= 0).
-    regression_reset_factor : float, default=RESET
+    regression_reset_factor : float, default=3.0
         The regression forgets its trials before a trial whose RMS prediction error
         exceeds this multiple of the remembered trials' median (> 1): the dynamics
         changed (a field switched on or off), and trials of different dynamics must
@@ -949,7 +948,7 @@ class LoopSettings:
     regression_trials: int = 5
     regression_window: int = 2
     regression_ridge: float = 0.1
-    regression_reset_factor: float = RESET
+    regression_reset_factor: float = 3.0
 
     def __post_init__(self):
         _set(self, "passes", check_int(self.passes, "loop.passes", low=1))
