@@ -1,5 +1,23 @@
-"""The finite-horizon discrete Riccati recursion: the closed-form reference for LQ solves."""
+"""The finite-horizon discrete Riccati recursion: the closed-form reference for LQ solves,
+and the LQ problem it solves as an ``ilqg_ld.Problem``."""
 import numpy as np
+
+import ilqg_ld
+
+
+def lq_problem(A, B, Q, R, Qf, N):
+    """The LQ problem x_{t+1} = A x_t + B u_t, cost 0.5 (sum x'Qx + u'Ru + x_N' Qf x_N),
+    with its exact linearisation and quadratisation."""
+    n, m = B.shape
+    return ilqg_ld.Problem(
+        lambda X, U, t: X @ A.T + U @ B.T,
+        lambda X, U, t: 0.5 * np.einsum("...i,ij,...j->...", X, Q, X)
+        + 0.5 * np.einsum("...i,ij,...j->...", U, R, U),
+        lambda X: 0.5 * np.einsum("...i,ij,...j->...", X, Qf, X), n, m, N,
+        linearize=lambda X, U: (np.broadcast_to(A, (N, n, n)), np.broadcast_to(B, (N, n, m))),
+        quadratize=lambda X, U: (X[:N] @ Q, U @ R, np.broadcast_to(Q, (N, n, n)),
+                                 np.zeros((N, m, n)), np.broadcast_to(R, (N, m, m)),
+                                 Qf @ X[N], Qf))
 
 
 def riccati(A, B, Q, R, Qf, N):

@@ -26,7 +26,7 @@ import arm_models
 import ilqg_ld
 from ilqg_ld._boxqp import box_qp
 from scenarios import _measures as M
-from _riccati import riccati
+from _riccati import lq_problem, riccati
 
 BUDGET = settings(max_examples=40, deadline=None, derandomize=True,
                   suppress_health_check=[HealthCheck.too_slow])
@@ -51,15 +51,7 @@ def test_random_convex_lq_matches_the_riccati_solution(seed, n, m, N, cond, spre
     A = np.eye(n) + spread * rng.standard_normal((n, n))
     B = rng.standard_normal((n, m))
     Q, R, Qf = 0.1 * _spd(rng, n, cond), 0.1 * _spd(rng, m, cond), _spd(rng, n, cond)
-    problem = ilqg_ld.Problem(
-        lambda X, U, t: X @ A.T + U @ B.T,
-        lambda X, U, t: 0.5 * np.einsum("...i,ij,...j->...", X, Q, X)
-        + 0.5 * np.einsum("...i,ij,...j->...", U, R, U),
-        lambda X: 0.5 * np.einsum("...i,ij,...j->...", X, Qf, X), n, m, N,
-        linearize=lambda X, U: (np.broadcast_to(A, (N, n, n)), np.broadcast_to(B, (N, n, m))),
-        quadratize=lambda X, U: (X[:N] @ Q, U @ R, np.broadcast_to(Q, (N, n, n)),
-                                 np.zeros((N, m, n)), np.broadcast_to(R, (N, m, m)),
-                                 Qf @ X[N], Qf))
+    problem = lq_problem(A, B, Q, R, Qf, N)
     x0 = rng.standard_normal(n)
     res = ilqg_ld.solve(problem, x0, np.zeros((N, m)),
                         options=ilqg_ld.SolverOptions(lambda_init=0.0, warn=False))

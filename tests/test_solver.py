@@ -6,7 +6,7 @@ import pytest
 
 import ilqg_ld
 from ilqg_ld._reference_problems import X0, ipopt_multiple_shooting, reference_problem
-from _riccati import riccati
+from _riccati import lq_problem, riccati
 
 T = 100
 
@@ -241,24 +241,9 @@ def _lq(n=3, m=2, N=20, seed=1):
     return A, B, Q, R, Qf, N
 
 
-def _lq_problem(A, B, Q, R, Qf, N):
-    n, m = B.shape
-    return ilqg_ld.Problem(
-        lambda X, U, t: X @ A.T + U @ B.T,
-        lambda X, U, t: 0.5 * np.einsum("...i,ij,...j->...", X, Q, X)
-        + 0.5 * np.einsum("...i,ij,...j->...", U, R, U),
-        lambda X: 0.5 * np.einsum("...i,ij,...j->...", X, Qf, X), n, m, N,
-        linearize=lambda X, U: (np.broadcast_to(A, (N, n, n)), np.broadcast_to(B, (N, n, m))),
-        quadratize=lambda X, U: (X[:N] @ Q, U @ R, np.broadcast_to(Q, (N, n, n)),
-                                 np.zeros((N, m, n)), np.broadcast_to(R, (N, m, m)),
-                                 Qf @ X[N], Qf))
-
-
-
-
 def test_lq_solved_in_one_iteration_with_exact_riccati_gains():
     A, B, Q, R, Qf, N = _lq()
-    prob = _lq_problem(A, B, Q, R, Qf, N)
+    prob = lq_problem(A, B, Q, R, Qf, N)
     x0 = np.array([1.0, -0.5, 0.3])
     newton = ilqg_ld.SolverOptions(lambda_init=0.0)
     res = ilqg_ld.solve(prob, x0, np.zeros((N, 2)), options=newton)
