@@ -74,12 +74,15 @@ class HandForceMap:
             check_trailing_dim(Z, self.n_in, "Z")
         return np.ascontiguousarray(Z)
 
-    def _kinematics_fd(self, q):
-        """As :meth:`_kinematics` from the plant's J(q), M(q) by central differences."""
+    def _kinematics_fd(self, q, derivatives):
+        """J (n, 2, 2), M (n, 2, 2), p (n, 2) from the plant and, if ``derivatives``,
+        dJ/dq_j and dM/dq_j (n, 2, 2, 2; last axis j) by central differences (else None)."""
         plant, h = self.plant, self.fd_step
         J = np.asarray(plant.hand_jacobian(q), dtype=np.float64)
         M = np.asarray(plant.mass_matrix(q), dtype=np.float64)
         p = np.asarray(plant.hand_position(q), dtype=np.float64)
+        if not derivatives:
+            return J, M, p, None, None
         dJ, dM = np.empty(J.shape + (2,)), np.empty(M.shape + (2,))
         for j in range(2):
             e = np.zeros(2)
@@ -128,7 +131,7 @@ class HandForceMap:
             Phi, G, dPhi, dG = hand_force_rows(Z, float(rb.l1), float(rb.l2), float(a1),
                                                float(a2), float(a3), bool(derivatives))
             return (Phi, G, dPhi, dG) if derivatives else (Phi, G)
-        J, M, p, dJ, dM = self._kinematics_fd(q)
+        J, M, p, dJ, dM = self._kinematics_fd(q, derivatives)
         det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] * M[:, 1, 0]
         Minv = np.empty_like(M)   # the 2 x 2 inverse in closed form
         Minv[:, 0, 0] = M[:, 1, 1] / det
